@@ -1,4 +1,4 @@
-# The embedded default: synthetic DVS gestures from the simulator, a small VTN (ResNet-18 spatial encoder).
+# The embedded default: synthetic DVS gestures from the simulator, a small VTN (timm resnet10t spatial encoder).
 # `make demo` trains it on the CPU and tests the best checkpoint.
 seed_everything: 0
 trainer:
@@ -24,7 +24,7 @@ model:
   model:
     class_path: eventtransact.models.VTN
     init_args:
-      backbone: resnet18
+      backbone: resnet10t
       temporal_depth: 3
       temporal_heads: 8
       attention_window: 8
@@ -40,8 +40,8 @@ data:
     num_workers: 1
     frames:
       n_frames: 8
-      spacing_us: 50000
-      rho_us: 50000
+      spacing_us: 100000
+      rho_us: 100000
       img_size: 32
       in_chans: 2
       normalize: log1p

@@ -118,6 +118,40 @@ def test_resume_continues_the_same_run(tmp_path):
         torch.testing.assert_close(a[k], b[k], msg=k)
 
 
+def _logged(metrics_csv: Path, key: str) -> list[float]:
+    import csv
+
+    return [float(r[key]) for r in csv.DictReader(metrics_csv.open()) if r.get(key)]
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes(tmp_path):
+    """Scale-out through Lightning: 2 CPU processes, recordings sharded, metrics reduced over processes.
+
+    7 validation recordings split 4 / 3 over the processes (no padding): the reduced ``val/acc`` and
+    ``val/loss`` of a 2-process validation must equal a 1-process validation of the same checkpoint.
+    """
+    ddp = ["--trainer.strategy=ddp", "--trainer.devices=2", "--trainer.accelerator=cpu"]
+    proc = _cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=1", *ddp], tmp_path)
+    assert "best checkpoint" in proc.stdout
+    assert "GLOBAL_RANK: 1" in proc.stdout + proc.stderr
+    best = next(tmp_path.rglob("best.ckpt"))
+    fit_csv = best.parent.parent / "metrics.csv"
+    fit_val = _logged(fit_csv, "val/acc")
+    assert len(fit_val) == 1
+    results = {}
+    for name, extra in (("one", ["--trainer.devices=1"]), ("two", ddp)):
+        save = tmp_path / f"validate_{name}"
+        over = [a for a in tiny_overrides(tmp_path) if not a.startswith("--trainer.logger.init_args.save_dir")]
+        _cli(["validate", "--config", str(CONFIG), *over, f"--trainer.logger.init_args.save_dir={save}",
+              f"--ckpt_path={best}", *extra], tmp_path)
+        csv_path = next(save.rglob("metrics.csv"))
+        results[name] = (_logged(csv_path, "val/acc")[0], _logged(csv_path, "val/loss")[0])
+    assert results["one"][0] == pytest.approx(results["two"][0], abs=1e-6)
+    assert results["one"][1] == pytest.approx(results["two"][1], rel=1e-4)
+    assert results["one"][0] == pytest.approx(fit_val[0], abs=1e-6)
+
+
 @pytest.mark.slow
 def test_bf16_and_gradient_accumulation_from_the_config(tmp_path):
     proc = _cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=1",

@@ -12,17 +12,19 @@ class RunFolder(L.Callback):
     latest run folder in ``<logger save_dir>/<name>/LATEST`` so scripts can find ``best.ckpt``."""
 
     def _folder(self, trainer: L.Trainer) -> Path:
+        """The run folder. ``trainer.log_dir`` is a collective (a broadcast): call it on every process."""
         return Path(trainer.log_dir or trainer.default_root_dir).resolve()
 
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        folder = self._folder(trainer)
         if not trainer.is_global_zero:
             return
-        folder = self._folder(trainer)
         folder.mkdir(parents=True, exist_ok=True)
         (folder.parent / "LATEST").write_text(str(folder) + "\n")
         print(f"run folder: {folder}")
 
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        folder = self._folder(trainer)
         if not trainer.is_global_zero:
             return
         cb = trainer.checkpoint_callback
@@ -30,7 +32,7 @@ class RunFolder(L.Callback):
             print(f"best checkpoint ({cb.monitor}={_fmt(cb.best_model_score)}): {cb.best_model_path}")
             if getattr(cb, "last_model_path", ""):
                 print(f"last checkpoint: {cb.last_model_path}")
-        print(f"run folder: {self._folder(trainer)}")
+        print(f"run folder: {folder}")
 
 
 def _fmt(score) -> str:

@@ -10,6 +10,7 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
+from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy, MulticlassConfusionMatrix
 
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
@@ -75,6 +76,7 @@ class EventTransAct(L.LightningModule):
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
         self.val_acc = MulticlassAccuracy(n, average="micro")
+        self.val_loss = MeanMetric()  # reduced over processes once per epoch (shards may differ in length)
         self.test_acc = MulticlassAccuracy(n, average="micro")
         self.test_confmat = MulticlassConfusionMatrix(n)
 
@@ -120,7 +122,8 @@ class EventTransAct(L.LightningModule):
         probs = self.clip_probabilities(batch["clip"])
         y = batch["label"]
         self.val_acc(probs, y)
-        self.log("val/loss", F.nll_loss(probs.clamp_min(1e-8).log(), y), batch_size=y.shape[0], sync_dist=True)
+        self.val_loss(F.nll_loss(probs.clamp_min(1e-8).log(), y), weight=y.shape[0])
+        self.log("val/loss", self.val_loss, on_step=False, on_epoch=True, batch_size=y.shape[0])
         self.log("val/acc", self.val_acc, prog_bar=True, on_step=False, on_epoch=True, batch_size=y.shape[0])
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
@@ -145,8 +148,8 @@ class EventTransAct(L.LightningModule):
     def on_test_epoch_end(self) -> None:
         cm = self.test_confmat.compute().cpu()
         self.test_confmat.reset()
+        folder = Path(self.trainer.log_dir or self.trainer.default_root_dir)  # a broadcast: on every process
         if self.trainer.is_global_zero:
-            folder = Path(self.trainer.log_dir or self.trainer.default_root_dir)
             paths = save_confusion_matrix(cm, self._class_names(), folder)
             self.print(f"confusion matrix: {paths[0]} and {paths[1]}")
 
