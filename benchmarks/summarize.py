@@ -23,6 +23,31 @@ def _machine(m: dict) -> str:
     return f"{m.get('cpu')} ({m.get('cpu_count')} cores), torch {m.get('torch', '?')}"
 
 
+def _duration(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s} s" if m else f"{s} s"
+
+
+def demo() -> str | None:
+    d = _load("demo.json")
+    if not d:
+        return None
+    import csv
+
+    cm_path = RESULTS / "demo_confusion_matrix.csv"
+    per_class = ""
+    if cm_path.is_file():
+        rows = list(csv.reader(cm_path.open()))[1:]
+        per_class = " Per class (right / recordings): " + ", ".join(
+            f"{r[0]} {r[1 + i]}/{sum(map(int, r[1:]))}" for i, r in enumerate(rows)) + "."
+    data = "simulating the recordings included" if d.get("fresh_data") else "recordings already cached"
+    return (f"Measured by `python benchmarks/demo.py` (the two commands of `make demo`) on {_machine(d['machine'])}, "
+            f"{d['date']}: fit {_duration(d['fit_seconds'])} ({data}), test {_duration(d['test_seconds'])}, "
+            f"**{_duration(d['total_seconds'])}** in all; best validation accuracy {100 * d['val_acc']:.1f} % "
+            f"(epoch {d['best_epoch'] + 1}); **test accuracy {100 * d['test_acc']:.1f} %** on {d['test_recordings']} "
+            f"unseen recordings (5 clips each, probabilities averaged).{per_class}")
+
+
 def binning() -> str | None:
     b = _load("binning.json")
     if not b:
@@ -79,7 +104,7 @@ def bench() -> str | None:
 def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
-    for name, make in (("BINNING", binning), ("STREAMING", streaming), ("BENCH", bench)):
+    for name, make in (("DEMO", demo), ("BINNING", binning), ("STREAMING", streaming), ("BENCH", bench)):
         block = make()
         if block is None:
             continue

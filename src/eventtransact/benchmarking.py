@@ -68,3 +68,62 @@ def write_json(path: str | Path, payload: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2) + "\n")
     return path
+
+
+def _cli(args: list[str], cwd: Path | None) -> str:
+    """Run ``python -m eventtransact ARGS`` in a child process; its stdout, or an error with its tail."""
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", *args], cwd=cwd, capture_output=True, text=True,
+                          env=env)
+    if proc.returncode:
+        raise RuntimeError(f"eventtransact {args[0]} failed (exit {proc.returncode}):\n"
+                           f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
+    return proc.stdout
+
+
+def _last_value(stdout: str, prefix: str) -> str:
+    lines = [line for line in stdout.splitlines() if line.startswith(prefix)]
+    if not lines:
+        raise RuntimeError(f"no line starting with {prefix!r} in the command's output")
+    return lines[-1][len(prefix):].strip()
+
+
+def confusion_accuracy(csv_path: str | Path) -> tuple[float, int]:
+    """Accuracy and recording count from a ``confusion_matrix.csv`` written at test time."""
+    import csv
+
+    with Path(csv_path).open() as f:
+        rows = list(csv.reader(f))[1:]
+    counts = [[int(v) for v in row[1:]] for row in rows]
+    total = sum(map(sum, counts))
+    correct = sum(counts[i][i] for i in range(len(counts)))
+    return (correct / total if total else float("nan")), total
+
+
+def fit_then_test(args: list[str], *, cwd: Path | None = None) -> dict:
+    """``eventtransact fit ARGS`` then ``eventtransact test ARGS --ckpt_path BEST`` in child processes.
+
+    Returns the run folder, the best validation accuracy (from the best checkpoint), the test accuracy
+    and recording count (from the test's confusion matrix) and the wall time of each command.
+    """
+    t0 = time.perf_counter()
+    out = _cli(["fit", *args], cwd)
+    fit_s = time.perf_counter() - t0
+    run_dir = Path(_last_value(out, "run folder:"))
+    best = run_dir / "checkpoints" / "best.ckpt"
+    import torch
+
+    ckpt = torch.load(best, map_location="cpu", weights_only=False)
+    val = next(v for k, v in ckpt["callbacks"].items() if k.startswith("ModelCheckpoint"))["best_model_score"]
+    t0 = time.perf_counter()
+    out = _cli(["test", *args, f"--ckpt_path={best}"], cwd)
+    test_s = time.perf_counter() - t0
+    cm_csv = Path(_last_value(out, "confusion matrix:").split(" and ")[0])
+    if not cm_csv.is_absolute() and cwd is not None:
+        cm_csv = Path(cwd) / cm_csv
+    acc, n = confusion_accuracy(cm_csv)
+    return {"run_dir": str(run_dir), "best_epoch": int(ckpt["epoch"]), "val_acc": float(val), "test_acc": acc,
+            "test_recordings": n, "confusion_csv": str(cm_csv), "fit_seconds": fit_s, "test_seconds": test_s}

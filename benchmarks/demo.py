@@ -1,0 +1,43 @@
+"""The figures of ``make demo`` for the README: fit ``configs/synthetic.yaml``, test its best checkpoint.
+
+Runs the same two commands as ``make demo`` (with the progress bar off) into a fresh data folder, so
+the wall time includes simulating the recordings, as on a new machine. Writes
+``benchmarks/results/demo.json``; ``python benchmarks/summarize.py`` puts it into the README.
+
+Usage: ``python benchmarks/demo.py [--keep-cache]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from eventtransact.benchmarking import fit_then_test, machine_info, write_json
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "configs" / "synthetic.yaml"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--keep-cache", action="store_true", help="reuse .cache/synthetic (wall time then excludes simulation)")
+    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "demo.json")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = REPO / ".cache" / "synthetic" if args.keep_cache else Path(tmp) / "synthetic"
+        cli_args = ["--config", str(CONFIG), f"--data.init_args.root={root}", "--trainer.enable_progress_bar=false"]
+        r = fit_then_test(cli_args, cwd=REPO)
+    shutil.copy(r["confusion_csv"], args.out.with_name("demo_confusion_matrix.csv"))
+    payload = {"what": "make demo: fit configs/synthetic.yaml, test the best checkpoint (5 clips per recording)",
+               "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "fresh_data": not args.keep_cache,
+               **r, "total_seconds": r["fit_seconds"] + r["test_seconds"]}
+    write_json(args.out, payload)
+    print(f"test accuracy {100 * r['test_acc']:.1f} % on {r['test_recordings']} recordings, best val "
+          f"{100 * r['val_acc']:.1f} %, {payload['total_seconds']:.0f} s in all; wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
