@@ -1,6 +1,8 @@
 """Data-path speed: clips per second of the training data loader (cached decode, clip sampling,
 binning both views, augmentation, resizing) with 0, 1 and 2 workers, against the training step of the
-same config. Writes ``benchmarks/results/dataloader.json``.
+same config's VTN and of a ViT-Ti VTN on the same frames (timm ``vit_tiny_patch16_224`` with its patch
+size set to an eighth of the frame, so 8x8 tokens per frame: the cost of ViT-Ti/16 at 128x128).
+Writes ``benchmarks/results/dataloader.json``.
 
 Usage: ``python benchmarks/dataloader.py [--quick]``.
 """
@@ -102,9 +104,15 @@ def main() -> None:
         row["train_step_clips_per_s"] = step_rate(dm, model_cfg, args.steps)
         row["backbone"] = model_cfg["init_args"]["backbone"]
         row["one_worker_keeps_up"] = row["loader_clips_per_s_1_workers"] > row["train_step_clips_per_s"]
+        vit = {"init_args": {**model_cfg["init_args"], "backbone": "vit_tiny_patch16_224",
+                             "backbone_kwargs": {"patch_size": max(1, dm.img_size // 8)}}}
+        row["vit_tiny_patch_size"] = max(1, dm.img_size // 8)
+        row["vit_tiny_step_clips_per_s"] = step_rate(dm, vit, args.steps)
+        row["one_worker_keeps_up_vit_tiny"] = row["loader_clips_per_s_1_workers"] > row["vit_tiny_step_clips_per_s"]
         rows[name] = row
         print(f"{name}: loader " + ", ".join(f"{w} workers {row[f'loader_clips_per_s_{w}_workers']:.1f}" for w in (0, 1, 2))
-              + f" clips/s; training step {row['train_step_clips_per_s']:.1f} clips/s ({row['backbone']})")
+              + f" clips/s; training step {row['train_step_clips_per_s']:.1f} clips/s ({row['backbone']}), "
+              f"{row['vit_tiny_step_clips_per_s']:.1f} clips/s (ViT-Ti)")
     payload = {
         "what": "clips/s of the training data path (both views) vs the training step of the same config",
         "machine": machine_info(),

@@ -14,10 +14,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
+
+from eventtransact.benchmarking import fit_then_test, machine_info
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "nmnist_small"
@@ -44,33 +44,13 @@ def make_tree(dest: Path) -> Path:
 
 
 def run(variant: str, seed: int, root: Path, workdir: Path, extra: list[str]) -> dict:
-    """Fit then test one configuration; returns its accuracies and wall time."""
+    """Fit then test one configuration; returns its accuracies and wall times."""
     name = f"{variant}_s{seed}"
-    common = ["--config", str(REPO / "configs" / "nmnist.yaml"), f"--data.init_args.root={root}",
-              f"--data.init_args.cache_dir={workdir / 'cache'}", f"--trainer.logger.init_args.save_dir={workdir}",
-              f"--trainer.logger.init_args.name={name}", "--trainer.enable_progress_bar=false",
-              f"--seed_everything={seed}", f"--data.init_args.seed={seed}", *VARIANTS[variant], *extra]
-    t0 = time.time()
-    fit = subprocess.run([sys.executable, "-m", "eventtransact", "fit", *common], capture_output=True, text=True)
-    fit_s = time.time() - t0
-    if fit.returncode:
-        raise RuntimeError(f"{name}: fit failed\n{fit.stderr[-3000:]}")
-    run_dir = Path((workdir / name / "LATEST").read_text().strip())
-    best = run_dir / "checkpoints" / "best.ckpt"
-    test = subprocess.run([sys.executable, "-m", "eventtransact", "test", *common, f"--ckpt_path={best}"],
-                          capture_output=True, text=True)
-    if test.returncode:
-        raise RuntimeError(f"{name}: test failed\n{test.stderr[-3000:]}")
-    import torch
-
-    ckpt = torch.load(best, map_location="cpu", weights_only=False)
-    val = next(v for k, v in ckpt["callbacks"].items() if k.startswith("ModelCheckpoint"))["best_model_score"]
-    acc = None
-    for line in test.stdout.splitlines():
-        if "test/acc" in line:
-            acc = float(line.replace("│", " ").split()[-1])
-    return {"variant": variant, "seed": seed, "val_acc": float(val), "test_acc": acc, "fit_seconds": fit_s,
-            "run_dir": str(run_dir)}
+    args = ["--config", str(REPO / "configs" / "nmnist.yaml"), f"--data.init_args.root={root}",
+            f"--data.init_args.cache_dir={workdir / 'cache'}", f"--trainer.logger.init_args.save_dir={workdir}",
+            f"--trainer.logger.init_args.name={name}", "--trainer.enable_progress_bar=false",
+            f"--seed_everything={seed}", f"--data.init_args.seed={seed}", *VARIANTS[variant], *extra]
+    return {"variant": variant, "seed": seed, **fit_then_test(args, cwd=REPO)}
 
 
 def _sd(xs: list[float]) -> float:
@@ -88,6 +68,10 @@ def table(rows: list[dict]) -> str:
         v = [100 * r["val_acc"] for r in rs]
         lines.append(f"| {variant} | {len(rs)} | {statistics.mean(t):.1f} ± {_sd(t):.1f} | "
                      f"{statistics.mean(v):.1f} ± {_sd(v):.1f} | {statistics.mean(r['fit_seconds'] for r in rs):.0f} |")
+    lines += ["", "Per run:", "", "| variant | seed | test acc % | val acc % (best epoch) | fit s |", "|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (list(VARIANTS).index(r["variant"]), r["seed"])):
+        lines.append(f"| {r['variant']} | {r['seed']} | {100 * r['test_acc']:.1f} | {100 * r['val_acc']:.1f} "
+                     f"({r['best_epoch'] + 1}) | {r['fit_seconds']:.0f} |")
     return "\n".join(lines)
 
 
@@ -97,18 +81,21 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "nmnist_ablation")
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the runs already in results/nmnist_ablation.json and run only the missing ones")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
     if args.make_tree:
         print(f"N-MNIST tree: {make_tree(args.make_tree)}")
         return
     root = make_tree(args.workdir / "N-MNIST")
-    from eventtransact.benchmarking import machine_info
-
-    rows = []
     out_json = RESULTS / "nmnist_ablation.json"
+    rows = json.loads(out_json.read_text())["rows"] if args.resume and out_json.is_file() else []
+    done = {(r["variant"], r["seed"]) for r in rows}
     for seed in args.seeds:
         for variant in args.variants:
+            if (variant, seed) in done:
+                continue
             r = run(variant, seed, root, args.workdir, args.extra)
             rows.append(r)
             print(f"{variant} seed {seed}: test {100 * r['test_acc']:.1f} %, val {100 * r['val_acc']:.1f} %, "

@@ -83,12 +83,16 @@ def bench() -> str | None:
     d = _load("dataloader.json")
     if d:
         lines = [f"Data path (`python benchmarks/dataloader.py`, {_machine(d['machine'])}), clips/s with both views:",
-                 "", "| config | 0 workers | 1 worker | 2 workers | training step | 1 worker keeps up |",
-                 "|---|---|---|---|---|---|"]
+                 "", "| config | 0 workers | 1 worker | 2 workers | step, config's VTN | step, ViT-Ti VTN | "
+                 "1 worker keeps up with both |", "|---|---|---|---|---|---|---|"]
         for name, r in d["results"].items():
+            vit = r.get("vit_tiny_step_clips_per_s")
+            both = r["one_worker_keeps_up"] and r.get("one_worker_keeps_up_vit_tiny", True)
             lines.append(f"| {name} ({r['backbone']}) | {r['loader_clips_per_s_0_workers']:.0f} | "
                          f"{r['loader_clips_per_s_1_workers']:.0f} | {r['loader_clips_per_s_2_workers']:.0f} | "
-                         f"{r['train_step_clips_per_s']:.1f} | {r['one_worker_keeps_up']} |")
+                         f"{r['train_step_clips_per_s']:.1f} | {'-' if vit is None else f'{vit:.1f}'} | {both} |")
+        lines += ["", "Steps are full training steps (both views, `L_C + L_EC`, backward, optimiser) at the "
+                  "config's batch size; the ViT-Ti VTN uses 8x8 patches per frame (the cost of ViT-Ti/16 at 128x128)."]
         parts.append("\n".join(lines))
     lat_md = RESULTS / "latency-cpu.md"
     if lat_md.is_file():

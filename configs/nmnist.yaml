@@ -1,10 +1,10 @@
-# N-MNIST (ATIS 34x34, 10 digits) on this CPU: a small VTN with a ResNet-18 spatial encoder.
+# N-MNIST (ATIS 34x34, 10 digits) on this CPU: a small VTN with a timm resnet10t spatial encoder.
 # Expects the official layout root/Train/<digit>/<id>.bin (and root/Test/...). The 1000-sample subset in
 # ../shared/data/nmnist_small can be laid out that way with
 #   python benchmarks/nmnist_ablation.py --make-tree data/N-MNIST
 seed_everything: 0
 trainer:
-  max_epochs: 15
+  max_epochs: 12
   accelerator: cpu
   devices: 1
   log_every_n_steps: 10
@@ -26,7 +26,7 @@ model:
   model:
     class_path: eventtransact.models.VTN
     init_args:
-      backbone: resnet18
+      backbone: resnet10t
       temporal_depth: 3
       temporal_heads: 8
       attention_window: 8
