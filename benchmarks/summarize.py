@@ -48,6 +48,42 @@ def demo() -> str | None:
             f"unseen recordings (5 clips each, probabilities averaged).{per_class}")
 
 
+def nmnist() -> str | None:
+    d = _load("nmnist_ablation.json")
+    md = RESULTS / "nmnist_ablation.md"
+    if not d or not md.is_file():
+        return None
+    import statistics
+
+    def stats(variant: str) -> tuple[float, float, int] | None:
+        xs = [100 * r["test_acc"] for r in d["rows"] if r["variant"] == variant]
+        if not xs:
+            return None
+        return statistics.mean(xs), (statistics.stdev(xs) if len(xs) > 1 else 0.0), len(xs)
+
+    base = stats("paper")
+    if base is None:
+        return None
+    table = md.read_text().split("\n\n", 2)[-1].split("\n\nPer run:")[0].strip()
+    fit = [r["fit_seconds"] for r in d["rows"] if r["variant"] == "paper"]
+    lines = [f"Measured by `python benchmarks/nmnist_ablation.py` on {_machine(d['machine'])}, {d['date']} "
+             f"(all runs: `benchmarks/results/nmnist_ablation.md`). The recipe (`paper` row: `L_C + L_EC`, "
+             f"event augmentations on) fits in {statistics.mean(fit) / 60:.1f} min on average and reaches "
+             f"**{base[0]:.1f} % ± {base[1]:.1f}** held-out test accuracy over {base[2]} seed(s):", "", table, ""]
+    names = {"no_lec": "without `L_EC` (alpha = 0)", "no_event_aug": "without the event augmentations of the twin",
+             "released_loss": "with the released code's loss (NT-Xent)"}
+    for variant, text in names.items():
+        st = stats(variant)
+        if st is None:
+            continue
+        diff = st[0] - base[0]
+        spread = max(st[1], base[1])
+        verdict = ("within the seed-to-seed spread, so no effect is shown at this size" if abs(diff) <= spread
+                   else f"{'better' if diff > 0 else 'worse'} by more than the seed-to-seed spread ({spread:.1f})")
+        lines.append(f"- {text}: {st[0]:.1f} % ({diff:+.1f} points against `paper`), {verdict}.")
+    return "\n".join(lines)
+
+
 def binning() -> str | None:
     b = _load("binning.json")
     if not b:
@@ -108,7 +144,7 @@ def bench() -> str | None:
 def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
-    for name, make in (("DEMO", demo), ("BINNING", binning), ("STREAMING", streaming), ("BENCH", bench)):
+    for name, make in (("DEMO", demo), ("NMNIST", nmnist), ("BINNING", binning), ("STREAMING", streaming), ("BENCH", bench)):
         block = make()
         if block is None:
             continue

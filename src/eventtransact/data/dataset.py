@@ -7,7 +7,7 @@ same sequence, and DataLoader workers never repeat each other.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -16,7 +16,7 @@ import torch
 from torch.utils.data import Dataset, DistributedSampler
 
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
-from eventtransact.data.transforms import EventAugment, FrameSpec, SpatialAugment, make_clip
+from eventtransact.data.transforms import NO_AUGMENT, EventAugment, FrameSpec, SpatialAugment, make_clip
 from eventtransact.events import EventStream
 
 
@@ -48,7 +48,41 @@ def _slice_time(events: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return events[a:b]
 
 
-class ClipDataset(Dataset):
+class ClipSampling(Dataset):
+    """What every clip dataset shares: train/eval mode, the views and their augmentations, the
+    per-sample generators. Subclasses say how a clip is cut from one sample (``__getitem__``)."""
+
+    def __init__(
+        self,
+        spec: FrameSpec,
+        *,
+        train: bool,
+        seed: int = 0,
+        twin: EventAugment | None = None,
+        view_aug: EventAugment | None = None,
+        spatial: SpatialAugment | None = None,
+        n_clips: int = 1,
+    ) -> None:
+        self.spec = spec
+        self.train = train
+        self.seed = int(seed)
+        self.twin = twin if train else None
+        self.view_aug = view_aug if train else None
+        self.spatial = spatial if (train and spatial is not None and spatial.active) else None
+        self.n_clips = int(n_clips)
+
+    def rng_for(self, epoch: int, index: int) -> np.random.Generator:
+        """The generator of sample ``index`` in ``epoch``."""
+        return np.random.default_rng([self.seed, int(epoch), int(index)])
+
+    def views(self, rng: np.random.Generator) -> Iterator[tuple[str, EventAugment | None, dict]]:
+        """``(key, augmentation, drawn parameters)`` of the first view (``clip``) and, when a twin is
+        made, of the ``twin``; drawn from ``rng`` in that order."""
+        for key, aug in [("clip", self.view_aug)] + ([("twin", self.twin)] if self.twin is not None else []):
+            yield key, aug, (aug.sample(rng) if aug is not None else dict(NO_AUGMENT))
+
+
+class ClipDataset(ClipSampling):
     """Clips of ``n`` frames from :class:`Recording` s.
 
     ``train=True``: one clip at a random position, plus (when ``twin`` is given) its twin with the
@@ -62,30 +96,14 @@ class ClipDataset(Dataset):
         recordings: Sequence[Recording],
         sensor_size: tuple[int, int],
         spec: FrameSpec,
-        *,
-        train: bool,
-        seed: int = 0,
-        twin: EventAugment | None = None,
-        view_aug: EventAugment | None = None,
-        spatial: SpatialAugment | None = None,
-        n_clips: int = 1,
+        **sampling: object,
     ) -> None:
+        super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
         self.recordings = list(recordings)
         self.sensor_size = (int(sensor_size[0]), int(sensor_size[1]))
-        self.spec = spec
-        self.train = train
-        self.seed = int(seed)
-        self.twin = twin if train else None
-        self.view_aug = view_aug if train else None
-        self.spatial = spatial if (train and spatial is not None and spatial.active) else None
-        self.n_clips = int(n_clips)
 
     def __len__(self) -> int:
         return len(self.recordings)
-
-    def rng_for(self, epoch: int, index: int) -> np.random.Generator:
-        """The generator of sample ``index`` in ``epoch``."""
-        return np.random.default_rng([self.seed, int(epoch), int(index)])
 
     def __getitem__(self, item: int | tuple[int, int]) -> dict:
         epoch, index = item if isinstance(item, tuple) else (0, item)
@@ -105,9 +123,7 @@ class ClipDataset(Dataset):
         centers = random_clip_centers(rng, t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us)
         out["centers_us"] = torch.from_numpy(centers)  # (n,), shared by both views
         spatial = self.spatial.sample(rng, self.sensor_size) if self.spatial is not None else None
-        views = [("clip", self.view_aug)] + ([("twin", self.twin)] if self.twin is not None else [])
-        for key, aug in views:
-            params = aug.sample(rng) if aug is not None else {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0}
+        for key, aug, params in self.views(rng):
             rho = spec.rho_us * params["rho_scale"]
             lo, hi = centers[0] - rho / 2, centers[-1] + rho / 2
             ev = _slice_time(stream.events, lo, hi)

@@ -45,12 +45,12 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.utils.data import Dataset
 
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
+from eventtransact.data.dataset import ClipSampling
 from eventtransact.data.folder import data_not_found
-from eventtransact.data.transforms import EventAugment, FrameSpec, SpatialAugment, crop_frames
+from eventtransact.data.transforms import FrameSpec, crop_frames
 
 NEPIC_CLASSES = ("take", "put", "open", "close", "wash", "cut", "mix", "pour")
 #: The class order of the EventTransAct authors' N-EPIC loader (for reading their checkpoints).
@@ -195,7 +195,7 @@ class VoxelLoader:
         return self.grids[i]
 
 
-class VoxelClipDataset(Dataset):
+class VoxelClipDataset(ClipSampling):
     """Clips of ``n`` frames from voxel-grid segments, with the same item keys as
     :class:`~eventtransact.data.dataset.ClipDataset`.
 
@@ -211,35 +211,21 @@ class VoxelClipDataset(Dataset):
         grid_shape: tuple[int, int, int],
         spec: FrameSpec,
         *,
-        train: bool,
         spacing: int = 1,
         rho: int = 1,
         voxel_us: float = 100_000.0,
-        seed: int = 0,
-        twin: EventAugment | None = None,
-        view_aug: EventAugment | None = None,
-        spatial: SpatialAugment | None = None,
-        n_clips: int = 1,
+        **sampling: object,
     ) -> None:
+        super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
         self.segments = list(segments)
         self.grid_shape = tuple(int(v) for v in grid_shape)
         self.sensor_size = (self.grid_shape[2], self.grid_shape[1])
-        self.spec = spec
-        self.train = train
         self.spacing = int(spacing)
         self.rho = int(rho)
         self.voxel_us = float(voxel_us)
-        self.seed = int(seed)
-        self.twin = twin if train else None
-        self.view_aug = view_aug if train else None
-        self.spatial = spatial if (train and spatial is not None and spatial.active) else None
-        self.n_clips = int(n_clips)
 
     def __len__(self) -> int:
         return len(self.segments)
-
-    def rng_for(self, epoch: int, index: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, int(epoch), int(index)])
 
     def _to_input(self, grids: np.ndarray, spatial: dict | None = None) -> torch.Tensor:
         """Windows ``(n, k, 3, H, W)`` -> model input ``(n, 3, img, img)``."""
@@ -272,9 +258,7 @@ class VoxelClipDataset(Dataset):
         out["centers"] = torch.from_numpy(centers)
         out["centers_us"] = torch.from_numpy(centers * self.voxel_us)
         spatial = self.spatial.sample(rng, self.sensor_size) if self.spatial is not None else None
-        views = [("clip", self.view_aug)] + ([("twin", self.twin)] if self.twin is not None else [])
-        for key, aug in views:
-            params = aug.sample(rng) if aug is not None else {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0}
+        for key, _aug, params in self.views(rng):
             k = max(1, int(round(self.rho * params["rho_scale"])))
             idx = window_indices(centers, k)  # (n, k)
             grids = load(idx)

@@ -117,6 +117,9 @@ class EventAugment:
 #: The paper's twin-view augmentation: a random window and random event drop.
 DEFAULT_TWIN = EventAugment()
 
+#: The parameters of a view without augmentation (as :meth:`EventAugment.sample` returns them).
+NO_AUGMENT: dict = {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0}
+
 
 @dataclass(frozen=True)
 class SpatialAugment:
