@@ -423,6 +423,50 @@ def detect_format(path: PathLike) -> str:
 _DVS128_HW = re.compile(r"davis|dvs240|dvs346|dvxplorer|cochlea", re.IGNORECASE)
 
 
+def aedat2_header(path: Path) -> tuple[int, str, str]:
+    """Check a jAER AEDAT 2.0 file's header and body length; its body offset, chip and hardware interface."""
+    with open(path, "rb") as f:
+        lines = _header_lines(f, path, b"#")
+        if not lines or not lines[0].startswith(b"#!AER-DAT2.0"):
+            first = lines[0][:40] if lines else f.read(16)
+            raise EventFormatError(f"{path}: not a jAER AEDAT 2.0 file (starts with {first!r}, "
+                                   "expected '#!AER-DAT2.0')")
+        start = f.tell()
+        texts = [_text(line) for line in lines]
+        chip = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# aechip:")), "")
+        hw = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# hardwareinterface:")), "")
+        if chip and _DVS128_HW.search(chip.rsplit(".", 1)[-1]):
+            raise EventFormatError(f"{path}: AEDAT 2.0 from chip {chip!r}: only DVS128 addresses are supported")
+        body = os.fstat(f.fileno()).st_size - start
+    if body % 8:
+        raise EventFormatError(_cut_message(path, "AEDAT 2.0", start, body, 8))
+    return start, chip, hw
+
+
+def decode_aedat2(raw: np.ndarray, path: Path, start: int, first_record: int = 0) -> tuple[np.ndarray, int]:
+    """DVS128 records (big-endian uint32 address, timestamp pairs; record ``first_record`` of the body at
+    byte ``start``) -> upright events and the number of external events dropped."""
+    addr, ts = raw[0::2], raw[1::2]
+    high = addr > 0xFFFF
+    if high.any():
+        j = _first(high)
+        i = first_record + j
+        raise EventFormatError(
+            f"{path}: record {i} (byte {start + 8 * i}) has address 0x{int(addr[j]):08X}, "
+            "which sets bits above the 16-bit DVS128 address (corrupt file, or not a DVS128 recording)"
+        )
+    ext = (addr & 0x8000) != 0
+    n_ext = int(np.count_nonzero(ext))
+    if n_ext:
+        addr, ts = addr[~ext], ts[~ext]
+    ev = np.empty(addr.shape[0], dtype=EVENT_DTYPE)
+    ev["x"] = 127 - ((addr >> 1) & 0x7F)
+    ev["y"] = 127 - ((addr >> 8) & 0x7F)
+    ev["p"] = addr & 1
+    ev["t"] = ts
+    return ev, n_ext
+
+
 @_reader("aedat2")
 def read_aedat2(path: PathLike, *, sensor_size: SensorSize | None = None, sort: bool = False,
                 allow_empty: bool = False) -> EventStream:
@@ -437,40 +481,11 @@ def read_aedat2(path: PathLike, *, sensor_size: SensorSize | None = None, sort: 
     wrap after ~71.6 min; a wrapped recording is reported as unsorted.
     """
     path = Path(path)
+    start, chip, hw = aedat2_header(path)
     with open(path, "rb") as f:
-        lines = _header_lines(f, path, b"#")
-        if not lines or not lines[0].startswith(b"#!AER-DAT2.0"):
-            first = lines[0][:40] if lines else f.read(16)
-            raise EventFormatError(f"{path}: not a jAER AEDAT 2.0 file (starts with {first!r}, "
-                                   "expected '#!AER-DAT2.0')")
-        start = f.tell()
-        texts = [_text(line) for line in lines]
-        chip = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# aechip:")), "")
-        hw = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# hardwareinterface:")), "")
-        if chip and _DVS128_HW.search(chip.rsplit(".", 1)[-1]):
-            raise EventFormatError(f"{path}: AEDAT 2.0 from chip {chip!r}: only DVS128 addresses are supported")
-        body = os.fstat(f.fileno()).st_size - start
-        if body % 8:
-            raise EventFormatError(_cut_message(path, "AEDAT 2.0", start, body, 8))
+        f.seek(start)
         raw = np.fromfile(f, dtype=">u4")
-    addr = raw[0::2]
-    ts = raw[1::2]
-    high = addr > 0xFFFF
-    if high.any():
-        i = _first(high)
-        raise EventFormatError(
-            f"{path}: record {i} (byte {start + 8 * i}) has address 0x{int(addr[i]):08X}, which sets bits "
-            "above the 16-bit DVS128 address (corrupt file, or not a DVS128 recording)"
-        )
-    ext = (addr & 0x8000) != 0
-    n_ext = int(np.count_nonzero(ext))
-    if n_ext:
-        addr, ts = addr[~ext], ts[~ext]
-    ev = np.empty(addr.shape[0], dtype=EVENT_DTYPE)
-    ev["x"] = 127 - ((addr >> 1) & 0x7F)
-    ev["y"] = 127 - ((addr >> 8) & 0x7F)
-    ev["p"] = addr & 1
-    ev["t"] = ts
+    ev, n_ext = decode_aedat2(raw, path, start)
     return _finish(
         ev, path, "aedat2", "eventtransact", sensor_size=sensor_size, stated=(128, 128),
         stated_source="format (DVS128)", sort=sort, allow_empty=allow_empty,

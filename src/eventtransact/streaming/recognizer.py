@@ -593,52 +593,12 @@ def _check_chunk(chunk_events: int) -> int:
     return int(chunk_events)
 
 
-def _aedat2_body(path: Path) -> int:
-    """Check an AEDAT 2.0 file's header (as :func:`~eventtransact.events.readers.read_aedat2` does) and
-    return the byte offset of its body."""
-    with open(path, "rb") as f:
-        lines = _readers._header_lines(f, path, b"#")
-        if not lines or not lines[0].startswith(b"#!AER-DAT2.0"):
-            first = lines[0][:40] if lines else f.read(16)
-            raise EventFormatError(f"{path}: not a jAER AEDAT 2.0 file (starts with {first!r}, expected '#!AER-DAT2.0')")
-        start = f.tell()
-        texts = [_readers._text(line) for line in lines]
-        chip = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# aechip:")), "")
-        if chip and _readers._DVS128_HW.search(chip.rsplit(".", 1)[-1]):
-            raise EventFormatError(f"{path}: AEDAT 2.0 from chip {chip!r}: only DVS128 addresses are supported")
-        body = os.fstat(f.fileno()).st_size - start
-    if body % 8:
-        raise EventFormatError(_readers._cut_message(path, "AEDAT 2.0", start, body, 8))
-    return start
-
-
-def _decode_aedat2(raw: np.ndarray, path: Path, start: int, first_record: int) -> np.ndarray:
-    """DVS128 records (big-endian uint32 address, timestamp pairs) -> events, as ``read_aedat2`` decodes."""
-    addr, ts = raw[0::2], raw[1::2]
-    high = addr > 0xFFFF
-    if high.any():
-        i = int(np.flatnonzero(high)[0])
-        raise EventFormatError(
-            f"{path}: record {first_record + i} (byte {start + 8 * (first_record + i)}) has address "
-            f"0x{int(addr[i]):08X}, which sets bits above the 16-bit DVS128 address"
-        )
-    ext = (addr & 0x8000) != 0
-    if ext.any():
-        addr, ts = addr[~ext], ts[~ext]
-    ev = np.empty(addr.shape[0], dtype=EVENT_DTYPE)
-    ev["x"] = 127 - ((addr >> 1) & 0x7F)
-    ev["y"] = 127 - ((addr >> 8) & 0x7F)
-    ev["p"] = addr & 1
-    ev["t"] = ts
-    return ev
-
-
 def iter_aedat2_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS) -> Iterator[np.ndarray]:
     """Events of a jAER AEDAT 2.0 DVS128 recording, ``chunk_events`` records at a time (same decoding as
     :func:`~eventtransact.events.readers.read_aedat2`: upright axes, external events dropped)."""
     chunk_events = _check_chunk(chunk_events)
     path = _readers._resolve(path)
-    start = _aedat2_body(path)
+    start = _readers.aedat2_header(path)[0]
     with open(path, "rb") as f:
         f.seek(start)
         record = 0
@@ -646,7 +606,7 @@ def iter_aedat2_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUN
             raw = np.fromfile(f, dtype=">u4", count=2 * chunk_events)
             if raw.shape[0] == 0:
                 return
-            yield _decode_aedat2(raw, path, start, record)
+            yield _readers.decode_aedat2(raw, path, start, record)[0]
             record += raw.shape[0] // 2
 
 
@@ -814,7 +774,7 @@ def open_recording(
         return RecordingSource(str(p), fmt, stream.sensor_size, False, chunk_events, stream)
     if size is None:
         if fmt == "aedat2":
-            _aedat2_body(p)
+            _readers.aedat2_header(p)
             size = (128, 128)
         elif fmt == "nmnist":
             size = (34, 34)
