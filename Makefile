@@ -2,7 +2,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo bench bench-gpu lint clean
+.PHONY: install test test-slow demo bench bench-results ablation bench-gpu lint clean
 
 install: $(STAMP)
 
@@ -30,6 +30,15 @@ bench: install
 	$(PY) benchmarks/latency.py --device cpu
 	$(PY) benchmarks/train_throughput.py --device cpu
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
+	$(PY) benchmarks/summarize.py
+
+# The README's accuracy figures: make demo's (about 4 min) and the N-MNIST ablation (12 runs, about 80 min).
+bench-results: install
+	$(PY) benchmarks/demo.py
+	$(PY) benchmarks/summarize.py
+
+ablation: install
+	$(PY) benchmarks/nmnist_ablation.py
 	$(PY) benchmarks/summarize.py
 
 bench-gpu: install
