@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "nmnist_ablation")
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
+    parser.add_argument("--results", type=Path, default=RESULTS, help="folder for nmnist_ablation.md/.json")
     parser.add_argument("--resume", action="store_true",
                         help="keep the runs already in results/nmnist_ablation.json and run only the missing ones")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
@@ -89,7 +90,8 @@ def main() -> None:
         print(f"N-MNIST tree: {make_tree(args.make_tree)}")
         return
     root = make_tree(args.workdir / "N-MNIST")
-    out_json = RESULTS / "nmnist_ablation.json"
+    args.results.mkdir(parents=True, exist_ok=True)
+    out_json = args.results / "nmnist_ablation.json"
     rows = json.loads(out_json.read_text())["rows"] if args.resume and out_json.is_file() else []
     done = {(r["variant"], r["seed"]) for r in rows}
     for seed in args.seeds:
@@ -110,7 +112,7 @@ def main() -> None:
           "Train: N-MNIST training ids 1-800 (with a validation split held out of them); test: ids 801-1000, "
           "real N-MNIST training recordings never seen in training (the official test set is not available here).\n\n"
           + table(rows) + "\n")
-    (RESULTS / "nmnist_ablation.md").write_text(md)
+    (args.results / "nmnist_ablation.md").write_text(md)
     print(md)
 
 

@@ -231,3 +231,71 @@ def test_gpu_script_on_cpu(tmp_path):
     assert {"latency-cpu-quick.json", "latency-cpu-bf16-quick.json", "train_throughput-cpu-bf16-quick.json",
             "accuracy_latency-cpu-quick.png", "environment.txt", "run.log"} <= names
     _check_latency(out / "latency-cpu-bf16-quick.json", ["vtn/vit_tiny_patch16_224@32", "r3d_18@32"])
+
+
+# --------------------------------------------------------------------------------------------------
+# accuracy figures: the fit/test helper, the ablation table, the README blocks
+
+
+def test_confusion_accuracy(tmp_path):
+    from eventtransact.benchmarking import confusion_accuracy
+
+    path = tmp_path / "confusion_matrix.csv"
+    path.write_text("true \\ predicted,a,b,c\na,3,1,0\nb,0,2,0\nc,1,0,3\n")
+    acc, n = confusion_accuracy(path)
+    assert n == 10 and acc == pytest.approx(0.8)
+
+
+def _ablation_rows() -> list[dict]:
+    rows = []
+    for variant, accs in (("paper", [0.90, 0.92, 0.94]), ("no_lec", [0.80, 0.81, 0.79]), ("released_loss", [0.91, 0.93, 0.92])):
+        for seed, acc in enumerate(accs):
+            rows.append({"variant": variant, "seed": seed, "val_acc": acc + 0.01, "test_acc": acc, "best_epoch": 3,
+                         "fit_seconds": 100.0 + seed, "test_seconds": 5.0, "test_recordings": 200})
+    return rows
+
+
+def test_ablation_table_means_and_spread():
+    table = _load("nmnist_ablation").table(_ablation_rows())
+    assert "| paper | 3 | 92.0 ± 2.0 | 93.0 ± 2.0 | 101 |" in table
+    assert "| no_lec | 3 | 80.0 ± 1.0 |" in table
+    assert "no_event_aug" not in table  # a variant without runs has no row
+    assert "| released_loss | 2 | 92.0 | 93.0 (4) | 102 |" in table
+
+
+def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
+    summarize = _load("summarize")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    machine = {"cpu": "TestCPU", "cpu_count": 2, "torch": "x"}
+    (tmp_path / "demo.json").write_text(json.dumps({
+        "machine": machine, "date": "2026-01-01", "fresh_data": True, "fit_seconds": 200.0, "test_seconds": 15.0,
+        "total_seconds": 215.0, "val_acc": 0.9, "best_epoch": 9, "test_acc": 0.95, "test_recordings": 4}))
+    (tmp_path / "demo_confusion_matrix.csv").write_text("true \\ predicted,a,b\na,2,0\nb,1,1\n")
+    block = summarize.demo()
+    assert "**3 min 35 s** in all" in block and "**test accuracy 95.0 %** on 4" in block
+    assert "a 2/2, b 1/2" in block
+    rows = _ablation_rows()
+    (tmp_path / "nmnist_ablation.json").write_text(json.dumps({"machine": machine, "date": "2026-01-01", "rows": rows}))
+    ablation = _load("nmnist_ablation")
+    (tmp_path / "nmnist_ablation.md").write_text("# title\n\nMeasured by ...\n\n" + ablation.table(rows) + "\n")
+    block = summarize.nmnist()
+    assert "**92.0 % ± 2.0**" in block and "| no_lec | 3 |" in block and "Per run" not in block
+    assert "without `L_EC` (alpha = 0): 80.0 % (-12.0 points" in block and "worse by more than" in block
+    assert "NT-Xent): 92.0 % (+0.0 points" in block and "within the seed-to-seed spread" in block
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "nmnist_small").is_dir(),
+                    reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
+def test_nmnist_ablation_tiny_run(tmp_path):
+    """The ablation script end to end: 2 variants x 1 seed on 2 recordings per digit, 1 epoch."""
+    _run(sys.executable, str(BENCH / "nmnist_ablation.py"), "--seeds", "0", "--variants", "paper", "no_lec",
+         "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
+         "--data.init_args.limit_per_class=3", "--trainer.max_epochs=1", "--data.init_args.num_workers=0",
+         timeout=600)
+    payload = json.loads((tmp_path / "results" / "nmnist_ablation.json").read_text())
+    assert [(r["variant"], r["seed"]) for r in payload["rows"]] == [("paper", 0), ("no_lec", 0)]
+    for r in payload["rows"]:
+        assert r["test_recordings"] == 30 and 0.0 <= r["test_acc"] <= 1.0 and r["fit_seconds"] > 0
+    md = (tmp_path / "results" / "nmnist_ablation.md").read_text()
+    assert "| paper | 1 |" in md and "| no_lec | 1 |" in md
