@@ -79,7 +79,8 @@ def nmnist() -> str | None:
         diff = st[0] - base[0]
         spread = max(st[1], base[1])
         verdict = ("within the seed-to-seed spread, so no effect is shown at this size" if abs(diff) <= spread
-                   else f"{'better' if diff > 0 else 'worse'} by more than the seed-to-seed spread ({spread:.1f})")
+                   else f"{'better' if diff > 0 else 'worse'} by more than the larger standard deviation of the "
+                        f"two rows ({spread:.1f}; with {min(st[2], base[2])} seeds a hint, not a significance test)")
         lines.append(f"- {text}: {st[0]:.1f} % ({diff:+.1f} points against `paper`), {verdict}.")
     return "\n".join(lines)
 

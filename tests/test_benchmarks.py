@@ -280,7 +280,7 @@ def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
     (tmp_path / "nmnist_ablation.md").write_text("# title\n\nMeasured by ...\n\n" + ablation.table(rows) + "\n")
     block = summarize.nmnist()
     assert "**92.0 % ± 2.0**" in block and "| no_lec | 3 |" in block and "Per run" not in block
-    assert "without `L_EC` (alpha = 0): 80.0 % (-12.0 points" in block and "worse by more than" in block
+    assert "without `L_EC` (alpha = 0): 80.0 % (-12.0 points" in block and "worse by more than the larger standard deviation" in block
     assert "NT-Xent): 92.0 % (+0.0 points" in block and "within the seed-to-seed spread" in block
 
 
