@@ -1,7 +1,7 @@
 """Data-path speed: clips per second of the training data loader (cached decode, clip sampling,
 binning both views, augmentation, resizing) with 0, 1 and 2 workers, against the training step of the
 same config's VTN and of a ViT-Ti VTN on the same frames (timm ``vit_tiny_patch16_224`` with its patch
-size set to an eighth of the frame, so 8x8 tokens per frame: the cost of ViT-Ti/16 at 128x128).
+size set to an eighth of the frame, so a grid of 8x8 tokens per frame: the cost of ViT-Ti/16 at 128x128).
 Writes ``benchmarks/results/dataloader.json``.
 
 Usage: ``python benchmarks/dataloader.py [--quick]``.
@@ -42,7 +42,7 @@ def loader_rate(dm, workers: int, batches: int) -> float:
 
 
 def step_rate(dm, model_cfg: dict, steps: int) -> float:
-    """Clips per second of a full training step (both views, L_C + L_EC, backward, Adam)."""
+    """Clips per second of a full training step (both views, L_C + L_EC, backward, AdamW)."""
     from eventtransact.models import VTN
     from eventtransact.module import EventTransAct
 

@@ -30,6 +30,7 @@ def main() -> None:
         root = REPO / ".cache" / "synthetic" if args.keep_cache else Path(tmp) / "synthetic"
         cli_args = ["--config", str(CONFIG), f"--data.init_args.root={root}", "--trainer.enable_progress_bar=false"]
         r = fit_then_test(cli_args, cwd=REPO)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(r["confusion_csv"], args.out.with_name("demo_confusion_matrix.csv"))
     payload = {"what": "make demo: fit configs/synthetic.yaml, test the best checkpoint (5 clips per recording)",
                "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "fresh_data": not args.keep_cache,

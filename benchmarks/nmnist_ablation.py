@@ -17,7 +17,7 @@ import statistics
 import time
 from pathlib import Path
 
-from eventtransact.benchmarking import fit_then_test, machine_info
+from eventtransact.benchmarking import fit_then_test, machine_info, mean_sd
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "nmnist_small"
@@ -53,10 +53,6 @@ def run(variant: str, seed: int, root: Path, workdir: Path, extra: list[str]) ->
     return {"variant": variant, "seed": seed, **fit_then_test(args, cwd=REPO)}
 
 
-def _sd(xs: list[float]) -> float:
-    return statistics.stdev(xs) if len(xs) > 1 else 0.0
-
-
 def table(rows: list[dict]) -> str:
     lines = ["| variant | seeds | held-out test acc % (mean ± sd) | val acc % (mean ± sd) | fit time s (mean) |",
              "|---|---|---|---|---|"]
@@ -64,10 +60,9 @@ def table(rows: list[dict]) -> str:
         rs = [r for r in rows if r["variant"] == variant]
         if not rs:
             continue
-        t = [100 * r["test_acc"] for r in rs]
-        v = [100 * r["val_acc"] for r in rs]
-        lines.append(f"| {variant} | {len(rs)} | {statistics.mean(t):.1f} ± {_sd(t):.1f} | "
-                     f"{statistics.mean(v):.1f} ± {_sd(v):.1f} | {statistics.mean(r['fit_seconds'] for r in rs):.0f} |")
+        (t, t_sd), (v, v_sd) = (mean_sd([100 * r[key] for r in rs]) for key in ("test_acc", "val_acc"))
+        lines.append(f"| {variant} | {len(rs)} | {t:.1f} ± {t_sd:.1f} | {v:.1f} ± {v_sd:.1f} | "
+                     f"{statistics.mean(r['fit_seconds'] for r in rs):.0f} |")
     lines += ["", "Per run:", "", "| variant | seed | test acc % | val acc % (best epoch) | fit s |", "|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (list(VARIANTS).index(r["variant"]), r["seed"])):
         lines.append(f"| {r['variant']} | {r['seed']} | {100 * r['test_acc']:.1f} | {100 * r['val_acc']:.1f} "
@@ -92,7 +87,13 @@ def main() -> None:
     root = make_tree(args.workdir / "N-MNIST")
     args.results.mkdir(parents=True, exist_ok=True)
     out_json = args.results / "nmnist_ablation.json"
-    rows = json.loads(out_json.read_text())["rows"] if args.resume and out_json.is_file() else []
+    rows = []
+    if args.resume and out_json.is_file():
+        old = json.loads(out_json.read_text())
+        if old.get("overrides", []) != args.extra:
+            raise SystemExit(f"--resume: {out_json} was made with overrides {old.get('overrides')}, not {args.extra}; "
+                             "rerun without --resume (or with the same overrides)")
+        rows = old["rows"]
     done = {(r["variant"], r["seed"]) for r in rows}
     for seed in args.seeds:
         for variant in args.variants:

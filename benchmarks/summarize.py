@@ -10,6 +10,8 @@ import json
 import re
 from pathlib import Path
 
+from eventtransact.benchmarking import mean_sd, read_confusion
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
 
@@ -32,14 +34,12 @@ def demo() -> str | None:
     d = _load("demo.json")
     if not d:
         return None
-    import csv
-
     cm_path = RESULTS / "demo_confusion_matrix.csv"
     per_class = ""
     if cm_path.is_file():
-        rows = list(csv.reader(cm_path.open()))[1:]
+        names, counts = read_confusion(cm_path)
         per_class = " Per class (right / recordings): " + ", ".join(
-            f"{r[0]} {r[1 + i]}/{sum(map(int, r[1:]))}" for i, r in enumerate(rows)) + "."
+            f"{name} {row[i]}/{sum(row)}" for i, (name, row) in enumerate(zip(names, counts, strict=True))) + "."
     data = "simulating the recordings included" if d.get("fresh_data") else "recordings already cached"
     return (f"Measured by `python benchmarks/demo.py` (the two commands of `make demo`) on {_machine(d['machine'])}, "
             f"{d['date']}: fit {_duration(d['fit_seconds'])} ({data}), test {_duration(d['test_seconds'])}, "
@@ -53,13 +53,9 @@ def nmnist() -> str | None:
     md = RESULTS / "nmnist_ablation.md"
     if not d or not md.is_file():
         return None
-    import statistics
-
     def stats(variant: str) -> tuple[float, float, int] | None:
         xs = [100 * r["test_acc"] for r in d["rows"] if r["variant"] == variant]
-        if not xs:
-            return None
-        return statistics.mean(xs), (statistics.stdev(xs) if len(xs) > 1 else 0.0), len(xs)
+        return (*mean_sd(xs), len(xs)) if xs else None
 
     base = stats("paper")
     if base is None:
@@ -68,7 +64,7 @@ def nmnist() -> str | None:
     fit = [r["fit_seconds"] for r in d["rows"] if r["variant"] == "paper"]
     lines = [f"Measured by `python benchmarks/nmnist_ablation.py` on {_machine(d['machine'])}, {d['date']} "
              f"(all runs: `benchmarks/results/nmnist_ablation.md`). The recipe (`paper` row: `L_C + L_EC`, "
-             f"event augmentations on) fits in {statistics.mean(fit) / 60:.1f} min on average and reaches "
+             f"event augmentations on) fits in {sum(fit) / len(fit) / 60:.1f} min on average and reaches "
              f"**{base[0]:.1f} % ± {base[1]:.1f}** held-out test accuracy over {base[2]} seed(s):", "", table, ""]
     names = {"no_lec": "without `L_EC` (alpha = 0)", "no_event_aug": "without the event augmentations of the twin",
              "released_loss": "with the released code's loss (NT-Xent)"}
@@ -129,7 +125,7 @@ def bench() -> str | None:
                          f"{r['loader_clips_per_s_1_workers']:.0f} | {r['loader_clips_per_s_2_workers']:.0f} | "
                          f"{r['train_step_clips_per_s']:.1f} | {'-' if vit is None else f'{vit:.1f}'} | {both} |")
         lines += ["", "Steps are full training steps (both views, `L_C + L_EC`, backward, optimiser) at the "
-                  "config's batch size; the ViT-Ti VTN uses 8x8 patches per frame (the cost of ViT-Ti/16 at 128x128)."]
+                  "config's batch size; the ViT-Ti VTN cuts each frame into a grid of 8x8 patches (the token count and cost of ViT-Ti/16 at 128x128)."]
         parts.append("\n".join(lines))
     lat_md = RESULTS / "latency-cpu.md"
     if lat_md.is_file():

@@ -288,7 +288,7 @@ def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
 @pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "nmnist_small").is_dir(),
                     reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
 def test_nmnist_ablation_tiny_run(tmp_path):
-    """The ablation script end to end: 2 variants x 1 seed on 2 recordings per digit, 1 epoch."""
+    """The ablation script end to end: 2 variants x 1 seed on 3 recordings per digit, 1 epoch."""
     _run(sys.executable, str(BENCH / "nmnist_ablation.py"), "--seeds", "0", "--variants", "paper", "no_lec",
          "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
          "--data.init_args.limit_per_class=3", "--trainer.max_epochs=1", "--data.init_args.num_workers=0",

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -70,11 +73,13 @@ def write_json(path: str | Path, payload: dict) -> Path:
     return path
 
 
+def mean_sd(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (0 for a single value)."""
+    return statistics.mean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
 def _cli(args: list[str], cwd: Path | None) -> str:
     """Run ``python -m eventtransact ARGS`` in a child process; its stdout, or an error with its tail."""
-    import subprocess
-    import sys
-
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.run([sys.executable, "-m", "eventtransact", *args], cwd=cwd, capture_output=True, text=True,
                           env=env)
@@ -85,19 +90,23 @@ def _cli(args: list[str], cwd: Path | None) -> str:
 
 
 def _last_value(stdout: str, prefix: str) -> str:
+    """The rest of the last output line that starts with ``prefix``."""
     lines = [line for line in stdout.splitlines() if line.startswith(prefix)]
     if not lines:
         raise RuntimeError(f"no line starting with {prefix!r} in the command's output")
     return lines[-1][len(prefix):].strip()
 
 
+def read_confusion(csv_path: str | Path) -> tuple[list[str], list[list[int]]]:
+    """Class names and counts (rows = true, columns = predicted) of a test-time ``confusion_matrix.csv``."""
+    with Path(csv_path).open(newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    return [row[0] for row in rows], [[int(v) for v in row[1:]] for row in rows]
+
+
 def confusion_accuracy(csv_path: str | Path) -> tuple[float, int]:
     """Accuracy and recording count from a ``confusion_matrix.csv`` written at test time."""
-    import csv
-
-    with Path(csv_path).open() as f:
-        rows = list(csv.reader(f))[1:]
-    counts = [[int(v) for v in row[1:]] for row in rows]
+    counts = read_confusion(csv_path)[1]
     total = sum(map(sum, counts))
     correct = sum(counts[i][i] for i in range(len(counts)))
     return (correct / total if total else float("nan")), total

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 import torch
@@ -77,7 +78,8 @@ class ClipSampling(Dataset):
 
     def views(self, rng: np.random.Generator) -> Iterator[tuple[str, EventAugment | None, dict]]:
         """``(key, augmentation, drawn parameters)`` of the first view (``clip``) and, when a twin is
-        made, of the ``twin``; drawn from ``rng`` in that order."""
+        made, of the ``twin``; drawn from ``rng`` in that order, lazily: each view's parameters are drawn
+        just before the caller's own draws for that view (the sample streams depend on this order)."""
         for key, aug in [("clip", self.view_aug)] + ([("twin", self.twin)] if self.twin is not None else []):
             yield key, aug, (aug.sample(rng) if aug is not None else dict(NO_AUGMENT))
 
@@ -96,7 +98,7 @@ class ClipDataset(ClipSampling):
         recordings: Sequence[Recording],
         sensor_size: tuple[int, int],
         spec: FrameSpec,
-        **sampling: object,
+        **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
         self.recordings = list(recordings)

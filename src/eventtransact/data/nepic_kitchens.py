@@ -41,6 +41,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -214,7 +215,7 @@ class VoxelClipDataset(ClipSampling):
         spacing: int = 1,
         rho: int = 1,
         voxel_us: float = 100_000.0,
-        **sampling: object,
+        **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
         self.segments = list(segments)
