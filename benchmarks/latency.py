@@ -19,7 +19,6 @@ Usage: ``python benchmarks/latency.py [--device cuda] [--precision bf16] [--comp
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import gc
 import math
@@ -31,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from eventtransact.benchmarking import machine_info, time_call, write_json
+from eventtransact.benchmarking import device_parser, machine_info, start_device, time_call, write_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -297,26 +296,16 @@ def default_out(device: str, precision: str, compile: bool, quick: bool) -> Path
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"], help="bf16 = bf16 autocast")
+    parser = device_parser(__doc__)
     parser.add_argument("--compile", action="store_true", help="torch.compile each model (compile time in first_call_ms)")
     parser.add_argument("--models", nargs="+", default=None, help=f"rows to measure (default: {' '.join(ALL_MODELS)})")
     parser.add_argument("--frames", type=int, default=16, help="frames per clip (paper: 16)")
     parser.add_argument("--repeats", type=int, default=None, help="timed forward runs (default 20 on cuda, 5 on cpu)")
     parser.add_argument("--warmup", type=int, default=None, help="untimed forward runs (default 5 on cuda, 2 on cpu)")
-    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     parser.add_argument("--recording", type=Path, default=DEFAULT_RECORDING, help="event file the clip is cut from")
     parser.add_argument("--quick", action="store_true", help=f"a smoke run: {' '.join(QUICK_MODELS)}, 8 frames, 3 repeats")
-    parser.add_argument("--out", type=Path, default=None, help="JSON path (default results/latency-<device>...json)")
-    parser.add_argument("--out-dir", type=Path, default=None, help="folder for the default file name")
     args = parser.parse_args(argv)
-
-    if args.device == "cuda" and not torch.cuda.is_available():
-        parser.error("--device cuda: no CUDA device is available")
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    cuda = args.device == "cuda"
+    cuda = start_device(parser, args)
     if args.quick:
         args.models = args.models or list(QUICK_MODELS)
         args.frames = 8 if args.frames == 16 else args.frames

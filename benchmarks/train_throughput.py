@@ -14,7 +14,6 @@ Backbones are named ``<timm model>@<frame size>``. Writes
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import gc
 import sys
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from eventtransact.benchmarking import machine_info, time_call, write_json
+from eventtransact.benchmarking import device_parser, machine_info, start_device, time_call, write_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CUDA_MODELS = (
@@ -150,25 +149,15 @@ def markdown(payload: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"], help="bf16 = bf16 autocast")
+    parser = device_parser(__doc__)
     parser.add_argument("--models", nargs="+", default=None, help="backbones <timm model>@<size>")
     parser.add_argument("--frames", type=int, default=16, help="frames per clip (paper: 16)")
     parser.add_argument("--batch-size", type=int, default=None, help="clips per step (default 8 on cuda, 2 on cpu)")
     parser.add_argument("--steps", type=int, default=None, help="timed steps (default 50 on cuda, 5 on cpu)")
     parser.add_argument("--warmup", type=int, default=None, help="untimed steps (default 5 on cuda, 1 on cpu)")
-    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     parser.add_argument("--quick", action="store_true", help=f"a smoke run: {' '.join(QUICK_MODELS)}, 4 frames, 2 steps")
-    parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--out-dir", type=Path, default=None, help="folder for the default file name")
     args = parser.parse_args(argv)
-
-    if args.device == "cuda" and not torch.cuda.is_available():
-        parser.error("--device cuda: no CUDA device is available")
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    cuda = args.device == "cuda"
+    cuda = start_device(parser, args)
     if args.quick:
         args.models = args.models or list(QUICK_MODELS)
         args.frames = 4 if args.frames == 16 else args.frames

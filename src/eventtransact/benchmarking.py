@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import os
@@ -46,6 +47,29 @@ def machine_info() -> dict:
     except ImportError:
         pass
     return info
+
+
+def device_parser(description: str) -> argparse.ArgumentParser:
+    """The options every model benchmark shares: ``--device``, ``--precision``, ``--threads``, ``--out``
+    and ``--out-dir``; :func:`start_device` applies them."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"], help="bf16 = bf16 autocast")
+    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--out", type=Path, default=None, help="JSON path (default: a name under benchmarks/results)")
+    parser.add_argument("--out-dir", type=Path, default=None, help="folder for the default file name")
+    return parser
+
+
+def start_device(parser: argparse.ArgumentParser, args: argparse.Namespace) -> bool:
+    """Check ``--device`` and set ``--threads``; whether the run is on CUDA."""
+    import torch
+
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device is available")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    return args.device == "cuda"
 
 
 def time_call(fn: Callable[[], object], *, warmup: int = 1, repeats: int = 5) -> dict:
