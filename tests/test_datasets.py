@@ -394,7 +394,9 @@ def test_folder_sensor_mismatch_and_missing(shared_data: Path, tmp_path: Path) -
 
 
 def test_split_helpers() -> None:
-    assert split_counts(2, 0.25, 0.25) == (1, 0, 1) and split_counts(4, 0.25, 0.25) == (2, 1, 1)
+    # training first, then validation (every class with 2 recordings reaches it), then test
+    assert split_counts(2, 0.25, 0.25) == (1, 1, 0) and split_counts(4, 0.25, 0.25) == (2, 1, 1)
+    assert split_counts(3, 0.1, 0.1) == (1, 1, 1) and split_counts(20, 0.1, 0.0) == (18, 2, 0)
     assert split_counts(1, 0.5, 0.5) == (1, 0, 0)
     s = seeded_split({"a": list(range(10)), "b": list(range(10, 15))}, 0.2, 0.2, 0)
     assert sorted(s["train"] + s["val"] + s["test"]) == list(range(15)) and len(s["val"]) == 3

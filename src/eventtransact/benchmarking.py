@@ -124,8 +124,9 @@ def _last_value(stdout: str, prefix: str) -> str:
 def read_confusion(csv_path: str | Path) -> tuple[list[str], list[list[int]]]:
     """Class names and counts (rows = true, columns = predicted) of a test-time ``confusion_matrix.csv``."""
     with Path(csv_path).open(newline="") as f:
-        rows = list(csv.reader(f))[1:]
-    return [row[0] for row in rows], [[int(v) for v in row[1:]] for row in rows]
+        header, *rows = list(csv.reader(f))
+    n = len(header) - 1 - (header[-1] == "class accuracy")  # the per-class accuracy column, when written
+    return [row[0] for row in rows], [[int(v) for v in row[1 : 1 + n]] for row in rows]
 
 
 def confusion_accuracy(csv_path: str | Path) -> tuple[float, int]:

@@ -2,7 +2,8 @@
 
 The data module's facts (class count, clip length, frame size, channels) are linked into the model,
 and ``model.alpha`` into the data module (no twin view is made when ``alpha = 0``). ``fit`` keeps
-``best.ckpt`` (by ``val/acc``) and ``last.ckpt`` in the run folder's ``checkpoints/``.
+``best.ckpt`` (by ``val/macro_acc``, balanced accuracy: a constant prediction cannot win it;
+``--checkpoint.monitor=val/loss --checkpoint.mode=min`` selects on the loss) and ``last.ckpt`` in the run folder's ``checkpoints/``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ class EventTransActCLI(LightningCLI):
         parser.set_defaults(
             {
                 "checkpoint.filename": "best",
-                "checkpoint.monitor": "val/acc",
+                "checkpoint.monitor": "val/macro_acc",
                 "checkpoint.mode": "max",
                 "checkpoint.save_last": True,
                 "checkpoint.auto_insert_metric_name": False,

@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from torchmetrics import MeanMetric
-from torchmetrics.classification import MulticlassAccuracy, MulticlassConfusionMatrix
+from torchmetrics.classification import MulticlassAccuracy
 
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN
@@ -76,9 +76,13 @@ class EventTransAct(L.LightningModule):
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
         self.val_acc = MulticlassAccuracy(n, average="micro")
+        # balanced accuracy: the mean of per-class recalls over the classes present, so a constant
+        # prediction scores 1 / classes, not the majority share (the default checkpoint monitor)
+        self.val_macro_acc = MulticlassAccuracy(n, average="macro")
         self.val_loss = MeanMetric()  # reduced over processes once per epoch (shards may differ in length)
         self.test_acc = MulticlassAccuracy(n, average="micro")
-        self.test_confmat = MulticlassConfusionMatrix(n)
+        self.test_macro_acc = MulticlassAccuracy(n, average="macro")
+        self._test_outputs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         """Store the VTN's constructor arguments, so :func:`eventtransact.checkpoint.load_trained` can
@@ -122,16 +126,21 @@ class EventTransAct(L.LightningModule):
         probs = self.clip_probabilities(batch["clip"])
         y = batch["label"]
         self.val_acc(probs, y)
+        self.val_macro_acc(probs, y)
         self.val_loss(F.nll_loss(probs.clamp_min(1e-8).log(), y), weight=y.shape[0])
         self.log("val/loss", self.val_loss, on_step=False, on_epoch=True, batch_size=y.shape[0])
         self.log("val/acc", self.val_acc, prog_bar=True, on_step=False, on_epoch=True, batch_size=y.shape[0])
+        self.log("val/macro_acc", self.val_macro_acc, prog_bar=True, on_step=False, on_epoch=True,
+                 batch_size=y.shape[0])
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
         probs = self.clip_probabilities(batch["clip"])
         y = batch["label"]
         self.test_acc(probs, y)
-        self.test_confmat(probs, y)
+        self.test_macro_acc(probs, y)
         self.log("test/acc", self.test_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
+        self.log("test/macro_acc", self.test_macro_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
+        self._test_outputs.append((batch["index"].detach().cpu(), y.detach().cpu(), probs.detach().float().cpu()))
 
     def predict_step(self, batch: dict, batch_idx: int) -> dict:
         probs = self.clip_probabilities(batch["clip"])
@@ -145,13 +154,39 @@ class EventTransAct(L.LightningModule):
         names = list(getattr(dm, "classes", ()) or ())
         return names if len(names) == self.model.num_classes else [str(i) for i in range(self.model.num_classes)]
 
+    def on_test_start(self) -> None:
+        self._test_outputs = []
+
     def on_test_epoch_end(self) -> None:
-        cm = self.test_confmat.compute().cpu()
-        self.test_confmat.reset()
+        """Sample- and recording-level figures over every process, the report files on rank 0."""
+        outputs, self._test_outputs = self._test_outputs, []
+        parts = [outputs]
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            parts = [None] * torch.distributed.get_world_size()
+            torch.distributed.all_gather_object(parts, outputs)
+        rows = [r for part in parts for r in part]
+        if not rows:
+            return
+        index, labels, probs = (torch.cat(col) for col in zip(*rows, strict=True))
+        order = index.argsort()
+        index, labels, probs = index[order], labels[order], probs[order]
+        ds = self._test_dataset()
+        names = [ds.recordings[i].name for i in index.tolist()] if ds is not None else [str(i) for i in index.tolist()]
+        groups = [ds.recordings[i].group or ds.recordings[i].name for i in index.tolist()] if ds is not None else names
+        report = test_report(probs, labels, names, groups, self._class_names())
+        if report["windows"]:
+            self.log("test/rec_acc", report["recording"]["acc"])
+            self.log("test/rec_macro_acc", report["recording"]["macro_acc"])
         folder = Path(self.trainer.log_dir or self.trainer.default_root_dir)  # a broadcast: on every process
         if self.trainer.is_global_zero:
-            paths = save_confusion_matrix(cm, self._class_names(), folder)
+            paths = write_test_report(report, folder)
             self.print(f"confusion matrix: {paths[0]} and {paths[1]}")
+            self.print(f"test report: {paths[-1]}")
+
+    def _test_dataset(self):
+        dm = getattr(self.trainer, "datamodule", None)
+        ds = getattr(dm, "datasets", {}).get("test") if dm is not None else None
+        return ds if ds is not None and hasattr(ds, "recordings") else None
 
     # -- optimisation --------------------------------------------------------------------------
     def configure_optimizers(self):
@@ -166,15 +201,98 @@ class EventTransAct(L.LightningModule):
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 
 
-def save_confusion_matrix(cm: torch.Tensor, class_names: list[str], folder: Path) -> tuple[Path, Path]:
-    """Write ``confusion_matrix.csv`` (rows = true, columns = predicted) and ``confusion_matrix.png``."""
+def class_accuracies(cm: torch.Tensor) -> list[float | None]:
+    """Per-class accuracy (recall) from a confusion matrix (rows = true); ``None`` for an absent class."""
+    support = cm.sum(1)
+    return [None if int(support[i]) == 0 else float(cm[i, i] / support[i]) for i in range(cm.shape[0])]
+
+
+def balanced_accuracy(cm: torch.Tensor) -> float:
+    """The mean of the per-class accuracies over the classes present (a constant prediction: 1 / classes)."""
+    accs = [a for a in class_accuracies(cm) if a is not None]
+    return float(sum(accs) / len(accs)) if accs else float("nan")
+
+
+def confusion(labels: torch.Tensor, preds: torch.Tensor, n: int) -> torch.Tensor:
+    """Counts ``(n, n)``: rows = true class, columns = predicted."""
+    return torch.bincount(labels.long() * n + preds.long(), minlength=n * n).view(n, n)
+
+
+def test_report(
+    probs: torch.Tensor, labels: torch.Tensor, names: list[str], groups: list[str], class_names: list[str],
+) -> dict:
+    """Accuracy, balanced accuracy and confusion of the test samples, and of their recordings.
+
+    ``groups[i]`` names the recording sample ``i`` was cut from; a recording's prediction averages the
+    probabilities of its samples (windows). ``windows`` is true when some recording has several samples.
+    """
+    n = probs.shape[1]
+    preds = probs.argmax(1)
+    cm = confusion(labels, preds, n)
+    report = {
+        "classes": list(class_names), "samples": len(names), "windows": len(set(groups)) < len(groups),
+        "sample": {"acc": float(cm.diag().sum() / cm.sum().clamp_min(1)), "macro_acc": balanced_accuracy(cm),
+                   "per_class": class_accuracies(cm), "confusion": cm.tolist()},
+        "predictions": [
+            {"name": nm, "recording": g, "true": class_names[int(t)], "predicted": class_names[int(p)],
+             "probs": [round(float(v), 6) for v in pr]}
+            for nm, g, t, p, pr in zip(names, groups, labels.tolist(), preds.tolist(), probs, strict=True)
+        ],
+    }
+    keys = sorted(set(groups))
+    at = {g: i for i, g in enumerate(keys)}
+    gid = torch.tensor([at[g] for g in groups])
+    rec_probs = torch.zeros(len(keys), n).index_add_(0, gid, probs) / torch.bincount(gid, minlength=len(keys))[:, None]
+    rec_labels = torch.zeros(len(keys), dtype=torch.long).index_copy_(0, gid, labels.long())
+    rcm = confusion(rec_labels, rec_probs.argmax(1), n)
+    report["recordings"] = len(keys)
+    report["recording"] = {"acc": float(rcm.diag().sum() / rcm.sum().clamp_min(1)), "macro_acc": balanced_accuracy(rcm),
+                           "per_class": class_accuracies(rcm), "confusion": rcm.tolist()}
+    return report
+
+
+def write_test_report(report: dict, folder: Path) -> tuple[Path, ...]:
+    """``confusion_matrix.csv/.png`` (samples), ``recording_confusion_matrix.csv/.png`` when samples are
+    windows of longer recordings, ``predictions.csv`` and ``test_report.json``; returns their paths,
+    the sample confusion matrix first and the JSON last."""
+    import json
+
     folder.mkdir(parents=True, exist_ok=True)
-    csv_path, png_path = folder / "confusion_matrix.csv", folder / "confusion_matrix.png"
+    names = report["classes"]
+    what = (f"{report['samples']} windows of {report['recordings']} recordings" if report["windows"]
+            else f"{report['samples']} recordings")
+    s = report["sample"]
+    title = f"{'window' if report['windows'] else 'test'} accuracy {100 * s['acc']:.1f} %, balanced {100 * s['macro_acc']:.1f} % ({what})"
+    paths = list(save_confusion_matrix(torch.tensor(s["confusion"]), names, folder, title=title))
+    if report["windows"]:
+        r = report["recording"]
+        title = (f"recording accuracy {100 * r['acc']:.1f} %, balanced {100 * r['macro_acc']:.1f} % "
+                 f"({report['recordings']} recordings, window probabilities averaged)")
+        paths += save_confusion_matrix(torch.tensor(r["confusion"]), names, folder, title=title,
+                                       stem="recording_confusion_matrix")
+    pred_csv = folder / "predictions.csv"
+    with pred_csv.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["name", "recording", "true", "predicted", *(f"p_{c}" for c in names)])
+        for row in report["predictions"]:
+            w.writerow([row["name"], row["recording"], row["true"], row["predicted"], *row["probs"]])
+    out = folder / "test_report.json"
+    out.write_text(json.dumps({k: v for k, v in report.items() if k != "predictions"}, indent=2) + "\n")
+    return (*paths, pred_csv, out)
+
+
+def save_confusion_matrix(
+    cm: torch.Tensor, class_names: list[str], folder: Path, *, title: str | None = None, stem: str = "confusion_matrix",
+) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` (rows = true, columns = predicted, then each class's accuracy) and ``<stem>.png``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    csv_path, png_path = folder / f"{stem}.csv", folder / f"{stem}.png"
+    accs = class_accuracies(cm)
     with csv_path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["true \\ predicted", *class_names])
-        for name, row in zip(class_names, cm.tolist(), strict=True):
-            w.writerow([name, *row])
+        w.writerow(["true \\ predicted", *class_names, "class accuracy"])
+        for name, row, acc in zip(class_names, cm.tolist(), accs, strict=True):
+            w.writerow([name, *row, "" if acc is None else f"{acc:.4f}"])
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,8 +311,10 @@ def save_confusion_matrix(cm: torch.Tensor, class_names: list[str], folder: Path
     ax.set_yticks(range(n), class_names, fontsize=8)
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
-    acc = float(cm.diag().sum() / cm.sum().clamp_min(1))
-    ax.set_title(f"test accuracy {100 * acc:.1f} % ({int(cm.sum())} recordings)", fontsize=9)
+    if title is None:
+        acc = float(cm.diag().sum() / cm.sum().clamp_min(1))
+        title = f"test accuracy {100 * acc:.1f} %, balanced {100 * balanced_accuracy(cm):.1f} % ({int(cm.sum())} recordings)"
+    ax.set_title(title, fontsize=8, wrap=True)
     fig.tight_layout()
     fig.savefig(png_path)
     plt.close(fig)

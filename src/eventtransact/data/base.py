@@ -12,7 +12,8 @@ from pathlib import Path
 import lightning as L
 from torch.utils.data import DataLoader
 
-from eventtransact.data.dataset import ClipDataset, EpochSampler, Recording, ShardSampler, collate
+from eventtransact.data.dataset import BalancedEpochSampler, ClipDataset, EpochSampler, Recording, ShardSampler, collate
+from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
 
 SPLITS = ("train", "val", "test")
@@ -32,6 +33,12 @@ class EventDataModule(L.LightningDataModule):
         test_clips: clips per recording at test time, uniformly spaced (the paper: 5).
         val_clips: clips per recording at validation time.
         seed: seeds the per-sample generators and the shuffling order.
+        balanced: draw training samples class-balanced (each class equally often per epoch, with
+            replacement, seeded by ``(seed, epoch)``) instead of one pass over the samples.
+
+    A validation or test split without a sample of every class is a
+    :class:`~eventtransact.data.splits.SplitWarning` at setup (the default checkpoint monitor,
+    ``val/macro_acc``, is only as good as the classes it sees).
     """
 
     sensor_size: tuple[int, int] = (128, 128)
@@ -52,6 +59,7 @@ class EventDataModule(L.LightningDataModule):
         val_clips: int = 1,
         seed: int = 0,
         pin_memory: bool = False,
+        balanced: bool = False,
     ) -> None:
         super().__init__()
         self.save_hyperparameters()  # stored in checkpoints: how clips were made
@@ -73,6 +81,7 @@ class EventDataModule(L.LightningDataModule):
         self.val_clips = val_clips
         self.seed = seed
         self.pin_memory = pin_memory
+        self.balanced = balanced
         self.datasets: dict[str, ClipDataset] = {}
 
     # -- what a data set module provides -------------------------------------------------------
@@ -109,6 +118,8 @@ class EventDataModule(L.LightningDataModule):
         recs = self.recordings(split)
         if not recs:
             raise ValueError(f"{type(self).__name__}: the {split} split is empty (root={self.root})")
+        if split != "train" and self.classes:
+            check_class_coverage(type(self).__name__, split, recs, self.classes)
         train = split == "train"
         return ClipDataset(
             recs,
@@ -146,7 +157,11 @@ class EventDataModule(L.LightningDataModule):
         ds = self.datasets.get("train") or self.make_dataset("train")
         self.datasets["train"] = ds
         world, rank = self._world()
-        sampler = EpochSampler(ds, num_replicas=world, rank=rank, shuffle=True, seed=self.seed, drop_last=False)
+        if self.balanced:
+            labels = [r.label for r in ds.recordings]
+            sampler = BalancedEpochSampler(labels, num_replicas=world, rank=rank, seed=self.seed)
+        else:
+            sampler = EpochSampler(ds, num_replicas=world, rank=rank, shuffle=True, seed=self.seed, drop_last=False)
         return self._loader("train", sampler, self.batch_size, drop_last=len(ds) > self.batch_size * world)
 
     def _eval_loader(self, split: str) -> DataLoader:

@@ -24,12 +24,15 @@ from eventtransact.events import EventStream
 @dataclass(frozen=True)
 class Recording:
     """One labelled sample: a picklable loader of its events, its label and name, and an optional
-    time range ``[t0, t1)`` (microseconds) when the sample is a segment of a longer recording."""
+    time range ``[t0, t1)`` (microseconds) when the sample is a segment of a longer recording.
+    ``group`` names that longer recording when several samples (windows) are cut from it, so test
+    figures can be given per window and per recording (``None``: the sample is a recording)."""
 
     load: Callable[[], EventStream]
     label: int
     name: str
     t_range: tuple[int, int] | None = None
+    group: str | None = None
 
 
 def load_cached_events(path: str, sensor_size: tuple[int, int], source: str | None = None) -> EventStream:
@@ -148,6 +151,40 @@ class EpochSampler(DistributedSampler):
     def __iter__(self):
         epoch = self.epoch
         return ((epoch, int(i)) for i in super().__iter__())
+
+
+class BalancedEpochSampler(torch.utils.data.Sampler):
+    """Class-balanced training order: each epoch draws ``len(labels)`` samples (rounded up to a multiple
+    of the process count), each class equally likely and the sample uniform within its class, with
+    replacement; seeded by ``(seed, epoch)``, sharded over processes, yielding ``(epoch, index)``."""
+
+    def __init__(self, labels: Sequence[int], num_replicas: int = 1, rank: int = 0, seed: int = 0) -> None:
+        self.labels = np.asarray(labels, dtype=np.int64)
+        if self.labels.size == 0:
+            raise ValueError("BalancedEpochSampler: no samples")
+        self.num_replicas, self.rank, self.seed = int(num_replicas), int(rank), int(seed)
+        self.num_samples = -(-self.labels.size // self.num_replicas)
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.num_samples
+
+    def draw(self, epoch: int) -> np.ndarray:
+        """The sample indices of ``epoch`` over all processes."""
+        rng = np.random.default_rng([self.seed, int(epoch), 7717])
+        present = np.unique(self.labels)
+        members = [np.flatnonzero(self.labels == c) for c in present]
+        total = self.num_samples * self.num_replicas
+        cls = rng.integers(0, present.size, size=total)
+        pick = rng.random(total)
+        return np.array([members[c][int(u * members[c].size)] for c, u in zip(cls, pick, strict=True)], dtype=np.int64)
+
+    def __iter__(self):
+        epoch = self.epoch
+        return ((epoch, int(i)) for i in self.draw(epoch)[self.rank :: self.num_replicas])
 
 
 class ShardSampler(DistributedSampler):

@@ -32,7 +32,7 @@ import numpy as np
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.cache import AUTO, cached_loader, fill_cache, resolve_cache_dir
 from eventtransact.data.dataset import Recording
-from eventtransact.data.folder import data_not_found, val_fallback
+from eventtransact.data.splits import data_not_found, val_fallback
 from eventtransact.events import EventStream
 
 #: The 11 classes in IBM's label order (label file class k is index k - 1), as tonic's ``classes``.

@@ -1,96 +1,31 @@
-"""Any folder of labelled recordings: ``root/<class_name>/<recording>`` in any format ``read_events`` reads.
-
-Also the helpers the other data set modules share: the missing-data error, seeded stratified splits,
-and the validation fallback.
-"""
+"""Any folder of labelled recordings: ``root/<class_name>/<recording>`` in any format ``read_events`` reads."""
 
 from __future__ import annotations
 
-import math
 import re
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.cache import AUTO, cached_loader, fill_cache, resolve_cache_dir, source_info
 from eventtransact.data.dataset import Recording
+from eventtransact.data.splits import (
+    class_counts,
+    data_not_found,
+    seeded_split,
+    split_counts,
+    stratified_folds,
+    val_fallback,
+    windows,
+)
+
+__all__ = ["EventFolderDataModule", "EVENT_SUFFIXES", "data_not_found", "seeded_split", "split_counts", "val_fallback",
+           "windows"]
 
 #: File suffixes scanned for recordings (the formats ``read_events`` reads).
 EVENT_SUFFIXES = (".aedat", ".aedat4", ".bin", ".bs2", ".raw", ".dat", ".npy", ".npz", ".h5", ".hdf5")
 CLASS_FROM = ("folder", "filename")
-
-
-# -- shared helpers ----------------------------------------------------------------------------
-
-
-def data_not_found(dataset: str, searched: Path | str, layout: str, published: str) -> FileNotFoundError:
-    """The error of a data set that is not where the config says: what was searched, what to put there."""
-    if isinstance(searched, Path):
-        searched = searched.absolute()
-    return FileNotFoundError(
-        f"{dataset}: no data at {searched}.\nExpected layout:\n{layout}\nThe data set is published at {published} "
-        "(nothing is downloaded at run time: fetch it, then point --data.root at it)."
-    )
-
-
-def split_counts(n: int, val_fraction: float, test_fraction: float) -> tuple[int, int, int]:
-    """(train, val, test) sizes of a group of ``n``: fractions rounded half up, at least one for training
-    (val gives way first, then test)."""
-    n_val = math.floor(n * val_fraction + 0.5)
-    n_test = math.floor(n * test_fraction + 0.5)
-    while n_val + n_test > max(n - 1, 0) and n_val > 0:
-        n_val -= 1
-    while n_val + n_test > max(n - 1, 0) and n_test > 0:
-        n_test -= 1
-    return n - n_val - n_test, n_val, n_test
-
-
-def seeded_split(groups: dict[str, list], val_fraction: float, test_fraction: float, seed: int) -> dict[str, list]:
-    """Split each group (a class) with its own seeded shuffle; items keep their sorted order within a split."""
-    for name, v in (("val_fraction", val_fraction), ("test_fraction", test_fraction)):
-        if not 0.0 <= v < 1.0:
-            raise ValueError(f"{name} must be in [0, 1), got {v}")
-    out: dict[str, list] = {"train": [], "val": [], "test": []}
-    for i, key in enumerate(sorted(groups)):
-        items = sorted(groups[key])
-        order = np.random.default_rng([int(seed), i]).permutation(len(items))
-        n_train, n_val, _ = split_counts(len(items), val_fraction, test_fraction)
-        picked = [items[j] for j in order]
-        out["train"] += sorted(picked[:n_train])
-        out["val"] += sorted(picked[n_train : n_train + n_val])
-        out["test"] += sorted(picked[n_train + n_val :])
-    return out
-
-
-def val_fallback(module: EventDataModule, split: str, recs: list[Recording]) -> list[Recording]:
-    """The validation policy when a data set has no validation split: validate on the *training*
-    recordings without augmentation (uniform clips), so fit and checkpointing on ``val/acc`` still run;
-    ``val/acc`` then measures fit, not generalisation. Never the test set."""
-    if split != "val" or recs:
-        return recs
-    if not getattr(module, "_warned_no_val", False):
-        warnings.warn(
-            f"{type(module).__name__}: no validation split configured; validating on the training recordings "
-            "(without augmentation). val/acc then measures fit, not generalisation; the test set is never used.",
-            stacklevel=3,
-        )
-        module._warned_no_val = True
-    return module.recordings("train")
-
-
-def windows(t_start: int, t_end: int, length_us: int, stride_us: int) -> list[tuple[int, int]]:
-    """Windows ``[t, t + length)`` every ``stride`` inside ``[t_start, t_end)``; a recording shorter than
-    one window gives one sample covering all of it."""
-    out = []
-    t = int(t_start)
-    while t + length_us <= t_end:
-        out.append((t, t + length_us))
-        t += stride_us
-    return out or [(int(t_start), int(t_end))]
 
 
 def _list_entries(value: str | Sequence[str] | None, what: str) -> list[str] | None:
@@ -134,7 +69,13 @@ class EventFolderDataModule(EventDataModule):
             line) or a list of relative paths. With any list given, recordings not listed go to training
             when ``train_list`` is ``None`` and are unused otherwise.
         val_fraction, test_fraction, split_seed: otherwise a seeded split *by recording*, stratified by
-            class (never by window: no part of a test recording is seen in training).
+            class (never by window: no part of a test recording is seen in training). Every class with two
+            recordings gets one in validation, and with three one in test; a split that still lacks a
+            class is a :class:`~eventtransact.data.splits.SplitWarning` with the per-class counts.
+        folds, fold: k-fold cross-validation by recording, stratified by class (seeded by
+            ``split_seed``): the test split is fold ``fold`` (0-based) of ``folds``; validation is drawn
+            from the other folds with ``val_fraction`` (``test_fraction`` is not used). ``folds`` = the
+            number of recordings is leave-one-recording-out; ``benchmarks/crossval.py`` runs every fold.
         sample_length_ms, sample_stride_ms: cut each recording into samples ``[t, t + length)`` every
             ``stride`` (default: the length); ``None``: one sample per recording.
         test_all: every recording under ``root`` is the test set (train and val empty): test a trained
@@ -164,6 +105,8 @@ class EventFolderDataModule(EventDataModule):
         split_seed: int = 0,
         sample_length_ms: float | None = None,
         sample_stride_ms: float | None = None,
+        folds: int | None = None,
+        fold: int = 0,
         test_all: bool = False,
         sensor_size: tuple[int, int] | None = None,
         format: str | None = None,
@@ -195,6 +138,12 @@ class EventFolderDataModule(EventDataModule):
             extra = sorted(set(class_patterns) - set(names))
             if extra:
                 raise ValueError(f"class_patterns names classes not in classes: {extra} (classes: {list(names)})")
+        if folds is not None and (folds < 2 or not 0 <= fold < folds):
+            raise ValueError(f"folds must be >= 2 and fold in [0, folds), got folds={folds}, fold={fold}")
+        if folds is not None and any(v is not None for v in (train_list, val_list, test_list)):
+            raise ValueError("folds and the split lists (train_list, val_list, test_list) exclude each other")
+        self.folds = folds
+        self.fold = fold
         self.lists = {"train": train_list, "val": val_list, "test": test_list}
         self.val_fraction = val_fraction
         self.test_fraction = test_fraction
@@ -324,7 +273,20 @@ class EventFolderDataModule(EventDataModule):
         groups: dict[str, list[_Item]] = {}
         for it in items:
             groups.setdefault(it.class_name, []).append(it)
+        if self.folds is not None:
+            test = stratified_folds(groups, self.folds, self.split_seed)[self.fold]
+            rest: dict[str, list[_Item]] = {}
+            for it in items:
+                if it not in test:
+                    rest.setdefault(it.class_name, []).append(it)
+            out = seeded_split(rest, self.val_fraction, 0.0, self.split_seed)
+            return {"train": out["train"], "val": out["val"], "test": sorted(test)}
         return seeded_split(groups, self.val_fraction, self.test_fraction, self.split_seed)
+
+    def split_class_counts(self) -> dict[str, list[int]]:
+        """Recordings per class (in ``classes`` order) of each split, before cutting into windows."""
+        return {s: class_counts([self.classes.index(it.class_name) for it in v], len(self.classes))
+                for s, v in self._index().items()}
 
     def _index(self) -> dict[str, list[_Item]]:
         if self._splits is None:
@@ -387,7 +349,7 @@ class EventFolderDataModule(EventDataModule):
             stride = int(round((self.sample_stride_ms or self.sample_length_ms) * 1000))
             for t0, t1 in windows(info["t_start"], info["t_end"], length, stride):
                 start_ms = (t0 - info["t_start"]) / 1000
-                recs.append(Recording(load, label, f"{it.rel}@{start_ms:g}ms", t_range=(t0, t1)))
+                recs.append(Recording(load, label, f"{it.rel}@{start_ms:g}ms", t_range=(t0, t1), group=it.rel))
         return val_fallback(self, split, recs) if not self.test_all else recs
 
     def prepare_data(self) -> None:

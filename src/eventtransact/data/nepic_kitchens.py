@@ -50,7 +50,7 @@ import torch.nn.functional as F
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.dataset import ClipSampling
-from eventtransact.data.folder import data_not_found
+from eventtransact.data.splits import data_not_found
 from eventtransact.data.transforms import FrameSpec, crop_frames
 
 NEPIC_CLASSES = ("take", "put", "open", "close", "wash", "cut", "mix", "pour")

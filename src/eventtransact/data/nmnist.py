@@ -15,7 +15,7 @@ import numpy as np
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.cache import AUTO, cached_loader, fill_cache, resolve_cache_dir
 from eventtransact.data.dataset import Recording
-from eventtransact.data.folder import data_not_found, seeded_split, val_fallback
+from eventtransact.data.splits import data_not_found, seeded_split, val_fallback
 
 NMNIST_CLASSES = tuple(str(d) for d in range(10))
 NMNIST_URL = "https://www.garrickorchard.com/datasets/n-mnist"
