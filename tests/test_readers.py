@@ -1,10 +1,10 @@
-"""Tests for ``eventtransact.events.readers`` against the real recordings in ../shared/data.
+"""Tests for ``eventtransact.events.io`` against the real recordings in ../shared/data.
 
 Expected counts, sensor sizes and first/last timestamps were decoded once and hard-coded (the counts agree
 with the SOURCES.md tables); samples of events are checked against independent decodes written here
 (``struct`` / plain NumPy / a pure-Python EVT 3.0 state machine).
 
-Fuzzing: the C (expelliarmus) and Rust (aedat) decoders run in this process. Before these tests were written,
+Fuzzing: the Rust (aedat) decoder runs in this process; expelliarmus (C) is only a reference here. Before these tests were written,
 thousands of mutated files went through them in child processes: expelliarmus never crashed, and ``aedat``
 aborted the interpreter only on a stream description that is not UTF-8, which the reader now rejects before
 calling it. ``test_native_decoders_do_not_crash_in_a_child`` repeats a seeded batch in a child process, so
@@ -28,7 +28,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from eventtransact.events import EVENT_DTYPE, EventFormatError, EventStream
-from eventtransact.events.readers import READERS, detect_format, read_events
+from eventtransact.events.io import READERS, detect_format, iter_chunks, read_events
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -243,12 +243,12 @@ def test_prophesee_real_files(name: str) -> None:
         assert s.meta["reader"] == "eventtransact"
     elif fmt == "evt2":
         ref = _evt2_numpy(np.frombuffer(data, "<u4", offset=start))
-        assert s.meta["reader"] == "expelliarmus"
+        assert s.meta["reader"] == "eventtransact"
     else:
         assert data[start : start + 2] == b"\x00\x08"  # event type TD, 8-byte events
         rec = np.frombuffer(data, "<u4", offset=start + 2).reshape(-1, 2)
         ref = np.stack([rec[:, 1] & 0x3FFF, (rec[:, 1] >> 14) & 0x3FFF, rec[:, 0], rec[:, 1] >> 28], 1).astype(np.int64)
-        assert s.meta["reader"] == "expelliarmus" and s.meta["sensor_size_inferred"] is True
+        assert s.meta["reader"] == "eventtransact" and s.meta["sensor_size_inferred"] is True
     assert np.array_equal(_columns(s.events), ref)
 
 
@@ -256,6 +256,18 @@ def test_dat_sensor_size_argument() -> None:
     s = read_events(DATA / DAT_FILE, sensor_size=(304, 240))
     assert s.sensor_size == (304, 240) and s.meta["sensor_size_source"] == "argument"
     assert s.meta["sensor_size_inferred"] is False
+
+
+@pytest.mark.parametrize("name, encoding", [(EVT2_FILE, "evt2"), (DAT_FILE, "dat")])
+def test_evt2_and_dat_equal_expelliarmus(name: str, encoding: str) -> None:
+    """expelliarmus (C) is an independent decoder of EVT 2.0 and DAT: every field agrees."""
+    from expelliarmus import Wizard
+
+    ours = read_events(DATA / name).events
+    theirs = Wizard(encoding=encoding).read(str(DATA / name))
+    assert len(theirs) == len(ours)
+    for k in ("x", "y", "t", "p"):
+        assert np.array_equal(ours[k].astype(np.int64), theirs[k].astype(np.int64)), k
 
 
 def test_evt3_differs_from_expelliarmus_only_by_its_time_low_wraps() -> None:
@@ -318,7 +330,7 @@ def test_truncated_prophesee_names_the_cut_record(tmp_path: Path, name: str, wor
 @pytest.mark.parametrize("name", ["davis346_aedat4/davis.aedat4", "dvxplorer_aedat4/test.aedat4"])
 def test_truncated_aedat4(tmp_path: Path, name: str) -> None:
     p = _truncated(tmp_path, name, (DATA / name).stat().st_size // 2)
-    with pytest.raises(EventFormatError, match="aedat decoder") as e:
+    with pytest.raises(EventFormatError, match=r"AEDAT 4.0 packet \d+ at byte \d+ .*declares .* bytes, only") as e:
         read_events(p)
     assert str(p) in str(e.value)
 
@@ -575,15 +587,12 @@ def test_evt3_vectors_wraps_and_triggers(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("chunk", [1, 2, 5, 7, 97, 1000])
-def test_evt3_decodes_the_same_in_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk: int) -> None:
-    from eventtransact.events import readers
-
+def test_evt3_decodes_the_same_in_chunks(tmp_path: Path, chunk: int) -> None:
     words = [0x8FFF, 0x6010, 0x0007, 0x3814, 0x4FFF, 0x50FF, 0x2005, 0x8001, 0x6002, 0x4003, 0x3005, 0x5001]
     files = [_evt3_file(tmp_path, words * 3)] + ([DATA / EVT3_FILE] if chunk > 50 else [])
     whole = [read_events(f).events for f in files]
-    monkeypatch.setattr(readers, "_RAW_CHUNK", chunk)
     for f, ref in zip(files, whole, strict=True):
-        assert np.array_equal(read_events(f).events, ref)
+        assert np.array_equal(np.concatenate(list(iter_chunks(f, chunk_events=chunk))), ref)
 
 
 def test_evt3_real_file_with_triggers_inserted(tmp_path: Path) -> None:
@@ -616,11 +625,10 @@ def test_raw_header_variants(tmp_path: Path) -> None:
 
 
 def test_evt2_and_dat_under_other_names(tmp_path: Path) -> None:
-    """expelliarmus insists on the .raw/.dat suffix; the reader hands it a correctly named link."""
     p = tmp_path / "sparklers.bin"
     p.write_bytes((DATA / EVT2_FILE).read_bytes()[:20_166])
     s = read_events(p, format="evt2")
-    assert s.meta["reader"] == "expelliarmus" and len(s) > 0
+    assert s.meta["reader"] == "eventtransact" and len(s) > 0
     q = tmp_path / "cars.bin"
     q.write_bytes((DATA / DAT_FILE).read_bytes())
     assert detect_format(q) == "dat" and len(read_events(q)) == 4_407
@@ -872,7 +880,7 @@ _CHILD = textwrap.dedent(
     import os, random, sys
     from pathlib import Path
     from eventtransact.events import EventFormatError
-    from eventtransact.events.readers import read_events
+    from eventtransact.events.io import read_events
     data, tmp = Path(sys.argv[1]), Path(sys.argv[2])
     rng = random.Random(12345)
     seeds = [("davis346_aedat4/davis.aedat4", ".aedat4"), ("prophesee_samples/evt2_test_sparklers.raw", ".raw"),

@@ -20,6 +20,7 @@ from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
 from eventtransact.events import (  # noqa: E402
     GESTURE_CLASSES,
     EventFormatError,
+    iter_chunks,
     make_events,
     read_events,
     simulate_gesture,
@@ -28,7 +29,6 @@ from eventtransact.models import VTN  # noqa: E402
 from eventtransact.streaming import (  # noqa: E402
     EventPacket,
     StreamingRecognizer,
-    iter_aedat2_chunks,
     iter_packets,
     open_recording,
     paced,
@@ -261,7 +261,7 @@ def test_paced_follows_the_stream_clock():
 
 def test_chunked_aedat2_equals_the_reader(shared_data):
     path = shared_data / "dvs128_human_actions" / "alex_walking_again.aedat"
-    chunks = list(iter_aedat2_chunks(path, chunk_events=4096))
+    chunks = list(iter_chunks(path, chunk_events=4096))
     assert len(chunks) > 3 and all(c.shape[0] <= 4096 for c in chunks)
     np.testing.assert_array_equal(np.concatenate(chunks), read_events(path).events)
     src = open_recording(path, chunk_events=4096)
@@ -323,11 +323,29 @@ def test_chunked_npy_and_hdf5_equal_the_readers(tmp_path, recording):
         np.testing.assert_array_equal(np.concatenate(chunks), read_events(tmp_path / name).events)
 
 
-def test_formats_without_chunked_reading_are_read_whole(shared_data):
-    path = shared_data / "davis346_aedat4" / "davis.aedat4"
-    src = open_recording(path, chunk_events=10_000)
-    assert not src.chunked and src.stream is not None
-    np.testing.assert_array_equal(np.concatenate(list(src.chunks())), src.stream.events)
+@pytest.mark.parametrize("rel, fmt, size", [
+    ("davis346_aedat4/davis.aedat4", "aedat4", (346, 260)),
+    ("prophesee_samples/evt2_test_sparklers.raw", "evt2", (640, 480)),
+    ("prophesee_samples/NCARS_obj_004397_td.dat", "dat", None),
+])
+def test_every_format_streams_with_the_readers_decoder(shared_data, rel, fmt, size):
+    path = shared_data / rel
+    src = open_recording(path, chunk_events=1000)
+    assert src.chunked and src.format == fmt and src.sensor_size == size
+    chunks = list(src.chunks())
+    assert len(chunks) > 3
+    np.testing.assert_array_equal(np.concatenate(chunks), read_events(path).events)
+
+
+def test_streaming_refuses_what_the_reader_refuses(tmp_path):
+    """One decoder: an empty or zero-filled .bs2 fails in both paths, with the file named."""
+    for name, data in (("empty.bs2", b""), ("zeros.bs2", bytes(50)), ("zeros1.bs2", bytes(5))):
+        p = tmp_path / name
+        p.write_bytes(data)
+        with pytest.raises(EventFormatError, match=name):
+            read_events(p)
+        with pytest.raises(EventFormatError, match=name):
+            list(open_recording(p).chunks())
 
 
 # --------------------------------------------------------------------------------------------------

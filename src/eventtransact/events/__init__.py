@@ -9,7 +9,7 @@ from eventtransact.events.binning import (
     window_edges,
 )
 from eventtransact.events.describe import StreamSummary, describe
-from eventtransact.events.readers import READERS, detect_format, read_events
+from eventtransact.events.io import READERS, SUFFIXES, detect_format, iter_chunks, read_events
 from eventtransact.events.simulate import GESTURE_CLASSES, SimulatorConfig, simulate_gesture, video_to_events
 from eventtransact.events.types import (
     EVENT_DTYPE,
@@ -28,6 +28,8 @@ __all__ = [
     "StreamSummary",
     "describe",
     "READERS",
+    "SUFFIXES",
+    "iter_chunks",
     "detect_format",
     "read_events",
     "frames_over_range",

@@ -29,9 +29,9 @@ that event: buffer, cache and smoothing history are cleared, decisions stop and 
 of the new segment (``Decision.segment`` counts segments). No clip ever mixes events from both sides.
 
 Sources: :meth:`StreamingRecognizer.feed` takes one packet (what a camera driver delivers);
-:func:`open_recording` reads a recording in chunks (AEDAT 2.0, N-MNIST, ``.npy``, EVT 3.0 and HDF5 without
-loading them whole; other formats are read whole and then sliced), :func:`iter_packets` cuts chunks into
-time packets, and :func:`paced` replays them at real speed.
+:func:`open_recording` reads a recording of any format in chunks with the decoder of
+:func:`~eventtransact.events.read_events` (no decoding here), :func:`iter_packets` cuts chunks into time
+packets, and :func:`paced` replays them at real speed.
 """
 
 from __future__ import annotations
@@ -44,7 +44,6 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -52,9 +51,9 @@ import torch
 
 from eventtransact.checkpoint import TrainedModel, load_trained
 from eventtransact.data.transforms import frames_to_input
-from eventtransact.events import readers as _readers
 from eventtransact.events.binning import to_frames, window_edges
-from eventtransact.events.types import EVENT_DTYPE, EventFormatError, EventStream, make_events
+from eventtransact.events.io import REGISTRY, iter_chunks, read_header
+from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
 
 __all__ = [
     "GAP_POLICIES",
@@ -64,11 +63,6 @@ __all__ = [
     "RecordingSource",
     "RunSummary",
     "StreamingRecognizer",
-    "iter_aedat2_chunks",
-    "iter_evt3_chunks",
-    "iter_hdf5_chunks",
-    "iter_nmnist_chunks",
-    "iter_npy_chunks",
     "iter_packets",
     "open_recording",
     "paced",
@@ -582,171 +576,28 @@ class StreamingRecognizer:
 # ---------------------------------------------------------------------------------------------------------
 # sources: recordings in chunks, packets, pacing
 
-#: Formats read in chunks (never loaded whole); the others are read whole by their reader, then sliced.
-CHUNKED_FORMATS = ("aedat2", "nmnist", "npy", "evt3", "hdf5")
 DEFAULT_CHUNK_EVENTS = 1 << 20
-
-
-def _check_chunk(chunk_events: int) -> int:
-    if isinstance(chunk_events, bool) or not isinstance(chunk_events, (int, np.integer)) or chunk_events < 1:
-        raise ValueError(f"chunk_events must be a positive number of events, got {chunk_events!r}")
-    return int(chunk_events)
-
-
-def iter_aedat2_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS) -> Iterator[np.ndarray]:
-    """Events of a jAER AEDAT 2.0 DVS128 recording, ``chunk_events`` records at a time (same decoding as
-    :func:`~eventtransact.events.readers.read_aedat2`: upright axes, external events dropped)."""
-    chunk_events = _check_chunk(chunk_events)
-    path = _readers._resolve(path)
-    start = _readers.aedat2_header(path)[0]
-    with open(path, "rb") as f:
-        f.seek(start)
-        record = 0
-        while True:
-            raw = np.fromfile(f, dtype=">u4", count=2 * chunk_events)
-            if raw.shape[0] == 0:
-                return
-            yield _readers.decode_aedat2(raw, path, start, record)[0]
-            record += raw.shape[0] // 2
-
-
-def iter_nmnist_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS) -> Iterator[np.ndarray]:
-    """Events of an N-MNIST / ATIS 40-bit recording in chunks (same decoding as
-    :func:`~eventtransact.events.readers.read_nmnist`; overflow markers carried across chunks)."""
-    chunk_events = _check_chunk(chunk_events)
-    path = _readers._resolve(path)
-    size = path.stat().st_size
-    if size % 5:
-        raise EventFormatError(_readers._cut_message(path, "N-MNIST", 0, size, 5))
-    overflows = 0
-    with open(path, "rb") as f:
-        while True:
-            raw = np.fromfile(f, dtype=np.uint8, count=5 * chunk_events)
-            if raw.shape[0] == 0:
-                return
-            r = raw.reshape(-1, 5)
-            t = ((r[:, 2].astype(np.int64) & 0x7F) << 16) | (r[:, 3].astype(np.int64) << 8) | r[:, 4]
-            x, y, p = r[:, 0], r[:, 1], r[:, 2] >> 7
-            marker = y == 240
-            t = t + ((overflows + np.cumsum(marker)) << 13)
-            overflows += int(np.count_nonzero(marker))
-            keep = ~marker
-            ev = np.empty(int(np.count_nonzero(keep)), dtype=EVENT_DTYPE)
-            ev["x"], ev["y"], ev["p"], ev["t"] = x[keep], y[keep], p[keep], t[keep]
-            yield ev
-
-
-def _open_npy(path: Path) -> np.ndarray:
-    try:
-        arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except ValueError as e:  # object arrays, a cut file
-        raise EventFormatError(f"{path}: cannot memory-map the .npy array: {e}") from e
-    if not isinstance(arr, np.ndarray):
-        raise EventFormatError(f"{path}: not a .npy array")
-    if arr.dtype.names is None and not (arr.ndim == 2 and arr.shape[1] == 4):
-        raise EventFormatError(
-            f"{path}: expected a structured (x, y, t, p) array or an (N, 4) tonic DVSGesture array, got shape "
-            f"{arr.shape}, dtype {arr.dtype}"
-        )
-    return arr
-
-
-def iter_npy_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS) -> Iterator[np.ndarray]:
-    """Events of a ``.npy`` recording (structured x, y, t, p or tonic's (N, 4) layout), memory-mapped and
-    converted ``chunk_events`` at a time as :func:`~eventtransact.events.readers.read_npy` converts them."""
-    chunk_events = _check_chunk(chunk_events)
-    path = _readers._resolve(path)
-    arr = _open_npy(path)
-    n = arr.shape[0] if arr.ndim else 0
-    for i in range(0, n, chunk_events):
-        yield _readers._from_array(np.asarray(arr[i : i + chunk_events]), path)[0]
-
-
-def iter_evt3_chunks(path: str | os.PathLike, chunk_events: int | None = None) -> Iterator[np.ndarray]:
-    """Events of a Prophesee EVT 3.0 ``.raw`` recording, decoded chunk by chunk with the reader's own
-    decoder (:func:`~eventtransact.events.readers.read_evt3`; chunks of 2**21 words, ``chunk_events``
-    is ignored)."""
-    path = _readers._resolve(path)
-    start, _stated, _source, _meta = _readers._raw_layout(path, "evt3")
-    state = _readers._evt3_state()
-    for _first, words in _readers._raw_chunks(path, "evt3", start):
-        ev, _dropped = _readers._decode_evt3(words, state)
-        if ev.shape[0]:
-            yield ev
-
-
-def _hdf5_layout(h, path: Path):
-    import h5py
-
-    node = h["events"] if "events" in h else h
-    if isinstance(node, h5py.Dataset):
-        if node.dtype.names is None:
-            raise EventFormatError(f"{path}: dataset 'events' is not a compound (x, y, t, p) dataset")
-        return node, None, h
-    missing = [k for k in ("x", "y", "t", "p") if not isinstance(node.get(k), h5py.Dataset)]
-    if missing:
-        where = "group 'events'" if node is not h else "the root"
-        raise EventFormatError(f"{path}: {where} lacks dataset(s) {missing}; has {sorted(node.keys())}")
-    return None, {k: node[k] for k in ("x", "y", "t", "p")}, node
-
-
-def iter_hdf5_chunks(path: str | os.PathLike, chunk_events: int = DEFAULT_CHUNK_EVENTS) -> Iterator[np.ndarray]:
-    """Events of an HDF5 recording (the layouts :func:`~eventtransact.events.readers.read_hdf5` reads),
-    sliced from the datasets ``chunk_events`` at a time."""
-    import h5py
-
-    chunk_events = _check_chunk(chunk_events)
-    path = _readers._resolve(path)
-    with h5py.File(path, "r") as h:
-        compound, columns, _group = _hdf5_layout(h, path)
-        n = compound.shape[0] if compound is not None else columns["x"].shape[0]
-        for i in range(0, n, chunk_events):
-            if compound is not None:
-                yield _readers._from_structured(compound[i : i + chunk_events], path)
-            else:
-                c = {k: v[i : i + chunk_events] for k, v in columns.items()}
-                yield _readers._from_columns(c["x"], c["y"], c["t"], c["p"], path)
-
-
-def _hdf5_size(path: Path) -> tuple[int, int] | None:
-    import h5py
-
-    with h5py.File(path, "r") as h:
-        _compound, _columns, group = _hdf5_layout(h, path)
-        for g, where in ((group, "attribute of the events group"), (h, "root attribute")):
-            size = _readers._size_from_mapping(path, where, lambda k, g=g: g.attrs.get(k))
-            if size is not None:
-                return size
-    return None
+#: Every readable format streams: the source only paces and packets what the reader's decoder yields.
+CHUNKED_FORMATS = tuple(REGISTRY)
 
 
 @dataclass(frozen=True)
 class RecordingSource:
-    """A recording to replay: its format, sensor size (None: the file states none) and whether it is read
-    in chunks (``chunked``) or was read whole (``stream``)."""
+    """A recording to replay: its format, the sensor size its header states (None: it states none) and
+    how many events are read at a time. Its :meth:`chunks` are those of
+    :func:`~eventtransact.events.io.iter_chunks`, the decoder :func:`~eventtransact.events.read_events`
+    uses, so a recording streams in bounded memory exactly as it reads."""
 
     path: str
     format: str
     sensor_size: tuple[int, int] | None
-    chunked: bool
+    chunked: bool = True
     chunk_events: int = DEFAULT_CHUNK_EVENTS
-    stream: EventStream | None = None
 
     def chunks(self) -> Iterator[np.ndarray]:
-        """The recording's events in time order, at most ``chunk_events`` (about, for EVT 3.0) at a time."""
-        readers: dict[str, Callable[..., Iterator[np.ndarray]]] = {
-            "aedat2": iter_aedat2_chunks,
-            "nmnist": iter_nmnist_chunks,
-            "npy": iter_npy_chunks,
-            "evt3": iter_evt3_chunks,
-            "hdf5": iter_hdf5_chunks,
-        }
-        if self.chunked:
-            yield from readers[self.format](self.path, self.chunk_events)
-            return
-        events = self.stream.events
-        for i in range(0, events.shape[0], self.chunk_events):
-            yield events[i : i + self.chunk_events]
+        """The recording's events in file order, about ``chunk_events`` at a time (an empty recording, or
+        any fault in the file, raises :class:`~eventtransact.events.EventFormatError`)."""
+        return iter_chunks(self.path, format=self.format, chunk_events=self.chunk_events, allow_empty=False)
 
 
 def open_recording(
@@ -755,36 +606,16 @@ def open_recording(
     format: str | None = None,
     sensor_size: tuple[int, int] | None = None,
     chunk_events: int = DEFAULT_CHUNK_EVENTS,
+    max_sensor_size: tuple[int, int] | None = None,
 ) -> RecordingSource:
-    """Open a recording for replay. Formats in :data:`CHUNKED_FORMATS` are read in chunks of
-    ``chunk_events`` (memory bounded however large the file); the others are read whole with
-    :func:`~eventtransact.events.read_events` (their decoders return whole arrays). ``sensor_size``
-    overrides the size the file or format states."""
-    chunk_events = _check_chunk(chunk_events)
-    p = _readers._resolve(path)
-    if format is None:
-        fmt = _readers.detect_format(p)
-    else:
-        fmt = _readers._ALIASES.get(format.lower(), format.lower())
-        if fmt not in _readers.READERS:
-            raise ValueError(f"unknown event format {format!r}; supported: {', '.join(_readers.READERS)}")
-    size = None if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
-    if fmt not in CHUNKED_FORMATS:
-        stream = _readers.READERS[fmt](p, sensor_size=size)
-        return RecordingSource(str(p), fmt, stream.sensor_size, False, chunk_events, stream)
-    if size is None:
-        if fmt == "aedat2":
-            _readers.aedat2_header(p)
-            size = (128, 128)
-        elif fmt == "nmnist":
-            size = (34, 34)
-        elif fmt == "npy":
-            size = (128, 128) if _open_npy(p).dtype.names is None else None  # tonic DVSGesture layout: 128x128
-        elif fmt == "evt3":
-            size = _readers._raw_layout(p, "evt3")[1]
-        elif fmt == "hdf5":
-            size = _hdf5_size(p)
-    return RecordingSource(str(p), fmt, size, True, chunk_events)
+    """Open a recording for replay in chunks of ``chunk_events``: its header is read and checked now (an
+    oversized sensor is refused as :func:`~eventtransact.events.read_events` refuses it), its events as
+    they are consumed. ``sensor_size`` overrides the size the file or format states."""
+    if isinstance(chunk_events, bool) or not isinstance(chunk_events, (int, np.integer)) or chunk_events < 1:
+        raise ValueError(f"chunk_events must be a positive number of events, got {chunk_events!r}")
+    fmt, header = read_header(path, format=format, max_sensor_size=max_sensor_size)
+    size = header.sensor_size if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
+    return RecordingSource(os.fspath(path), fmt, size, True, int(chunk_events))
 
 
 def iter_packets(

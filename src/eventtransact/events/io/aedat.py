@@ -1,0 +1,376 @@
+"""AEDAT 2.0 (jAER, DVS128), AEDAT 3.1 (cAER, e.g. DVS Gesture) and AEDAT 4.0 (DV; decoded by PyPI ``aedat``).
+
+Each format: ``<name>_header(path) -> Header`` and ``iter_<name>(path, chunk_events, stats)`` yielding
+:data:`EVENT_DTYPE` chunks in file order; ``stats`` receives counts found while decoding.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from eventtransact.events.io.common import (
+    HEADER_LIMIT,
+    INT16_MAX,
+    PASS_THROUGH,
+    Header,
+    cut_message,
+    events_from,
+    first,
+    header_lines,
+    size_from_values,
+    text,
+)
+from eventtransact.events.types import EVENT_DTYPE, EventFormatError
+
+# ---------------------------------------------------------------------------------------------------------
+# AEDAT 2.0 (jAER, DVS128)
+
+_DVS128_HW = re.compile(r"davis|dvs240|dvs346|dvxplorer|cochlea", re.IGNORECASE)
+
+
+def _aedat2_layout(path: Path) -> tuple[int, str, str]:
+    """Check a jAER AEDAT 2.0 file's header and body length: body offset, chip and hardware interface."""
+    with open(path, "rb") as f:
+        lines = header_lines(f, path, b"#")
+        if not lines or not lines[0].startswith(b"#!AER-DAT2.0"):
+            head = lines[0][:40] if lines else f.read(16)
+            raise EventFormatError(f"{path}: not a jAER AEDAT 2.0 file (starts with {head!r}, "
+                                   "expected '#!AER-DAT2.0')")
+        start = f.tell()
+        texts = [text(line) for line in lines]
+        chip = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# aechip:")), "")
+        hw = next((t.split(":", 1)[1].strip() for t in texts if t.lower().startswith("# hardwareinterface:")), "")
+        if chip and _DVS128_HW.search(chip.rsplit(".", 1)[-1]):
+            raise EventFormatError(f"{path}: AEDAT 2.0 from chip {chip!r}: only DVS128 addresses are supported")
+        body = os.fstat(f.fileno()).st_size - start
+    if body % 8:
+        raise EventFormatError(cut_message(path, "AEDAT 2.0", start, body, 8))
+    return start, chip, hw
+
+
+def aedat2_header(path: Path) -> Header:
+    """A DVS128 (128x128) AEDAT 2.0 file: its chip, hardware interface and body offset."""
+    start, chip, hw = _aedat2_layout(path)
+    meta = {"orientation": "upright: x = 127 - addr_x, y = 127 - addr_y", "header_bytes": start,
+            "chip": chip, "hardware_interface": hw}
+    return Header((128, 128), "format (DVS128)", meta)
+
+
+def decode_aedat2(raw: np.ndarray, path: Path, start: int, first_record: int = 0) -> tuple[np.ndarray, int]:
+    """DVS128 records (big-endian uint32 address, timestamp pairs; record ``first_record`` of the body at
+    byte ``start``) -> upright events and the number of external events dropped.
+
+    ``x = 127 - ((addr >> 1) & 0x7F)``, ``y = 127 - ((addr >> 8) & 0x7F)``, ``p = addr & 1``: the DVS128's
+    address origin is the bottom right of the image. Bit 15 marks external events (dropped); higher bits
+    are an error.
+    """
+    addr, ts = raw[0::2], raw[1::2]
+    high = addr > 0xFFFF
+    if high.any():
+        j = first(high)
+        i = first_record + j
+        raise EventFormatError(
+            f"{path}: record {i} (byte {start + 8 * i}) has address 0x{int(addr[j]):08X}, "
+            "which sets bits above the 16-bit DVS128 address (corrupt file, or not a DVS128 recording)"
+        )
+    ext = (addr & 0x8000) != 0
+    n_ext = int(np.count_nonzero(ext))
+    if n_ext:
+        addr, ts = addr[~ext], ts[~ext]
+    ev = np.empty(addr.shape[0], dtype=EVENT_DTYPE)
+    ev["x"] = 127 - ((addr >> 1) & 0x7F)
+    ev["y"] = 127 - ((addr >> 8) & 0x7F)
+    ev["p"] = addr & 1
+    ev["t"] = ts
+    return ev, n_ext
+
+
+def iter_aedat2(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]:
+    """Events of a jAER AEDAT 2.0 DVS128 recording, ``chunk_events`` records at a time."""
+    start = _aedat2_layout(path)[0]
+    stats.setdefault("external_events_dropped", 0)
+    with open(path, "rb") as f:
+        f.seek(start)
+        record = 0
+        while True:
+            raw = np.fromfile(f, dtype=">u4", count=2 * chunk_events)
+            if raw.shape[0] == 0:
+                return
+            ev, n_ext = decode_aedat2(raw, path, start, record)
+            stats["external_events_dropped"] += n_ext
+            record += raw.shape[0] // 2
+            yield ev
+
+
+# ---------------------------------------------------------------------------------------------------------
+# AEDAT 3.1 (cAER)
+
+_AEDAT3_SOURCES = (
+    (re.compile(r"DVS128|DAVIS128", re.IGNORECASE), (128, 128)),
+    (re.compile(r"DAVIS240|DVS240", re.IGNORECASE), (240, 180)),
+    (re.compile(r"DAVIS346|DVS346", re.IGNORECASE), (346, 260)),
+    (re.compile(r"DAVIS640", re.IGNORECASE), (640, 480)),
+)
+_AEDAT3_HEADER = struct.Struct("<hhiiiiii")
+
+
+def _aedat3_layout(path: Path) -> tuple[int, str]:
+    with open(path, "rb") as f:
+        lines = header_lines(f, path, b"#", end=b"#!END-HEADER")
+        if not lines or not lines[0].startswith(b"#!AER-DAT3.1"):
+            head = lines[0][:40] if lines else f.read(16)
+            raise EventFormatError(f"{path}: not an AEDAT 3.1 file (starts with {head!r}, expected '#!AER-DAT3.1')")
+        if not lines[-1].startswith(b"#!END-HEADER"):
+            raise EventFormatError(f"{path}: AEDAT 3.1 header has no '#!END-HEADER' line")
+        start = f.tell()
+    texts = [text(line) for line in lines]
+    source = next((t.split(":", 1)[1].strip() for t in texts if re.match(r"#-?Source\s+\d+:", t)), "")
+    return start, source
+
+
+def aedat3_header(path: Path) -> Header:
+    """An AEDAT 3.1 file: the sensor named by its '#Source N: <camera>' line (DVS128, DAVIS240/346/640)."""
+    start, source = _aedat3_layout(path)
+    stated = next((size for rx, size in _AEDAT3_SOURCES if rx.search(source)), None)
+    return Header(stated, f"header (source {source!r})", {"source_camera": source, "header_bytes": start})
+
+
+def _aedat3_polarity(data: np.ndarray, overflows: list[int], counts: list[int], path: Path, done: int) -> np.ndarray:
+    words = data.view("<u4")
+    word, ts = words[0::2], words[1::2]
+    neg = ts > 0x7FFFFFFF
+    if neg.any():
+        i = first(neg)
+        raise EventFormatError(f"{path}: polarity event {done + i} has a negative timestamp {int(ts[i]) - 2**32}")
+    ovf = np.repeat(np.asarray(overflows, dtype=np.int64), counts)
+    valid = (word & 1).astype(bool)
+    if not valid.all():
+        word, ts, ovf = word[valid], ts[valid], ovf[valid]
+    return events_from((word >> 17) & 0x7FFF, (word >> 2) & 0x7FFF, (ovf << 31) | ts, (word >> 1) & 1)
+
+
+def iter_aedat3(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]:
+    """Polarity events of an AEDAT 3.1 recording, a few packets (about ``chunk_events`` events) at a time.
+
+    Packets: a 28-byte little-endian header (eventType, eventSource int16; eventSize, eventTSOffset,
+    eventTSOverflow, eventCapacity, eventNumber, eventValid int32) and ``eventNumber * eventSize`` bytes.
+    Polarity events (type 1, 8 bytes): uint32 data with ``valid = data & 1``, ``p = (data >> 1) & 1``,
+    ``y = (data >> 2) & 0x7FFF``, ``x = (data >> 17) & 0x7FFF``, and an int32 timestamp;
+    ``t = (eventTSOverflow << 31) | timestamp``. Invalid events and other packet types are skipped; no axis
+    flip (cAER's origin is already top left).
+    """
+    start, _source = _aedat3_layout(path)
+    stats.setdefault("packets", 0)
+    parts: list[np.ndarray] = []
+    overflows: list[int] = []
+    counts: list[int] = []
+    pending = done = 0
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size - start
+        f.seek(start)
+        off = 0
+        while off < size:
+            head = f.read(28)
+            if len(head) < 28:
+                raise EventFormatError(
+                    f"{path}: AEDAT 3.1 packet header at byte {start + off} is cut after {len(head)} of 28 bytes"
+                )
+            etype, _src, esize, ets_off, ovf, _cap, enum, _valid = _AEDAT3_HEADER.unpack(head)
+            if esize <= 0 or enum < 0 or ovf < 0:
+                raise EventFormatError(
+                    f"{path}: AEDAT 3.1 packet at byte {start + off} has an invalid header "
+                    f"(eventSize={esize}, eventNumber={enum}, eventTSOverflow={ovf})"
+                )
+            nbytes = esize * enum
+            if off + 28 + nbytes > size:
+                raise EventFormatError(
+                    f"{path}: AEDAT 3.1 packet at byte {start + off} promises {nbytes} bytes of events, only "
+                    f"{size - off - 28} remain (file truncated?)"
+                )
+            if etype == 1 and enum:
+                if esize != 8 or ets_off != 4:
+                    raise EventFormatError(
+                        f"{path}: AEDAT 3.1 polarity packet at byte {start + off} has eventSize={esize}, "
+                        f"eventTSOffset={ets_off} (expected 8 and 4)"
+                    )
+                parts.append(np.fromfile(f, dtype=np.uint8, count=nbytes))
+                overflows.append(ovf)
+                counts.append(enum)
+                pending += enum
+            else:
+                f.seek(nbytes, os.SEEK_CUR)
+            off += 28 + nbytes
+            stats["packets"] += 1
+            if pending >= chunk_events:
+                yield _aedat3_polarity(np.concatenate(parts), overflows, counts, path, done)
+                done += pending
+                parts, overflows, counts, pending = [], [], [], 0
+    if parts:
+        yield _aedat3_polarity(np.concatenate(parts), overflows, counts, path, done)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# AEDAT 4.0 (DV) — PyPI `aedat` (Rust), after checking the header and the packet framing here
+
+
+def _aedat4_io_header(path: Path, f: BinaryIO) -> tuple[int, int]:
+    """Check the AEDAT 4.0 IOHeader; return (first packet's offset, data table position or -1).
+
+    The header is a size-prefixed flatbuffer (file identifier 'IOHE'; fields compression,
+    dataTablePosition, infoNode). The ``aedat`` decoder aborts the interpreter on a stream description that
+    is not UTF-8, so that is checked here first.
+    """
+    magic = f.read(14)
+    if not magic.startswith(b"#!AER-DAT4.0"):
+        raise EventFormatError(f"{path}: not an AEDAT 4.0 file (starts with {magic!r}, expected '#!AER-DAT4.0')")
+    offset = f.tell()
+    prefix = f.read(4)
+    if len(prefix) < 4:
+        raise EventFormatError(f"{path}: AEDAT 4.0 file ends inside its header")
+    (size,) = struct.unpack("<I", prefix)
+    buf = f.read(size) if size <= HEADER_LIMIT else b""
+    if len(buf) != size or size < 12:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 header at byte {offset} claims {size} bytes, file holds {len(buf)} of them"
+        )
+
+    def get(pos: int, fmt: str = "<I") -> int:
+        if pos < 0 or pos + struct.calcsize(fmt) > size:
+            raise EventFormatError(f"{path}: AEDAT 4.0 header is malformed (offset {pos} outside its {size} bytes)")
+        return struct.unpack_from(fmt, buf, pos)[0]
+
+    if buf[4:8] != b"IOHE":
+        raise EventFormatError(f"{path}: AEDAT 4.0 header lacks the 'IOHE' identifier (has {buf[4:8]!r})")
+    root = get(0)
+    vtable = root - get(root, "<i")
+    vsize = get(vtable, "<H")
+    table_field = get(vtable + 6, "<H") if vsize >= 8 else 0  # field 1: dataTablePosition (int64)
+    table = get(root + table_field, "<q") if table_field else -1
+    info_field = get(vtable + 8, "<H") if vsize >= 10 else 0  # field 2: infoNode
+    if info_field == 0:
+        raise EventFormatError(f"{path}: AEDAT 4.0 header has no stream description")
+    string = root + info_field + get(root + info_field)
+    length = get(string)
+    if string + 4 + length > size:
+        raise EventFormatError(f"{path}: AEDAT 4.0 header's stream description runs past the header")
+    try:
+        buf[string + 4:string + 4 + length].decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 stream description is not valid UTF-8 (byte {offset + 4 + string + 4 + e.start}); "
+            "not handed to the decoder, which would abort on it"
+        ) from e
+    return offset + 4 + size, table
+
+
+def _aedat4_check_packets(path: Path) -> None:
+    """Walk the packet framing (int32 stream id, uint32 size, then ``size`` bytes) up to the data table or
+    the end of the file. A packet that declares more bytes than remain is refused here: the ``aedat``
+    decoder would allocate the declared size first and abort the interpreter when that fails."""
+    with open(path, "rb") as f:
+        pos, table = _aedat4_io_header(path, f)
+        end = os.fstat(f.fileno()).st_size
+        if 0 < table <= end:
+            end = table
+        k = 0
+        while pos < end:
+            f.seek(pos)
+            head = f.read(8)
+            if len(head) < 8 or pos + 8 > end:
+                raise EventFormatError(
+                    f"{path}: AEDAT 4.0 packet {k} header at byte {pos} is cut ({end - pos} byte(s) before "
+                    f"{'the data table' if end == table else 'the end of the file'}; file truncated?)"
+                )
+            stream_id, size = struct.unpack("<iI", head)
+            if pos + 8 + size > end:
+                raise EventFormatError(
+                    f"{path}: AEDAT 4.0 packet {k} at byte {pos} (stream {stream_id}) declares {size:,} bytes, "
+                    f"only {end - pos - 8:,} remain (file truncated or corrupt)"
+                )
+            pos += 8 + size
+            k += 1
+
+
+def _aedat4_decoder(path: Path):
+    import aedat
+
+    _aedat4_check_packets(path)
+    try:
+        decoder = aedat.Decoder(str(path))
+        streams = decoder.id_to_stream()
+    except PASS_THROUGH:
+        raise
+    except BaseException as e:  # RuntimeError or pyo3_runtime.PanicException
+        raise EventFormatError(
+            f"{path}: the aedat decoder cannot read this file at all ({type(e).__name__}: {e})"
+        ) from e
+    return decoder, streams
+
+
+def aedat4_header(path: Path) -> Header:
+    """An AEDAT 4.0 file: its events stream with the lowest id (width/height give the sensor size)."""
+    _decoder, streams = _aedat4_decoder(path)
+    ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
+    others = sorted({str(s.get("type")) for s in streams.values()} - {"events"})
+    stated = None
+    if ids:
+        info = streams[ids[0]]
+        if info.get("width") and info.get("height"):
+            stated = size_from_values(path, "the events stream", info["width"], info["height"])
+    meta = {"event_stream_id": ids[0] if ids else None, "other_streams": others}
+    return Header(stated, "file (events stream)", meta)
+
+
+def _aedat4_events(c: np.ndarray, path: Path, done: int) -> np.ndarray:
+    for name in ("x", "y"):
+        if c.shape[0] and int(c[name].max()) > INT16_MAX:
+            j = first(c[name] > INT16_MAX)
+            raise EventFormatError(f"{path}: event {done + j} has {name}={int(c[name][j])}, outside any sensor")
+    if c.shape[0] and int(c["t"].max()) > np.iinfo(np.int64).max:
+        raise EventFormatError(f"{path}: event timestamps beyond the int64 range near event {done}")
+    return events_from(c["x"], c["y"], c["t"], c["on"])
+
+
+def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]:
+    """Events of an AEDAT 4.0 recording's first events stream, a few packets (about ``chunk_events``
+    events) at a time; frames, IMU samples and triggers are skipped. Decoder failures, including Rust
+    panics, become :class:`EventFormatError`."""
+    decoder, streams = _aedat4_decoder(path)
+    ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
+    stats.setdefault("packets", 0)
+    if not ids:
+        return
+    sid = ids[0]
+    parts: list[np.ndarray] = []
+    pending = done = 0
+    k = -1
+    it = iter(decoder)
+    while True:
+        try:
+            packet = next(it, None)
+        except PASS_THROUGH:
+            raise
+        except BaseException as e:
+            raise EventFormatError(
+                f"{path}: the aedat decoder failed after {k + 1} packet(s) ({type(e).__name__}: {e})"
+            ) from e
+        if packet is None:
+            break
+        k += 1
+        if packet.get("stream_id") == sid and "events" in packet:
+            parts.append(_aedat4_events(packet["events"], path, done + pending))
+            pending += parts[-1].shape[0]
+            stats["packets"] += 1
+            if pending >= chunk_events:
+                yield parts[0] if len(parts) == 1 else np.concatenate(parts)
+                done += pending
+                parts, pending = [], 0
+    if parts:
+        yield parts[0] if len(parts) == 1 else np.concatenate(parts)
