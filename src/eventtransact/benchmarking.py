@@ -148,9 +148,9 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None) -> dict:
     fit_s = time.perf_counter() - t0
     run_dir = Path(_last_value(out, "run folder:"))
     best = run_dir / "checkpoints" / "best.ckpt"
-    import torch
+    from eventtransact.checkpoint import read_checkpoint
 
-    ckpt = torch.load(best, map_location="cpu", weights_only=False)
+    ckpt = read_checkpoint(best)
     val = next(v for k, v in ckpt["callbacks"].items() if k.startswith("ModelCheckpoint"))["best_model_score"]
     t0 = time.perf_counter()
     out = _cli(["test", *args, f"--ckpt_path={best}"], cwd)

@@ -273,6 +273,44 @@ class VoxelClipDataset(ClipSampling):
         return out
 
 
+#: The globals the MM-SADA split pickles need (found by reading all six): a DataFrame, its block
+#: manager and indexes, and numpy arrays. Nothing else is rebuilt, so a crafted pickle cannot run code.
+SPLIT_PICKLE_GLOBALS = frozenset({
+    ("pandas.core.frame", "DataFrame"),
+    ("pandas.core.internals.managers", "BlockManager"),
+    ("pandas.core.indexes.base", "Index"),
+    ("pandas.core.indexes.base", "_new_Index"),
+    ("pandas.core.indexes.range", "RangeIndex"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),  # the same function, as numpy >= 2 names it
+})
+
+
+def read_split_pickle(path: str | Path) -> Any:
+    """Unpickle a split file admitting only :data:`SPLIT_PICKLE_GLOBALS` (``pd.read_pickle`` would run
+    whatever the file names). Raises ``ValueError`` naming the file and the refused global."""
+    import pickle
+
+    class _SplitUnpickler(pickle.Unpickler):
+        def find_class(self, module: str, name: str) -> Any:
+            if (module, name) not in SPLIT_PICKLE_GLOBALS:
+                raise pickle.UnpicklingError(f"{module}.{name}")
+            return super().find_class(module, name)
+
+    try:
+        with open(path, "rb") as f:
+            return _SplitUnpickler(f).load()
+    except pickle.UnpicklingError as err:
+        raise ValueError(
+            f"{path}: refused to unpickle {err}: a split pickle holds only a pandas DataFrame "
+            f"(allowed: {sorted('.'.join(g) for g in SPLIT_PICKLE_GLOBALS)})"
+        ) from None
+    except (EOFError, AttributeError, ImportError, TypeError) as err:
+        raise ValueError(f"{path}: not a readable split pickle ({type(err).__name__}: {err})") from None
+
+
 class NEPICKitchensDataModule(EventDataModule):
     """N-EPIC Kitchens voxel grids with the paper's protocols.
 
@@ -351,7 +389,9 @@ class NEPICKitchensDataModule(EventDataModule):
         path = self.annotations / f"{domain}_{split}.pkl"
         if not path.is_file():
             raise data_not_found(type(self).__name__, path, LAYOUT, PUBLISHED)
-        df = pd.read_pickle(path)  # the MM-SADA pickles: pandas/numpy objects only
+        df = read_split_pickle(path)
+        if not isinstance(df, pd.DataFrame):
+            raise ValueError(f"{path}: expected a pandas DataFrame, found {type(df).__name__}")
         need = {"video_id", "start_frame", "stop_frame", "verb_class"}
         missing = sorted(need - set(getattr(df, "columns", ())))
         if missing:
