@@ -19,7 +19,7 @@ from eventtransact.checkpoint import TrainedModel  # noqa: E402
 from eventtransact.data.clips import uniform_clip_centers  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
 from eventtransact.events import simulate_gesture  # noqa: E402
-from eventtransact.export import ExportedModel, export_model, metadata_path  # noqa: E402
+from eventtransact.export import ExportedModel, ExportVerificationError, export_model, metadata_path  # noqa: E402
 from eventtransact.models import VTN  # noqa: E402
 
 SPEC = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32)
@@ -92,6 +92,14 @@ def test_export_errors(trained, tmp_path):
         ExportedModel(tmp_path / "lonely.pt")
 
 
+def test_a_failed_verification_removes_the_exported_files(trained, tmp_path):
+    path = tmp_path / "vtn.pt"
+    with pytest.raises(ExportVerificationError, match="verification failed: removed") as err:
+        export_model(trained, "torchscript", path, atol=-1.0, repeats=1)  # no difference passes a negative atol
+    assert not path.exists() and not metadata_path(path).exists()
+    assert str(path) in str(err.value) and str(metadata_path(path)) in str(err.value)
+
+
 def test_cli_export(tmp_path, capsys):
     from eventtransact.cli import main
     from eventtransact.lightning_cli import run_lightning_cli
@@ -117,5 +125,10 @@ def test_cli_export(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "max |logits difference|" in text and "TorchScript" in text and "PyTorch" in text
     assert out.is_file() and metadata_path(out).is_file()
+    failed = tmp_path / "failed.pt"
+    assert main(["export", "--ckpt_path", ckpt, "--output", str(failed), "--atol", "-1"]) == 1
+    err = capsys.readouterr().err
+    assert "verification failed: removed" in err and str(failed) in err
+    assert not failed.exists() and not metadata_path(failed).exists()
     assert main(["export", "--ckpt_path", str(tmp_path / "missing.ckpt"), "--output", str(out)]) == 1
     assert "checkpoint not found" in capsys.readouterr().err

@@ -31,7 +31,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from eventtransact.checkpoint import TrainedModel
     from eventtransact.data.transforms import FrameSpec
 
-__all__ = ["EXPORT_FORMATS", "ExportReport", "ExportedModel", "export_model", "main", "metadata_path"]
+__all__ = ["EXPORT_FORMATS", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "main", "metadata_path"]
 
 EXPORT_FORMATS = ("onnx", "torchscript")
 _SUFFIX_FORMAT = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript", ".torchscript": "torchscript"}
@@ -61,6 +61,10 @@ def _logits_module(model):
             return self.vtn.forward_head(self.vtn.forward_temporal(emb))
 
     return VTNLogits(model).eval()
+
+
+class ExportVerificationError(RuntimeError):
+    """The exported model did not reproduce the PyTorch model's logits, or could not be run; its files were removed."""
 
 
 @dataclass(frozen=True)
@@ -131,8 +135,9 @@ def export_model(
     """Export ``trained.model`` as ``fmt`` (``onnx`` or ``torchscript``) to ``path`` (and ``path.json``).
 
     With ``verify``, the exported model is run on random clips of batch sizes 1 and 3 (the export traced
-    batch size 2) and its logits compared with the PyTorch model's; a difference above ``atol`` raises
-    :class:`RuntimeError`. Both are timed on one clip (median of ``repeats``).
+    batch size 2) and its logits compared with the PyTorch model's; a difference above ``atol``, or a model
+    that cannot be run, raises :class:`ExportVerificationError` after removing the model file and its
+    metadata. Both are timed on one clip (median of ``repeats``).
     """
     import torch
 
@@ -161,6 +166,24 @@ def export_model(
     report = ExportReport(str(path), fmt, str(meta), shape)
     if not verify:
         return report
+    try:
+        report = _verify(model, path, fmt, meta, shape, gen, atol, repeats)
+    except Exception as err:  # an unverified model must not be left as if it were good
+        removed = _remove_exported(path)
+        raise ExportVerificationError(
+            f"{err}\nverification failed: removed {removed} (--no-verify keeps an unverified export)"
+        ) from err
+    except BaseException:  # interrupted: the model is unverified too
+        _remove_exported(path)
+        raise
+    return report
+
+
+def _verify(model, path: Path, fmt: str, meta: Path, shape: tuple[int, ...], gen, atol: float,
+            repeats: int) -> ExportReport:
+    """Run the exported file at ``path`` against ``model`` on random clips; raise ``RuntimeError`` above ``atol``."""
+    import torch
+
     exported = ExportedModel(path)
     diffs = []
     batch_sizes = (1, 3)
@@ -174,13 +197,22 @@ def export_model(
     one_np = one.numpy()
     exported_ms = _median_ms(lambda: exported(one_np), repeats)
     diff = max(diffs)
-    report = ExportReport(str(path), fmt, str(meta), shape, diff, batch_sizes, torch_ms, exported_ms)
     if not diff <= atol:
         raise RuntimeError(
             f"{path}: the exported {fmt} model's logits differ from the PyTorch model's by up to {diff:.3g} "
             f"(tolerance atol={atol:g})"
         )
-    return report
+    return ExportReport(str(path), fmt, str(meta), shape, diff, batch_sizes, torch_ms, exported_ms)
+
+
+def _remove_exported(path: Path) -> str:
+    """Delete an exported model and its metadata; say which files went."""
+    gone = []
+    for p in (path, metadata_path(path)):
+        if p.exists():
+            p.unlink()
+            gone.append(str(p))
+    return " and ".join(gone) or "nothing (no file was written)"
 
 
 class ExportedModel:
