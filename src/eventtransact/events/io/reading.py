@@ -115,16 +115,21 @@ def iter_chunks(
     format: str | None = None,
     chunk_events: int = READ_CHUNK_EVENTS,
     allow_empty: bool = True,
+    max_sensor_size: SensorSize | None = None,
     stats: dict | None = None,
 ) -> Iterator[np.ndarray]:
     """The events of the recording at ``path`` in file order, about ``chunk_events`` at a time
     (:data:`EVENT_DTYPE`; packet-based formats round to whole packets). Memory stays bounded however large
-    the file. Chunks are not validated against a sensor or for order (:func:`read_events` does that);
-    ``stats`` (a dict) receives counts found while decoding (e.g. dropped external events)."""
+    the file. The header is checked first (as :func:`read_header` checks it); chunks are not validated
+    against the sensor or for order (:func:`read_events` does that). ``stats`` (a dict) receives counts
+    found while decoding (e.g. dropped external events)."""
     n = check_chunk_events(chunk_events)
     p = resolve(path)
-    fmt = _format(p, format)
-    stats = {} if stats is None else stats
+    name, _header = read_header(p, format=format, max_sensor_size=max_sensor_size)
+    return _chunks(p, REGISTRY[name], n, {} if stats is None else stats, allow_empty)
+
+
+def _chunks(p: Path, fmt: Format, n: int, stats: dict, allow_empty: bool) -> Iterator[np.ndarray]:
     raw = _wrapped(p, fmt, "read", lambda: iter(fmt.iter_chunks(p, n, stats)))
     return _checked(p, fmt, raw, allow_empty)
 
@@ -198,7 +203,7 @@ def read_events(
     fmt = _format(p, format)
     name, header = read_header(p, format=fmt.name, max_sensor_size=limit)
     stats: dict = {}
-    parts = list(iter_chunks(p, format=name, allow_empty=True, stats=stats))
+    parts = list(_chunks(p, fmt, READ_CHUNK_EVENTS, stats, True))
     return finish(_concat(parts), p, fmt, header, sensor_size=size, limit=limit, sort=sort,
                   allow_empty=allow_empty, meta=stats)
 
