@@ -913,3 +913,72 @@ def test_native_decoders_do_not_crash_in_a_child(tmp_path: Path) -> None:
                        text=True, timeout=120, env=env)
     assert r.returncode == 0, f"decoder crashed the child (rc={r.returncode}): {r.stderr[-2000:]}"
     assert r.stdout.strip().endswith("done 0"), r.stdout
+
+
+# ---------------------------------------------------------------------------------------------------------
+# orientation against independent facts: files written from the format specifications with known pixels,
+# and a real recording whose content has a known up and down
+
+_PIXELS = [(0, 0), (3, 1), (1, 5), (6, 2)]  # (x, y), origin top left, y down; no symmetry maps it to itself
+
+
+def _spec_file(tmp_path: Path, fmt: str) -> Path:
+    """A file holding ON events at _PIXELS (t = 10, 20, ...), encoded as the format's documentation says."""
+    ts = [10 * (i + 1) for i in range(len(_PIXELS))]
+    if fmt == "evt3":  # ADDR_Y (0x0: y), ADDR_X (0x2: x | pol << 11) after TIME_HIGH / TIME_LOW
+        words = [0x8000]
+        for (x, y), t in zip(_PIXELS, ts, strict=True):
+            words += [0x6000 | t, 0x0000 | y, 0x2000 | (1 << 11) | x]
+        return _evt3_file(tmp_path, words, "spec.raw")
+    if fmt == "evt2":  # CD_ON: type 0x1 << 28 | t_low << 22 | x << 11 | y, after TIME_HIGH (0x8)
+        words = [0x8 << 28] + [(0x1 << 28) | (t << 22) | (x << 11) | y for (x, y), t in zip(_PIXELS, ts, strict=True)]
+        p = tmp_path / "spec2.raw"
+        p.write_bytes(b"% evt 2.0\n% geometry 8x8\n" + np.array(words, dtype="<u4").tobytes())
+        return p
+    if fmt == "dat":  # uint32 t, uint32 x (bits 0-13) | y (bits 14-27) | p (bits 28-31)
+        p = tmp_path / "spec.dat"
+        body = b"".join(struct.pack("<II", t, x | (y << 14) | (1 << 28)) for (x, y), t in zip(_PIXELS, ts, strict=True))
+        p.write_bytes(b"% Data file containing CD events.\n% Width 8\n% Height 8\n\x00\x08" + body)
+        return p
+    if fmt == "aedat3":  # cAER polarity event: x << 17 | y << 2 | p << 1 | valid, origin top left
+        return _write_aedat3(tmp_path / "spec.aedat", [(1, 0, [(_pol(x, y, 1), t) for (x, y), t in
+                                                               zip(_PIXELS, ts, strict=True)])])
+    if fmt == "aedat2":
+        # jAER DVS128: the address origin is the sensor's bottom right as seen in the image (jAER flips x and
+        # draws y upwards), so the image pixel (x, y) has address x' = 127 - x, y' = 127 - y
+        p = tmp_path / "spec2.aedat"
+        recs = [struct.pack(">II", ((127 - y) << 8) | ((127 - x) << 1) | 1, t) for (x, y), t in zip(_PIXELS, ts, strict=True)]
+        p.write_bytes(b"#!AER-DAT2.0\r\n# AEChip: ch.unizh.ini.jaer.chip.retina.DVS128\r\n" + b"".join(recs))
+        return p
+    if fmt == "nmnist":  # byte0 = x, byte1 = y, byte2 bit 7 = p, 23-bit t
+        p = tmp_path / "spec.bin"
+        p.write_bytes(b"".join(bytes([x, y, 0x80, 0, t]) for (x, y), t in zip(_PIXELS, ts, strict=True)))
+        return p
+    p = tmp_path / "spec.h5"
+    with h5py.File(p, "w") as h:
+        h["x"], h["y"] = [x for x, _ in _PIXELS], [y for _, y in _PIXELS]
+        h["t"], h["p"] = ts, [1] * len(ts)
+    return p
+
+
+@pytest.mark.parametrize("fmt", ["evt3", "evt2", "dat", "aedat3", "aedat2", "nmnist", "hdf5"])
+def test_orientation_of_files_written_from_the_specification(tmp_path: Path, fmt: str) -> None:
+    s = read_events(_spec_file(tmp_path, fmt))
+    assert [(int(e["x"]), int(e["y"])) for e in s.events] == _PIXELS
+    assert s.events["p"].tolist() == [1] * len(_PIXELS)
+
+
+def test_orientation_of_real_nmnist_digits() -> None:
+    """Over the 1000 N-MNIST samples, a 7 (its bar on top) puts more events in the top half of the image
+    than a 6 or a 2 (their loop and base at the bottom): y grows downwards as the readers promise."""
+    labels = dict(line.split() for line in (DATA / "nmnist_small/train1K.txt").read_text().splitlines()[1:]
+                  if line.strip())
+    top: dict[str, list[float]] = {"2": [], "6": [], "7": []}
+    for sample, digit in labels.items():
+        if digit in top:
+            y = read_events(DATA / f"nmnist_small/{sample}.bs2").events["y"]
+            top[digit].append(float(np.mean(y < 17)))
+    mean = {d: float(np.mean(v)) for d, v in top.items()}
+    assert min(len(v) for v in top.values()) > 50
+    assert mean["7"] > 0.5 > mean["6"] and mean["7"] > 0.5 > mean["2"], mean
+    assert mean["7"] - max(mean["6"], mean["2"]) > 0.05, mean

@@ -71,7 +71,7 @@ def decode_aedat2(raw: np.ndarray, path: Path, start: int, first_record: int = 0
     address origin is the bottom right of the image. Bit 15 marks external events (dropped); higher bits
     are an error.
     """
-    addr, ts = raw[0::2], raw[1::2]
+    addr = raw[0::2].astype(np.uint32)  # native byte order, contiguous: the arithmetic below runs on it
     high = addr > 0xFFFF
     if high.any():
         j = first(high)
@@ -80,14 +80,16 @@ def decode_aedat2(raw: np.ndarray, path: Path, start: int, first_record: int = 0
             f"{path}: record {i} (byte {start + 8 * i}) has address 0x{int(addr[j]):08X}, "
             "which sets bits above the 16-bit DVS128 address (corrupt file, or not a DVS128 recording)"
         )
-    ext = (addr & 0x8000) != 0
+    a = addr.astype(np.int16)  # 16 bits from here on
+    ts = raw[1::2]
+    ext = a < 0  # bit 15: an external event
     n_ext = int(np.count_nonzero(ext))
     if n_ext:
-        addr, ts = addr[~ext], ts[~ext]
-    ev = np.empty(addr.shape[0], dtype=EVENT_DTYPE)
-    ev["x"] = 127 - ((addr >> 1) & 0x7F)
-    ev["y"] = 127 - ((addr >> 8) & 0x7F)
-    ev["p"] = addr & 1
+        a, ts = a[~ext], ts[~ext]
+    ev = np.empty(a.shape[0], dtype=EVENT_DTYPE)
+    ev["x"] = 127 - ((a >> 1) & 0x7F)
+    ev["y"] = 127 - ((a >> 8) & 0x7F)
+    ev["p"] = a & 1
     ev["t"] = ts
     return ev, n_ext
 
@@ -97,10 +99,11 @@ def iter_aedat2(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     start = _aedat2_layout(path)[0]
     stats.setdefault("external_events_dropped", 0)
     with open(path, "rb") as f:
+        records = (os.fstat(f.fileno()).st_size - start) // 8
         f.seek(start)
         record = 0
-        while True:
-            raw = np.fromfile(f, dtype=">u4", count=2 * chunk_events)
+        while record < records:
+            raw = np.fromfile(f, dtype=">u4", count=2 * min(chunk_events, records - record))
             if raw.shape[0] == 0:
                 return
             ev, n_ext = decode_aedat2(raw, path, start, record)
@@ -298,10 +301,16 @@ def _aedat4_check_packets(path: Path) -> None:
             k += 1
 
 
-def _aedat4_decoder(path: Path):
+def _aedat4_decoder(path: Path, *, packets: bool):
+    """An ``aedat.Decoder`` and its streams, after checking the IOHeader (and, if ``packets``, the framing
+    of every packet, which must precede iterating the decoder)."""
     import aedat
 
-    _aedat4_check_packets(path)
+    if packets:
+        _aedat4_check_packets(path)
+    else:
+        with open(path, "rb") as f:
+            _aedat4_io_header(path, f)
     try:
         decoder = aedat.Decoder(str(path))
         streams = decoder.id_to_stream()
@@ -316,7 +325,7 @@ def _aedat4_decoder(path: Path):
 
 def aedat4_header(path: Path) -> Header:
     """An AEDAT 4.0 file: its events stream with the lowest id (width/height give the sensor size)."""
-    _decoder, streams = _aedat4_decoder(path)
+    _decoder, streams = _aedat4_decoder(path, packets=False)
     ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
     others = sorted({str(s.get("type")) for s in streams.values()} - {"events"})
     stated = None
@@ -328,21 +337,34 @@ def aedat4_header(path: Path) -> Header:
     return Header(stated, "file (events stream)", meta)
 
 
-def _aedat4_events(c: np.ndarray, path: Path, done: int) -> np.ndarray:
-    for name in ("x", "y"):
-        if c.shape[0] and int(c[name].max()) > INT16_MAX:
-            j = first(c[name] > INT16_MAX)
-            raise EventFormatError(f"{path}: event {done + j} has {name}={int(c[name][j])}, outside any sensor")
-    if c.shape[0] and int(c["t"].max()) > np.iinfo(np.int64).max:
-        raise EventFormatError(f"{path}: event timestamps beyond the int64 range near event {done}")
-    return events_from(c["x"], c["y"], c["t"], c["on"])
+def _aedat4_chunk(packets: list[np.ndarray], path: Path, done: int) -> np.ndarray:
+    """The decoder's packets (fields t uint64, x, y uint16, on bool) copied once into one EVENT_DTYPE chunk."""
+    ev = np.empty(sum(int(c.shape[0]) for c in packets), dtype=EVENT_DTYPE)
+    o = 0
+    for c in packets:
+        m = int(c.shape[0])
+        if m == 0:
+            continue
+        for name in ("x", "y"):
+            if int(c[name].max()) > INT16_MAX:
+                j = first(c[name] > INT16_MAX)
+                raise EventFormatError(f"{path}: event {done + o + j} has {name}={int(c[name][j])}, outside any sensor")
+        if int(c["t"].max()) > np.iinfo(np.int64).max:
+            raise EventFormatError(f"{path}: event timestamps beyond the int64 range near event {done + o}")
+        seg = ev[o : o + m]
+        seg["x"] = c["x"]
+        seg["y"] = c["y"]
+        seg["t"] = c["t"]
+        seg["p"] = c["on"]
+        o += m
+    return ev
 
 
 def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]:
     """Events of an AEDAT 4.0 recording's first events stream, a few packets (about ``chunk_events``
     events) at a time; frames, IMU samples and triggers are skipped. Decoder failures, including Rust
     panics, become :class:`EventFormatError`."""
-    decoder, streams = _aedat4_decoder(path)
+    decoder, streams = _aedat4_decoder(path, packets=True)
     ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
     stats.setdefault("packets", 0)
     if not ids:
@@ -365,12 +387,12 @@ def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
             break
         k += 1
         if packet.get("stream_id") == sid and "events" in packet:
-            parts.append(_aedat4_events(packet["events"], path, done + pending))
-            pending += parts[-1].shape[0]
+            parts.append(packet["events"])
+            pending += int(parts[-1].shape[0])
             stats["packets"] += 1
             if pending >= chunk_events:
-                yield parts[0] if len(parts) == 1 else np.concatenate(parts)
+                yield _aedat4_chunk(parts, path, done)
                 done += pending
                 parts, pending = [], 0
     if parts:
-        yield parts[0] if len(parts) == 1 else np.concatenate(parts)
+        yield _aedat4_chunk(parts, path, done)

@@ -39,15 +39,17 @@ def iter_nmnist(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     overflows = 0
     leading_zeros = True
     stats.setdefault("overflow_markers", 0)
+    done = 0
     with open(path, "rb") as f:
-        while True:
-            raw = np.fromfile(f, dtype=np.uint8, count=5 * chunk_events)
+        while done < size:
+            raw = np.fromfile(f, dtype=np.uint8, count=min(5 * chunk_events, size - done))
             if raw.shape[0] == 0:
                 return
+            done += raw.shape[0]
             if leading_zeros:
                 if raw.any():
                     leading_zeros = False
-                elif f.tell() >= size:
+                elif done >= size:
                     raise EventFormatError(f"{path}: the file holds only zero bytes (not an N-MNIST recording)")
             r = raw.reshape(-1, 5)
             t = ((r[:, 2].astype(np.int64) & 0x7F) << 16) | (r[:, 3].astype(np.int64) << 8) | r[:, 4]

@@ -129,25 +129,47 @@ def check_declared(path: Path, what: str, n_events: int, nbytes: int, limit: int
 
 def header_lines(f: BinaryIO, path: Path, marker: bytes, *, end: bytes | None = None) -> list[bytes]:
     """Read the lines starting with ``marker`` at the current position (each up to and including b'\\n');
-    stop before the first line not starting with it, or after a line starting with ``end``."""
-    lines: list[bytes] = []
+    stop before the first line not starting with it, or after a line starting with ``end``. The file is
+    left at the first byte after the header."""
     start = f.tell()
+    buf = b""
+    pos = 0
+    eof = False
+    lines: list[bytes] = []
+
+    def more() -> bool:
+        nonlocal buf, eof
+        if eof:
+            return False
+        block = f.read(1 << 16)
+        eof = len(block) < 1 << 16
+        buf += block
+        return bool(block)
+
     while True:
-        pos = f.tell()
-        c = f.read(1)
-        if c != marker:
-            f.seek(pos)
-            return lines
-        line = c + f.readline(HEADER_LIMIT)
-        if not line.endswith(b"\n"):
+        if pos >= len(buf) and not more():
+            break
+        if buf[pos : pos + 1] != marker:
+            break
+        nl = buf.find(b"\n", pos)
+        while nl < 0 and len(buf) - pos <= HEADER_LIMIT and more():
+            nl = buf.find(b"\n", pos)
+        if nl < 0:
+            if len(buf) - pos > HEADER_LIMIT:
+                raise EventFormatError(f"{path}: header longer than {HEADER_LIMIT} bytes (not an event recording?)")
             raise EventFormatError(
-                f"{path}: header line at byte {pos} is not terminated by a newline (file cut inside the header?)"
+                f"{path}: header line at byte {start + pos} is not terminated by a newline (file cut inside the "
+                "header?)"
             )
+        line = buf[pos : nl + 1]
         lines.append(line)
+        pos = nl + 1
         if end is not None and line.startswith(end):
-            return lines
-        if f.tell() - start > HEADER_LIMIT:
+            break
+        if pos > HEADER_LIMIT:
             raise EventFormatError(f"{path}: header longer than {HEADER_LIMIT} bytes (not an event recording?)")
+    f.seek(start + pos)
+    return lines
 
 
 def text(line: bytes) -> str:

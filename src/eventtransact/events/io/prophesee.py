@@ -152,15 +152,18 @@ def _raw_words(path: Path, want: str, start: int, chunk_words: int) -> Iterator[
     """(index of the first word, words) for successive chunks of a RAW body, each checked for valid types."""
     dtype, shift, types, word_bytes = ("<u4", 28, _EVT2_TYPES, 4) if want == "evt2" else ("<u2", 12, _EVT3_TYPES, 2)
     label = "EVT 2.0" if want == "evt2" else "EVT 3.0"
+    valid = np.zeros(16, dtype=bool)
+    valid[types] = True
     done = 0
     with open(path, "rb") as f:
+        total = (os.fstat(f.fileno()).st_size - start) // word_bytes
         f.seek(start)
-        while True:
-            words = np.fromfile(f, dtype=dtype, count=chunk_words)
+        while done < total:
+            words = np.fromfile(f, dtype=dtype, count=min(chunk_words, total - done))
             if words.shape[0] == 0:
                 return
             kinds = words >> shift
-            bad = ~np.isin(kinds, types)
+            bad = ~valid[kinds]
             if bad.any():
                 i = done + first(bad)
                 raise EventFormatError(
@@ -388,10 +391,11 @@ def iter_dat(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]
     prev: int | None = None
     wraps = 0
     with open(path, "rb") as f:
+        total = (os.fstat(f.fileno()).st_size - start) // 8
         f.seek(start)
         done = 0
-        while True:
-            rec = np.fromfile(f, dtype="<u4", count=2 * chunk_events).reshape(-1, 2)
+        while done < total:
+            rec = np.fromfile(f, dtype="<u4", count=2 * min(chunk_events, total - done)).reshape(-1, 2)
             if rec.shape[0] == 0:
                 return
             t = rec[:, 0].astype(np.int64)
