@@ -55,7 +55,8 @@ data:
     split_seed: 0
     sample_length_ms: 2000
     sample_stride_ms: 1000
-    # "auto": <root>/.eventtransact_cache, or the user cache when root is read-only; null: no cache
+    # "auto": the user cache folder ($XDG_CACHE_HOME/eventtransact or ~/.cache/eventtransact), never inside root;
+    # a path: that folder; null: no cache
     cache_dir: auto
     batch_size: 8
     num_workers: 1

@@ -5,11 +5,18 @@ as a ``.npy`` file that later loads memory-map. An entry is keyed by the source'
 and modification time, the reader options and :data:`READER_VERSION`, so a changed file or reader
 gets a new entry (the stale one is removed; a rewrite that keeps both the size and the modification
 time, e.g. a copy with preserved times, is not noticed: delete the cache folder then). A small ``.json`` beside each entry holds the sensor size
-and time range, so a data module can plan samples without touching the events.
+and time range, so a data module can plan samples without touching the events, and what the ``.npy``
+must be: its byte count, event count and a checksum of its first and last :data:`CHECK_BYTES` bytes.
+An entry that does not match (a 0-byte file left by a crash, another recording copied over it) is
+decoded again with a :class:`CacheWarning` naming the entry and its source.
 
-Writers put every file under a temporary name in the cache folder and ``os.replace`` it into place, so
-two processes filling the cache at once never leave a half-written entry (the last writer wins; both
-wrote the same bytes).
+Writers put every file under a temporary name in the cache folder, ``fsync`` it and ``os.replace`` it
+into place, so two processes filling the cache at once never leave a half-written entry (the last writer
+wins; both wrote the same bytes), and a crash leaves either the old entry or the complete new one.
+
+The default cache (``cache_dir: auto``) is the user's cache folder (:func:`user_cache_dir`), never a
+folder inside a data set (which may be shared or read-only); entries are keyed by the source's absolute
+path, so one folder serves every data set.
 
 ``eventtransact cache --config CFG [--data.root PATH]`` fills the cache of a configured data set ahead
 of training (:func:`main`).
@@ -36,8 +43,12 @@ from eventtransact.events import EventStream, read_events
 
 #: Bump when any reader's output changes (decoding, validation, sensor size), so old entries are not reused.
 READER_VERSION = 1
-#: The folder name of the default cache inside a data set's root.
+#: Version of the entry layout (the ``.json`` facts that check the ``.npy``); part of the key.
+ENTRY_VERSION = 2
+#: The folder name an older version put inside a data set's root (data set scanners still skip it).
 CACHE_DIRNAME = ".eventtransact_cache"
+#: Bytes at each end of an entry's ``.npy`` covered by its checksum (the header and the first and last events).
+CHECK_BYTES = 8192
 #: ``cache_dir`` value that picks the default location (see :func:`resolve_cache_dir`).
 AUTO = "auto"
 
@@ -48,8 +59,20 @@ _DECODED = [0]
 _PROGRESS = [True]
 
 
+class CacheWarning(UserWarning):
+    """A cache entry was damaged or did not match its source and is decoded again."""
+
+
 def user_cache_dir() -> Path:
-    """The per-user fallback cache folder (``$XDG_CACHE_HOME/eventtransact/events``, else ``~/.cache/...``)."""
+    """The user's event cache: ``$XDG_CACHE_HOME/eventtransact/events``, else ``~/.cache/eventtransact/events``
+    (the platform's cache folder through ``platformdirs`` where that package is installed)."""
+    if not os.environ.get("XDG_CACHE_HOME"):
+        try:
+            import platformdirs
+        except ImportError:
+            pass
+        else:
+            return Path(platformdirs.user_cache_dir("eventtransact", appauthor=False)) / "events"
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "eventtransact" / "events"
 
@@ -57,17 +80,13 @@ def user_cache_dir() -> Path:
 def resolve_cache_dir(cache_dir: str | os.PathLike | None, root: str | os.PathLike) -> Path | None:
     """Where a data set rooted at ``root`` caches decoded events.
 
-    ``None``: no cache (every load decodes the file). ``"auto"``: ``<root>/.eventtransact_cache`` when
-    ``root`` is writable, else :func:`user_cache_dir` (entries are keyed by absolute path, so one folder
-    serves every data set). Anything else: that folder.
+    ``None``: no cache (every load decodes the file). ``"auto"``: :func:`user_cache_dir`, whatever
+    ``root`` is (nothing is written into a data set). Anything else: that folder.
     """
     if cache_dir is None:
         return None
     if str(cache_dir) != AUTO:
         return Path(cache_dir).expanduser().absolute()
-    root = Path(root).expanduser().absolute()
-    if root.is_dir() and os.access(root, os.W_OK | os.X_OK):
-        return root / CACHE_DIRNAME
     return user_cache_dir()
 
 
@@ -85,6 +104,7 @@ def _options(format: str | None, sensor_size: Sequence[int] | None, sort: bool, 
         "sort": bool(sort),
         "allow_empty": bool(allow_empty),
         "reader_version": READER_VERSION,
+        "entry_version": ENTRY_VERSION,
     }
 
 
@@ -96,16 +116,88 @@ def _entry_stem(src: Path, st: os.stat_result, options: dict) -> tuple[str, str]
     return f"{prefix}{state}-{_digest(options, 8)}", prefix
 
 
-def _atomic_write(path: Path, write) -> None:
-    """Write ``path`` through a temporary file in the same folder, then rename it into place."""
+def _write_temp(path: Path, write) -> Path:
+    """Write a temporary file beside ``path`` with ``write(f)`` and fsync it; return its path."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "wb") as f:
             write(f)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    """Rename ``tmp`` into place and fsync the folder (best effort), so the rename survives a crash."""
+    try:
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+    except OSError:  # e.g. a platform without directory descriptors
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write ``path`` through a temporary file in the same folder, fsynced, then rename it into place."""
+    _commit(_write_temp(path, write), path)
+
+
+def _fingerprint(npy: Path) -> tuple[int, str]:
+    """(byte count, sha1 of the first and last :data:`CHECK_BYTES` bytes) of a file."""
+    h = hashlib.sha1()
+    with open(npy, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        h.update(f.read(CHECK_BYTES))
+        if size > CHECK_BYTES:
+            f.seek(max(CHECK_BYTES, size - CHECK_BYTES))
+            h.update(f.read(CHECK_BYTES))
+    return size, h.hexdigest()
+
+
+def _npy_shape(npy: Path) -> tuple[int, ...]:
+    """The array shape in a ``.npy`` header (``ValueError`` for a file that is not one)."""
+    fmt = np.lib.format
+    with open(npy, "rb") as f:
+        version = fmt.read_magic(f)
+        read = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(version)
+        if read is None:
+            raise ValueError(f"unsupported .npy version {version}")
+        return tuple(read(f)[0])
+
+
+def entry_problem(npy: Path, info: dict) -> str | None:
+    """Why the ``.npy`` entry does not match its ``.json`` facts (``None``: it does): missing, a byte count,
+    an event count in its header or a checksum other than what was written."""
+    try:
+        size, digest = _fingerprint(npy)
+    except FileNotFoundError:
+        return "the file is missing"
+    except OSError as err:
+        return f"unreadable ({err})"
+    if size != info.get("npy_bytes"):
+        return f"{size} bytes, expected {info.get('npy_bytes')}"
+    try:
+        shape = _npy_shape(npy)
+    except (OSError, ValueError, EOFError) as err:
+        return f"not a .npy file ({err})"
+    want_n = int(info.get("n_events", -1))
+    if shape != (want_n,):
+        return f"holds {shape[0] if shape else 0} events, expected {want_n}"
+    if digest != info.get("npy_checksum"):
+        return "its checksum differs from the one written (another recording's events?)"
+    return None
 
 
 def _write_bytes(data: bytes, f) -> None:
@@ -192,17 +284,26 @@ def ensure_cached(
         npy, meta = folder / f"{stem}.npy", folder / f"{stem}.json"
         if npy.exists():
             info = _read_info(meta)
-            if info is not None:
+            problem = "its .json is missing or unreadable" if info is None else entry_problem(npy, info)
+            if problem is None:
                 return CacheEntry(npy, info, decoded=False)
+            warnings.warn(CacheWarning(f"damaged cache entry {npy} of {src}: {problem}; decoding {src} again"),
+                          stacklevel=2)
         stream = read_events(src, format=format, sensor_size=sensor_size, sort=sort, allow_empty=allow_empty)
         st2 = src.stat()
         if (st2.st_size, st2.st_mtime_ns) != (st.st_size, st.st_mtime_ns):
             continue  # the file changed while it was read: decode it again
         info = _info_of(stream, src, st)
         folder.mkdir(parents=True, exist_ok=True)
-        # the .json first: whoever sees the .npy finds its .json
-        _atomic_write(meta, partial(_write_bytes, json.dumps(info, indent=1).encode()))
-        _atomic_write(npy, partial(_write_npy, np.ascontiguousarray(stream.events)))
+        tmp = _write_temp(npy, partial(_write_npy, np.ascontiguousarray(stream.events)))
+        try:
+            info["npy_bytes"], info["npy_checksum"] = _fingerprint(tmp)
+            # the .json first: whoever sees the .npy finds its .json
+            _atomic_write(meta, partial(_write_bytes, json.dumps(info, indent=1).encode()))
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        _commit(tmp, npy)
         _remove_stale(folder, prefix, prefix + stem[len(prefix):].split("-")[0])
         _DECODED[0] += 1
         return CacheEntry(npy, info, decoded=True)
@@ -218,11 +319,12 @@ def is_cached(
     sort: bool = False,
     allow_empty: bool = False,
 ) -> bool:
-    """Whether a valid entry for the current version of ``path`` exists (no decoding)."""
+    """Whether a valid entry for the current version of ``path`` exists and matches its facts (no decoding)."""
     src = Path(path).expanduser().absolute()
     stem, _ = _entry_stem(src, src.stat(), _options(format, sensor_size, sort, allow_empty))
     npy = Path(cache_dir) / f"{stem}.npy"
-    return npy.exists() and _read_info(npy.with_suffix(".json")) is not None
+    info = _read_info(npy.with_suffix(".json")) if npy.exists() else None
+    return info is not None and entry_problem(npy, info) is None
 
 
 def _map(entry: CacheEntry) -> np.ndarray:
@@ -247,7 +349,9 @@ def load_source(
     entry = ensure_cached(path, cache_dir, **kw)
     try:
         events = _map(entry)
-    except (OSError, ValueError):  # a damaged entry (e.g. a full disk): drop it and decode again
+    except (OSError, ValueError, EOFError) as err:  # damaged after the check: drop it and decode again
+        warnings.warn(CacheWarning(f"damaged cache entry {entry.events_path} of {path}: {err}; decoding {path} again"),
+                      stacklevel=2)
         entry.events_path.unlink(missing_ok=True)
         entry = ensure_cached(path, cache_dir, **kw)
         events = _map(entry)

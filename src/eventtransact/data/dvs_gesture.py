@@ -135,8 +135,9 @@ class DVSGestureDataModule(EventDataModule):
             The authors' released code used 500 (and count frames with ``rho = 5 ms`` every 25 ms:
             ``frames: {rho_us: 5000, spacing_us: 25000, normalize: none}``), where this project's
             defaults follow the paper's text.
-        cache_dir: decoded-events cache (``"auto"``: ``<root>/.eventtransact_cache`` or the user cache when
-            ``root`` is read-only; ``None``: off, each gesture then decodes its whole session file).
+        cache_dir: decoded-events cache (``"auto"``: the user cache folder, ``$XDG_CACHE_HOME/eventtransact``
+            or ``~/.cache/eventtransact``, never inside ``root``; a path: that folder; ``None``: off, each
+            gesture then decodes its whole session file).
         (other arguments: see :class:`~eventtransact.data.base.EventDataModule`)
     """
 

@@ -84,8 +84,9 @@ class EventFolderDataModule(EventDataModule):
             first recording's reader states; another stated size is an error naming both files.
             Sizes inferred from the events (formats that state none) take the largest.
         format, sort: passed to ``read_events`` (``None``: detected per file).
-        cache_dir: decoded-events cache (``"auto"``: ``<root>/.eventtransact_cache`` or the user cache
-            when ``root`` is read-only; ``None``: decode on every load, and every recording once at setup).
+        cache_dir: decoded-events cache (``"auto"``: the user cache folder, ``$XDG_CACHE_HOME/eventtransact``
+            or ``~/.cache/eventtransact``, never inside ``root``; a path: that folder; ``None``: decode on
+            every load, and every recording once at setup).
 
     No validation split (``val_fraction: 0`` or an empty ``val_list``): validation runs on the training
     recordings without augmentation (see :func:`val_fallback`), never on the test set.
