@@ -1,0 +1,97 @@
+"""Reader reliability: every reader, whole-file and chunked, over mutated recordings in a memory-limited child.
+
+Seeds are the real recordings in ../shared/data (prefixes of the larger ones) and synthetic AEDAT 3.1,
+.npy, .npz and HDF5 files; each mutant gets 1-4 byte flips, cuts, insertions or deletions (half in the
+first 4 KiB). Each file is read with ``read_events`` and with ``iter_chunks`` (the streaming path) in a
+child process limited by ``resource.setrlimit(RLIMIT_AS)``; the outcomes are counted per format and path.
+Allowed: a stream, or an ``EventFormatError`` naming the file. Anything else (another exception, a signal,
+a timeout) is listed under ``unexpected``.
+
+Writes ``benchmarks/results/fuzz_readers.json`` and ``.md``; ``--update-readme`` puts the Markdown table
+into README.md's Reliability section (between its fuzz_readers markers). Usage:
+``python benchmarks/fuzz_readers.py [--per-format 300] [--seed 0] [--quick] [--update-readme]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+from eventtransact.benchmarking import cpu_model, write_json
+from eventtransact.events.io.fuzz import CHILD_MEMORY, fuzz
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+DATA = ROOT.parent / "shared" / "data"
+START, END = "<!-- fuzz_readers:start -->", "<!-- fuzz_readers:end -->"
+
+
+def markdown(result: dict) -> str:
+    """The results as a Markdown table: per format, files and outcomes of both paths."""
+    rep = result["report"]
+    lines = [
+        f"{sum(rep['files'].values()):,} mutated files ({result['per_format']} per reader, seed {result['seed']}), "
+        f"each read whole (`read_events`) and in chunks (`iter_chunks`) in a child limited to "
+        f"{rep['memory_limit_bytes'] / 2**30:.0f} GiB of address space; peak RSS "
+        f"{rep['peak_rss_bytes'] / 2**20:.0f} MiB; {result['seconds']:.0f} s on {result['machine']['cpu']}.",
+        "",
+        "| reader | files | whole: stream | whole: EventFormatError | chunked: stream | chunked: EventFormatError "
+        "| other exception, signal or timeout |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for fmt, n in rep["files"].items():
+        o = rep["outcomes"][fmt]
+        other = sum(v for mode in ("read", "chunks") for k, v in o[mode].items() if k not in ("ok", "EventFormatError"))
+        lines.append(
+            f"| {fmt} | {n} | {o['read'].get('ok', 0)} | {o['read'].get('EventFormatError', 0)} | "
+            f"{o['chunks'].get('ok', 0)} | {o['chunks'].get('EventFormatError', 0)} | {other} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def update_readme(md: str, readme: Path = ROOT / "README.md") -> None:
+    text = readme.read_text()
+    if START not in text or END not in text:
+        raise SystemExit(f"{readme}: no {START} ... {END} markers to fill")
+    head, rest = text.split(START, 1)
+    _old, tail = rest.split(END, 1)
+    readme.write_text(head + START + "\n" + md + END + tail)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--per-format", type=int, default=300, help="mutants per reader")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--memory", type=int, default=CHILD_MEMORY, help="child address-space limit (bytes)")
+    parser.add_argument("--timeout", type=float, default=300.0, help="seconds a child may run (then: a hang)")
+    parser.add_argument("--quick", action="store_true", help="20 mutants per reader, results *-quick.*")
+    parser.add_argument("--update-readme", action="store_true", help="fill README.md's Reliability table")
+    args = parser.parse_args()
+    per = 20 if args.quick else args.per_format
+    t0 = time.perf_counter()
+    report = fuzz(per, DATA if DATA.is_dir() else None, seed=args.seed, memory=args.memory, timeout=args.timeout)
+    result = {
+        "machine": {"cpu": cpu_model(), "platform": platform.platform(), "python": platform.python_version()},
+        "per_format": per,
+        "seed": args.seed,
+        "seconds": time.perf_counter() - t0,
+        "report": report.as_dict(),
+        "unexpected": report.unexpected(),
+    }
+    stem = "fuzz_readers-quick" if args.quick else "fuzz_readers"
+    write_json(RESULTS / f"{stem}.json", result)
+    md = markdown(result)
+    (RESULTS / f"{stem}.md").write_text("# Reader fuzzing\n\n" + md)
+    print(md)
+    if result["unexpected"]:
+        print("unexpected outcomes:", json.dumps(result["unexpected"], indent=1))
+    if args.update_readme and not args.quick:
+        update_readme(md)
+    return 1 if result["unexpected"] else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
