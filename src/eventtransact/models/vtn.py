@@ -45,6 +45,25 @@ class LoadReport:
     unexpected_keys: list[str] = field(default_factory=list)  # in the file, not in the model
     adapted_keys: list[str] = field(default_factory=list)  # first conv (in_chans) or pos_embed (img_size)
     mismatched_keys: list[str] = field(default_factory=list)  # same name, shape not adaptable: skipped
+    loaded: int = 0  # tensors copied into the model (adapted ones included)
+    ignored_keys: list[str] = field(default_factory=list)  # unexpected but known: the classifier, a wrapper's other parts
+
+    @property
+    def foreign_keys(self) -> list[str]:
+        """Unexpected keys that are neither the classifier nor outside the stripped wrapper prefix."""
+        ignored = set(self.ignored_keys)
+        return [k for k in self.unexpected_keys if k not in ignored]
+
+    @property
+    def fits(self) -> bool:
+        """Every tensor of the model came from the file and the file holds nothing foreign to it."""
+        return not (self.missing_keys or self.mismatched_keys or self.foreign_keys)
+
+    def __str__(self) -> str:
+        text = (f"pretrained weights {self.path}: loaded {self.loaded} tensors (adapted: {self.adapted_keys or 'none'}); "
+                f"{len(self.missing_keys)} missing, {len(self.foreign_keys)} unexpected, "
+                f"{len(self.mismatched_keys)} mismatched")
+        return text + (f", {len(self.ignored_keys)} ignored (classifier / other modules)" if self.ignored_keys else "")
 
 
 def _read_state_dict(path: Path) -> dict[str, Tensor]:
@@ -68,16 +87,25 @@ def _read_state_dict(path: Path) -> dict[str, Tensor]:
 _KNOWN_PREFIXES = ("model.spatial.model.", "spatial.model.", "model.", "backbone.", "encoder.")
 
 
-def _strip_prefix(state: dict[str, Tensor], own_keys: set[str]) -> dict[str, Tensor]:
-    """Strip the wrapper prefix (e.g. ``spatial.model.`` of a VTN checkpoint) that matches most keys."""
+def _strip_prefix(state: dict[str, Tensor], own_keys: set[str]) -> tuple[dict[str, Tensor], str]:
+    """Strip the wrapper prefix (e.g. ``spatial.model.`` of a VTN checkpoint) that matches most keys;
+    returns the state and the prefix (``""``: none)."""
 
     def matches(prefix: str) -> int:
         return sum(k.startswith(prefix) and k[len(prefix) :] in own_keys for k in state)
 
     best = max(_KNOWN_PREFIXES, key=matches)
     if matches(best) <= matches(""):
-        return state
-    return {(k[len(best) :] if k.startswith(best) else k): v for k, v in state.items()}
+        return state, ""
+    return {(k[len(best) :] if k.startswith(best) else k): v for k, v in state.items()}, best
+
+
+def _classifier_prefixes(model: nn.Module) -> tuple[str, ...]:
+    """Key prefixes of the timm model's classifier (removed here: ``num_classes=0``), e.g. ``("head.",)``."""
+    cfg = getattr(model, "pretrained_cfg", None) or {}
+    names = cfg.get("classifier") or ("head", "fc", "classifier")
+    names = [names] if isinstance(names, str) else list(names)
+    return tuple(f"{n}." for n in names)
 
 
 def _first_conv_keys(model: nn.Module) -> set[str] | None:
@@ -95,7 +123,7 @@ def _adapt_conv(weight: Tensor, in_chans: int) -> Tensor:
     return adapt_input_conv(in_chans, weight)  # older timm: assumes 3 source channels
 
 
-def load_pretrained_weights(model: nn.Module, path: str | Path) -> LoadReport:
+def load_pretrained_weights(model: nn.Module, path: str | Path, strict: bool = True) -> LoadReport:
     """Load a local timm/torch state dict (``.pth``, ``.pt``, ``.bin``, ``.safetensors``) into ``model``.
 
     The first convolution is adapted to the model's input channels with timm's ``adapt_input_conv``
@@ -104,6 +132,11 @@ def load_pretrained_weights(model: nn.Module, path: str | Path) -> LoadReport:
     file was trained at another image size. Keys of the classifier and other unmatched keys are left
     out; everything is listed in the returned :class:`LoadReport` and logged. Keys may carry a wrapper
     prefix (``module.``, ``spatial.model.`` of a saved VTN, ``model.``, ...): the one that matches is stripped.
+
+    ``strict`` (the default): the file must fit the model, i.e. every tensor of the model is loaded
+    (adapted where described above) and the file holds nothing else but the classifier (and, in a wrapped
+    file, the wrapper's other modules); otherwise a ``ValueError`` says what is missing, unexpected or
+    mismatched and nothing is loaded. ``strict=False`` loads what fits and reports the rest.
     """
     path = Path(path).expanduser()
     if not path.is_file():
@@ -111,7 +144,9 @@ def load_pretrained_weights(model: nn.Module, path: str | Path) -> LoadReport:
             f"pretrained weights not found: {path} (give a local .pth/.bin/.safetensors file)"
         )
     own = model.state_dict()
-    state = _strip_prefix(_read_state_dict(path), set(own))
+    raw = _read_state_dict(path)
+    state, prefix = _strip_prefix(raw, set(own))
+    outside = {k for k in raw if prefix and not k.startswith(prefix)}  # keys of the wrapper's other modules
     first_conv = _first_conv_keys(model)
     to_load: dict[str, Tensor] = {}
     adapted: list[str] = []
@@ -140,20 +175,35 @@ def load_pretrained_weights(model: nn.Module, path: str | Path) -> LoadReport:
             adapted.append(key)
         else:
             mismatched.append(f"{key}: file {tuple(value.shape)} vs model {tuple(target.shape)}")
-    result = model.load_state_dict(to_load, strict=False)
+    unexpected = [k for k in state if k not in own]
+    head = _classifier_prefixes(model)
     report = LoadReport(
         path=str(path),
-        missing_keys=list(result.missing_keys),
-        unexpected_keys=[k for k in state if k not in own],
+        missing_keys=[k for k in own if k not in to_load],
+        unexpected_keys=unexpected,
         adapted_keys=adapted,
         mismatched_keys=mismatched,
+        loaded=len(to_load),
+        ignored_keys=[k for k in unexpected if k in outside or k.startswith(head)],
     )
-    log.info("loaded %d tensors from %s (adapted: %s)", len(to_load), path, adapted or "none")
-    for what in ("missing_keys", "unexpected_keys", "mismatched_keys"):
-        keys = getattr(report, what)
-        if keys:
-            log.warning("%s: %d %s: %s", path, len(keys), what.replace("_", " "), keys)
+    if strict and not report.fits:
+        raise ValueError(_misfit_message(report, type(model).__name__))
+    model.load_state_dict(to_load, strict=False)
+    log.info("%s", report)
     return report
+
+
+def _misfit_message(report: LoadReport, model_name: str) -> str:
+    def some(keys: list[str]) -> str:
+        return ", ".join(keys[:3]) + (", ..." if len(keys) > 3 else "")
+
+    parts = [f"{len(keys)} {what} ({some(keys)})" for what, keys in (
+        ("of the model's tensors are missing from the file", report.missing_keys),
+        ("tensors in the file are not in the model", report.foreign_keys),
+        ("have another shape", report.mismatched_keys),
+    ) if keys]
+    return (f"{report.path} does not fit the {model_name} backbone: {'; '.join(parts)}. Nothing was loaded; "
+            "pretrained_strict: false (--model.model.init_args.pretrained_strict=false) loads the tensors that fit")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -180,7 +230,9 @@ class SpatialEncoder(nn.Module):
             ``resnet18``. Always created with ``pretrained=False``; use ``pretrained_path`` for weights.
         in_chans: input channels (2 polarities; 3 where a 3-channel stem is wanted).
         img_size: frame size, passed to models that take ``img_size`` (ViTs etc.).
-        pretrained_path: local state-dict file, see :func:`load_pretrained_weights`.
+        pretrained_path: local state-dict file, see :func:`load_pretrained_weights`; its loading report is printed.
+        pretrained_strict: refuse a file that does not fit the model (see :func:`load_pretrained_weights`);
+            ``False`` loads the tensors that fit.
         freeze: no gradients for the backbone; it also stays in eval mode (fixed BatchNorm statistics,
             no dropout), i.e. it is a fixed feature extractor.
         grad_checkpointing: timm's activation checkpointing (``set_grad_checkpointing``).
@@ -196,6 +248,7 @@ class SpatialEncoder(nn.Module):
         freeze: bool = False,
         grad_checkpointing: bool = False,
         model_kwargs: dict[str, Any] | None = None,
+        pretrained_strict: bool = True,
     ) -> None:
         super().__init__()
         if pretrained_path is not None and not Path(pretrained_path).expanduser().is_file():
@@ -210,7 +263,8 @@ class SpatialEncoder(nn.Module):
         self.embed_dim: int = int(getattr(self.model, "head_hidden_size", None) or self.model.num_features)
         self.load_report: LoadReport | None = None
         if pretrained_path is not None:
-            self.load_report = load_pretrained_weights(self.model, pretrained_path)
+            self.load_report = load_pretrained_weights(self.model, pretrained_path, strict=pretrained_strict)
+            print(self.load_report, flush=True)
         if grad_checkpointing:
             try:
                 self.model.set_grad_checkpointing(True)
@@ -276,6 +330,8 @@ class VTN(nn.Module):
         proj_dim: output width of P (128 in the paper); None builds no projection head.
         proj_hidden: hidden width of P; None uses F's ``embed_dim``.
         pretrained_path, freeze_backbone, grad_checkpointing: see :class:`SpatialEncoder`.
+        pretrained_strict: ``pretrained_strict`` of :class:`SpatialEncoder` (default: refuse a file that does
+            not fit the backbone).
         backbone_kwargs: extra ``timm.create_model`` arguments.
     """
 
@@ -299,6 +355,7 @@ class VTN(nn.Module):
         freeze_backbone: bool = False,
         grad_checkpointing: bool = False,
         backbone_kwargs: dict[str, Any] | None = None,
+        pretrained_strict: bool = True,
     ) -> None:
         super().__init__()
         #: The constructor arguments, stored in checkpoints so a trained model can be rebuilt.
@@ -315,6 +372,7 @@ class VTN(nn.Module):
             freeze=freeze_backbone,
             grad_checkpointing=grad_checkpointing,
             model_kwargs=backbone_kwargs,
+            pretrained_strict=pretrained_strict,
         )
         self.embed_dim = self.spatial.embed_dim
         self.temporal_dim = self.embed_dim if temporal_dim is None else temporal_dim
