@@ -128,3 +128,161 @@ def test_real_recording_matches_reference(shared_data):
         got = to_frames(stream.events, stream.sensor_size, centers, window * 1.7)  # overlapping windows
         np.testing.assert_array_equal(got, to_frames_reference(stream.events, stream.sensor_size, centers, window * 1.7))
         assert got.shape[2:] == (stream.height, stream.width)
+
+
+# -- the kernels themselves: the split by event ranges, error order, dtypes ---------------------------
+
+from eventtransact.events import binning  # noqa: E402
+
+
+def _kernels(ev, size, centers, windows, parts):
+    """Frames and return code of the serial kernel and of the threaded one cut into ``parts`` ranges."""
+    centers = np.asarray(centers, dtype=np.float64)
+    windows = np.ascontiguousarray(np.broadcast_to(np.asarray(windows, dtype=np.float64), centers.shape))
+    shape = (centers.shape[0], 2, size[1], size[0])
+    a, b = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+    code_a = binning._bin_serial(ev, centers, windows, a.reshape(-1), size[0], size[1])
+    code_b = binning._bin_threads(ev, centers, windows, b.reshape(-1), size[0], size[1], parts)
+    return a, code_a, b, code_b
+
+
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(
+    n=st.integers(0, 400),
+    width=st.integers(1, 24),
+    height=st.integers(1, 24),
+    t_max=st.integers(1, 3000),
+    centers=st.lists(st.floats(-2000, 5000, allow_nan=False), min_size=1, max_size=7),
+    windows=st.lists(st.floats(0.5, 4000, allow_nan=False), min_size=1, max_size=1) | st.just([]),
+    parts=st.integers(1, 9),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_property_thread_split_matches_reference(n, width, height, t_max, centers, windows, parts, seed):
+    """Unsorted, repeated, overlapping, empty and out-of-range windows, one window or one per frame,
+    cut into 1-9 event ranges (more than the threads: the ranges then queue)."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, t_max, n))
+    ev = make_events(rng.integers(0, width, n), rng.integers(0, height, n), t, rng.integers(0, 2, n))
+    w = windows[0] if windows else rng.uniform(0.5, 4000, len(centers))
+    ref = to_frames_reference(ev, (width, height), centers, w)
+    a, code_a, b, code_b = _kernels(ev, (width, height), centers, w, parts)
+    assert code_a == code_b == -1
+    np.testing.assert_array_equal(a, ref)
+    np.testing.assert_array_equal(b, ref)
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3, 5, 16, 100])
+def test_thread_split_one_frame_many_parts_and_single_events(parts):
+    rng = np.random.default_rng(parts)
+    ev = random_events(rng, 5000, (20, 10))
+    for centers, window in [([5e5], 2e6), ([5e5, 5e5, 1e5], 3e5), ([2e6, -1e6], 10.0)]:
+        a, _, b, code = _kernels(ev, (20, 10), centers, window, parts)
+        assert code == -1
+        np.testing.assert_array_equal(b, to_frames_reference(ev, (20, 10), centers, window))
+    one = make_events([3], [2], [7], [1])
+    a, _, b, code = _kernels(one, (4, 4), [7.0, 100.0, 6.5], [1.0, 5.0, 2.0], parts)
+    assert code == -1 and b.sum() == 2 and b[0, 1, 2, 3] == 1 and b[2, 1, 2, 3] == 1
+
+
+def test_public_parallel_path_matches_serial_for_one_and_two_threads():
+    import numba
+
+    rng = np.random.default_rng(7)
+    ev = random_events(rng, 30_000, (64, 48))
+    centers = rng.uniform(-1e5, 1.1e6, 5)
+    before = numba.get_num_threads()
+    try:
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            for c, w in [(centers, 4e5), (np.array([5e5]), 1e6)]:
+                got = to_frames(ev, (64, 48), c, w, parallel=True)
+                np.testing.assert_array_equal(got, to_frames_reference(ev, (64, 48), c, w))
+    finally:
+        numba.set_num_threads(before)
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3, 4, 7])
+@pytest.mark.parametrize("fault", ["x", "neg_y", "p", "t"])
+def test_bad_event_in_a_later_range_is_named_as_the_serial_kernel_names_it(parts, fault):
+    rng = np.random.default_rng(11)
+    n = 4000
+    for i_bad in (1, 999, 2000, 2001, 3999):  # in the first, a middle and the last range, at boundaries
+        ev = random_events(rng, n, (32, 32), t_max=100_000)
+        i_second = min(i_bad + 500, n - 1)
+        for i in (i_bad, i_second):  # two bad events: the first one is named
+            if fault == "x":
+                ev["x"][i] = 32
+            elif fault == "neg_y":
+                ev["y"][i] = -1
+            elif fault == "p":
+                ev["p"][i] = 2
+            else:
+                ev["t"][i] = ev["t"][i - 1] - 1
+        centers, window = uniform_centers(0, 100_000, 8)  # sorted, adjacent windows over every event
+        _, code_a, _, code_b = _kernels(ev, (32, 32), centers, window, parts)
+        assert code_a == code_b == i_bad
+        with pytest.raises(EventFormatError, match=f"event {i_bad} has"):
+            to_frames(ev, (32, 32), centers, window, parallel=parts > 1)
+        # overlapping, unsorted windows over every event: both kernels name the same one
+        centers = np.array([70_000.0, 10_000.0, 50_000.0, 30_000.0])
+        _, code_a, _, code_b = _kernels(ev, (32, 32), centers, 60_000.0, parts)
+        assert code_a == code_b and code_a in (i_bad, i_second)
+
+
+def test_bad_event_messages_and_argument_errors_come_first():
+    ev = make_events([0, -1, 0], [0, 0, 0], [0, 10, 20], [0, 1, 0])
+    with pytest.raises(EventFormatError, match="event 1 has x=-1 outside 0..127"):
+        to_frames(ev, (128, 128), [10.0], 100.0)
+    with pytest.raises(EventFormatError, match="event 1 has x=-1"):
+        to_frames(ev, (128, 128), [10.0], 100.0, parallel=True)
+    ev = make_events([0, 1, 2], [0, 0, 0], [0, 20, 10], [0, 1, 1])
+    with pytest.raises(EventFormatError, match=r"event 2 has t=10 us before the previous event's t=20 us"):
+        to_frames(ev, (128, 128), [15.0], 100.0, parallel=True)
+    # a bad centre or window is reported before any bad event, and before a bad out buffer
+    for centers, window, match in [([np.nan], 100.0, "centers must be finite"), ([15.0], -1.0, "window must be"),
+                                   ([15.0, 1.0], [100.0, np.inf], "window must be"), ([[1.0]], 1.0, "1-D")]:
+        with pytest.raises(ValueError, match=match):
+            to_frames(ev, (128, 128), centers, window)
+        with pytest.raises(ValueError, match=match):
+            to_frames(ev[:0], (128, 128), centers, window)
+        with pytest.raises(ValueError, match=match):
+            to_frames(ev, (128, 128), centers, window, out=np.zeros((3, 3), np.float32))
+    with pytest.raises(ValueError):
+        to_frames(ev, (128, 128), [1.0, 2.0, 3.0], [1.0, 2.0])  # windows that do not broadcast
+
+
+def test_huge_centres_and_windows_clip_like_the_reference():
+    ev = make_events([0, 1], [0, 0], [-5, 10**12], [1, 0])
+    for centers, window in [([1e300], 1e301), ([-1e300], 1.0), ([1e300], 1.0), ([0.0], 1e25)]:
+        np.testing.assert_array_equal(to_frames(ev, (2, 1), centers, window),
+                                      to_frames_reference(ev, (2, 1), centers, window))
+        lo, hi = window_edges(np.array(centers), window)
+        assert lo.dtype == hi.dtype == np.int64 and lo[0] <= hi[0]
+
+
+def test_event_dtypes_bin_alike():
+    """Any integer widths (bool polarity), field order, alignment, byte order, extra fields, strides."""
+    rng = np.random.default_rng(5)
+    base = random_events(rng, 3000, (40, 30))
+    centers, window = [2e5, 5e5, 9e5], 3e5
+    want = to_frames_reference(base, (40, 30), centers, window)
+    dtypes = [
+        [("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")],  # tonic
+        [("t", "<i8"), ("x", "<i8"), ("y", "<i8"), ("p", "<i8")],
+        [("x", "<u2"), ("y", "<u2"), ("t", "<u8"), ("p", "?")],
+        [("x", "<i4"), ("y", "<i4"), ("t", "<f8"), ("p", "<u1")],
+        np.dtype([("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<i1")], align=True),
+        [("x", ">i2"), ("y", ">i2"), ("t", ">i8"), ("p", "i1")],
+        [("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<i1"), ("label", "O")],
+    ]
+    for dt in dtypes:
+        ev = np.zeros(base.shape, dtype=dt)
+        for f in "xytp":
+            ev[f] = base[f]
+        for parallel in (False, True):
+            np.testing.assert_array_equal(to_frames(ev, (40, 30), centers, window, parallel=parallel), want, err_msg=str(dt))
+    np.testing.assert_array_equal(to_frames(base[::3], (40, 30), centers, window),
+                                  to_frames_reference(base[::3], (40, 30), centers, window))
+    floats = np.zeros(3, dtype=[("x", "<f4"), ("y", "<f4"), ("t", "<i8"), ("p", "<i1")])
+    with pytest.raises(EventFormatError, match="must be integers"):
+        to_frames(floats, (4, 4), [1.0], 1.0)

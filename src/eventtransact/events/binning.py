@@ -4,9 +4,15 @@
 ``[center - window/2, center + window/2)`` around each frame centre (microseconds). Windows may
 overlap, be finer or coarser than the spacing of the centres, and reach past the recording.
 
-The kernel is a numba function that finds each window's edges by binary search on the (sorted)
-timestamps and then makes one pass over the events inside it, frames in parallel. It reads the
-structured array's fields in place (strided views): no copy of the events is made.
+The kernels are numba functions. Each window's edges are found by binary search on the (sorted)
+timestamps; the events inside a window are then counted in one pass that reads the structured
+array's records in place (no per-field copies), checks each event on the way and adds one to a
+flat float32 index ``frame * 2HW + p * HW + y * W + x``. The record stream is prefetched a few
+kilobytes ahead: without it, reading 13-byte records while scattering into the frames runs at
+half the speed of reading contiguous per-field arrays. The multi-threaded kernel splits the
+total work (the concatenation of all windows' events) into one equal range per thread, so that
+one frame, a few frames and many frames all split evenly; a thread whose range starts inside a
+frame that an earlier thread began counts that piece into a private frame, added afterwards.
 """
 
 from __future__ import annotations
@@ -15,67 +21,188 @@ import math
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 from eventtransact.events.types import EventFormatError
 
 __all__ = ["to_frames", "to_frames_reference", "window_edges", "uniform_centers", "frames_over_range"]
 
+#: Records prefetched ahead of the one being counted (~6.5 KB of 13-byte events; 160 to 2560 measured alike).
+_PREFETCH_AHEAD = 512
 
-@numba.njit(cache=True, nogil=True)
-def _lower_bound(t, value):
-    """First index i with t[i] >= value (t sorted ascending)."""
-    lo = 0
-    hi = t.shape[0]
+#: Window edges are clipped to what an int64 holds (beyond any timestamp).
+_EDGE_MIN = -(2.0**63)
+_EDGE_MAX = 2.0**63 - 1024.0  # the largest float64 below 2**63
+
+#: Kernel return codes besides an event index (>= 0).
+_OK = -1
+_BAD_ARGS = -2
+
+
+@intrinsic
+def _prefetch(typingctx, arr, index):
+    """Prefetch the cache line holding ``arr[index]`` (1-D, any layout). A prefetch never faults, so
+    ``index`` may lie past the end of the array."""
+    sig = types.void(arr, index)
+
+    def codegen(context, builder, signature, args):
+        a = context.make_array(signature.args[0])(context, builder, args[0])
+        offset = builder.mul(args[1], builder.extract_value(a.strides, 0))
+        i8p = ir.IntType(8).as_pointer()
+        ptr = builder.gep(builder.bitcast(a.data, i8p), [offset])
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p], fnty)
+        # (address, read, high temporal locality, data cache)
+        builder.call(fn, [ptr, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _lower_bound(ev, value):
+    """First index i with ev[i].t >= value (t sorted ascending)."""
+    one = np.uint64(1)
+    lo = np.uint64(0)
+    hi = np.uint64(ev.shape[0])
     while lo < hi:
-        mid = (lo + hi) >> 1
-        if t[mid] < value:
-            lo = mid + 1
+        mid = (lo + hi) >> one
+        if ev[mid].t < value:
+            lo = mid + one
         else:
             hi = mid
-    return lo
+    return np.int64(lo)
 
 
-@numba.njit(cache=True, nogil=True)
-def _bin_frame(x, y, t, p, lo, hi, frame, width, height):
-    """Count one window into ``frame``; return the index of the first invalid event or -1.
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _edges(centers, windows, lo, hi):
+    """Fill the integer edges of every window (as :func:`window_edges`); False if a centre or window is
+    not finite or a window is not positive."""
+    one_window = windows.shape[0] == 1
+    for k in range(centers.shape[0]):
+        c = centers[k]
+        w = windows[0] if one_window else windows[k]
+        if not (math.isfinite(c) and math.isfinite(w) and w > 0.0):
+            return False
+        half = w / 2.0
+        lo[k] = np.int64(min(max(np.ceil(c - half), _EDGE_MIN), _EDGE_MAX))
+        hi[k] = np.int64(min(max(np.ceil(c + half), _EDGE_MIN), _EDGE_MAX))
+    return True
 
-    Checks, fused into the counting loop: coordinates inside the sensor, polarity 0/1, and
-    timestamps non-decreasing within the window (the binary search relies on sorted ``t``).
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _count(ev, start, stop, prev, flat, base, width, height):
+    """Add events ``start..stop-1`` into ``flat[base:base + 2HW]``; the index of the first invalid
+    event, or -1.
+
+    Checks, fused into the loop: coordinates inside the sensor and polarity 0/1 (one unsigned
+    comparison each: a negative value wraps to a huge one), and timestamps non-decreasing from
+    ``prev`` on (the binary search relies on sorted ``t``). Unsigned indices: no wrap-around code.
     """
-    start = _lower_bound(t, lo)
-    stop = _lower_bound(t, hi)
-    prev = lo
-    for i in range(start, stop):
-        xi = x[i]
-        yi = y[i]
-        pi = p[i]
-        ti = t[i]
-        if xi < 0 or xi >= width or yi < 0 or yi >= height or (pi != 0 and pi != 1) or ti < prev:
-            return i
+    w = np.uint64(width)
+    h = np.uint64(height)
+    hw = w * h
+    one = np.uint64(1)
+    b = np.uint64(base)
+    ahead = np.uint64(_PREFETCH_AHEAD)
+    for i in range(np.uint64(start), np.uint64(stop)):
+        _prefetch(ev, i + ahead)
+        xi = np.uint64(ev[i].x)
+        yi = np.uint64(ev[i].y)
+        pi = np.uint64(ev[i].p)
+        ti = ev[i].t
+        if xi >= w or yi >= h or pi > one or ti < prev:
+            return np.int64(i)
         prev = ti
-        frame[pi, yi, xi] += 1.0
-    return -1
+        flat[b + pi * hw + yi * w + xi] += np.float32(1.0)
+    return np.int64(-1)
 
 
-@numba.njit(cache=True, nogil=True)
-def _bin_serial(x, y, t, p, lo_edges, hi_edges, out, width, height):
-    for k in range(lo_edges.shape[0]):
-        bad = _bin_frame(x, y, t, p, lo_edges[k], hi_edges[k], out[k], width, height)
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _bin_serial(ev, centers, windows, flat, width, height):
+    """Count every window in turn; -2 for a bad centre/window, else as :func:`_count`."""
+    n = centers.shape[0]
+    lo = np.empty(n, np.int64)
+    hi = np.empty(n, np.int64)
+    if not _edges(centers, windows, lo, hi):
+        return np.int64(_BAD_ARGS)
+    fs = 2 * width * height
+    for k in range(n):
+        start = _lower_bound(ev, lo[k])
+        stop = _lower_bound(ev, hi[k])
+        bad = _count(ev, start, stop, lo[k], flat, k * fs, width, height)
         if bad >= 0:
             return bad
-    return -1
+    return np.int64(_OK)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _bin_parallel(x, y, t, p, lo_edges, hi_edges, out, width, height):
-    n = lo_edges.shape[0]
-    bad = np.full(n, -1, dtype=np.int64)
-    for k in numba.prange(n):
-        bad[k] = _bin_frame(x, y, t, p, lo_edges[k], hi_edges[k], out[k], width, height)
+@numba.njit(cache=True, nogil=True, boundscheck=False, parallel=True)
+def _bin_threads(ev, centers, windows, flat, width, height, threads):
+    """As :func:`_bin_serial`, the work split by event ranges into one part per thread.
+
+    The work is the windows' events one after the other (frame order, then event order), cut into
+    equal parts; the bad event reported is the first in that order, as in the serial kernel.
+    """
+    n = centers.shape[0]
+    lo = np.empty(n, np.int64)
+    hi = np.empty(n, np.int64)
+    if not _edges(centers, windows, lo, hi):
+        return np.int64(_BAD_ARGS)
+    first = np.empty(n, np.int64)  # each window's first event
+    cum = np.zeros(n + 1, np.int64)  # work before each window
     for k in range(n):
-        if bad[k] >= 0:
-            return bad[k]
-    return -1
+        first[k] = _lower_bound(ev, lo[k])
+        cum[k + 1] = cum[k] + max(_lower_bound(ev, hi[k]) - first[k], 0)
+    total = cum[n]
+    parts = min(threads, total)
+    if parts == 0:
+        return np.int64(_OK)
+    fs = 2 * width * height
+    scratch = np.empty((parts, fs), np.float32)
+    scratch_frame = np.full(parts, -1, np.int64)
+    bad = np.full(parts, -1, np.int64)
+    for j in numba.prange(parts):
+        w0 = total * j // parts
+        w1 = total * (j + 1) // parts
+        # the window holding work item w0: the last k with cum[k] <= w0 (cum[k + 1] > w0)
+        a = 0
+        b = n
+        while a < b:
+            mid = (a + b) >> 1
+            if cum[mid + 1] <= w0:
+                a = mid + 1
+            else:
+                b = mid
+        k = a
+        while w0 < w1:
+            while cum[k + 1] <= w0:  # skip empty windows
+                k += 1
+            start = first[k] + (w0 - cum[k])
+            stop = first[k] + (min(w1, cum[k + 1]) - cum[k])
+            if w0 > cum[k]:  # the rest of a window an earlier part began: into a private frame
+                scratch[j, :] = 0.0
+                scratch_frame[j] = k
+                found = _count(ev, start, stop, ev[start - 1].t, scratch[j], 0, width, height)
+            else:
+                found = _count(ev, start, stop, lo[k], flat, k * fs, width, height)
+            if found >= 0:
+                bad[j] = found
+                break
+            w0 = cum[k] + (stop - first[k])
+            k += 1
+    for j in range(parts):
+        if bad[j] >= 0:
+            return bad[j]
+    for j in range(parts):
+        k = scratch_frame[j]
+        if k >= 0:
+            base = k * fs
+            for q in range(fs):
+                flat[base + q] += scratch[j, q]
+    return np.int64(_OK)
 
 
 #: Below this many events the serial kernel is used (threads cost more than they
@@ -87,16 +214,20 @@ def window_edges(centers: np.ndarray, window: float | np.ndarray) -> tuple[np.nd
     """Integer edges ``[lo, hi)`` such that ``lo <= t < hi`` iff ``c - w/2 <= t < c + w/2`` for integer ``t``."""
     centers = np.asarray(centers, dtype=np.float64)
     half = np.asarray(window, dtype=np.float64) / 2.0
-    lo = np.ceil(centers - half).astype(np.int64)
-    hi = np.ceil(centers + half).astype(np.int64)
+    lo = np.clip(np.ceil(centers - half), _EDGE_MIN, _EDGE_MAX).astype(np.int64)
+    hi = np.clip(np.ceil(centers + half), _EDGE_MIN, _EDGE_MAX).astype(np.int64)
     return lo, hi
 
 
-def _check_args(events: np.ndarray, sensor_size, centers, window) -> tuple[int, int, np.ndarray, np.ndarray]:
+def _check_structure(events) -> None:
     if not isinstance(events, np.ndarray) or events.dtype.names is None or not {"x", "y", "t", "p"} <= set(
         events.dtype.names
     ):
         raise EventFormatError(f"to_frames: expected a structured event array with fields x, y, t, p; got {events!r:.80}")
+
+
+def _check_args(events: np.ndarray, sensor_size, centers, window) -> tuple[int, int, np.ndarray, np.ndarray]:
+    _check_structure(events)
     width, height = int(sensor_size[0]), int(sensor_size[1])
     if width <= 0 or height <= 0:
         raise ValueError(f"to_frames: sensor_size must be positive (width, height), got {sensor_size}")
@@ -111,9 +242,35 @@ def _check_args(events: np.ndarray, sensor_size, centers, window) -> tuple[int, 
     return width, height, centers, window
 
 
-def _fields(events: np.ndarray):
-    """Field views of a structured event array (no copies)."""
-    return events["x"], events["y"], events["t"], events["p"]
+#: Per event dtype: whether the kernels read the array as it is (True) or a native copy of x, y, t, p (False).
+_DIRECT: dict[np.dtype, bool] = {}
+
+
+def _kernel_events(events) -> np.ndarray:
+    """The structured array the kernels read: ``events`` itself, or for a dtype numba cannot read
+    (an object field, non-native byte order) a copy of its four fields with their dtypes."""
+    direct = _DIRECT.get(events.dtype) if isinstance(events, np.ndarray) else None
+    if direct is None:
+        _check_structure(events)
+        dt = events.dtype
+        kinds = {f: dt[f].kind for f in ("x", "y", "t", "p")}
+        if any(kinds[f] not in "iub" for f in ("x", "y", "p")) or kinds["t"] not in "iuf":
+            raise EventFormatError(
+                f"to_frames: fields x, y, p must be integers (or bool) and t a number; got dtype {dt}"
+            )
+        try:
+            numba.typeof(events[:0])
+            direct = all(dt[f].isnative for f in ("x", "y", "t", "p"))
+        except (ValueError, NotImplementedError, numba.core.errors.NumbaError):
+            direct = False
+        _DIRECT[dt] = direct
+    if direct:
+        return events
+    fields = [(f, events.dtype[f].newbyteorder("=")) for f in ("x", "y", "t", "p")]
+    copy = np.empty(events.shape, dtype=fields)
+    for f in ("x", "y", "t", "p"):
+        copy[f] = events[f]
+    return copy
 
 
 def to_frames(
@@ -131,26 +288,47 @@ def to_frames(
     (microseconds; ``window`` a scalar or one value per frame). ``events`` must be sorted by ``t``
     (an :class:`EventStream` is). Every counted event is checked on the way, at no extra pass:
     a coordinate outside the sensor, a polarity other than 0/1 or a backward timestamp raises
-    :class:`EventFormatError` naming the event. ``out`` may be given to reuse a buffer.
-    ``parallel`` picks the multi-threaded kernel (default: only for a million events or more).
+    :class:`EventFormatError` naming the event (the first one met, frames in the order given).
+    ``out`` may be given to reuse a buffer. ``parallel`` picks the multi-threaded kernel (default:
+    only for a million events or more); its counts are the serial kernel's exactly (up to 2**24
+    events per pixel and frame, where float32 counting stops being exact anyway).
     """
-    width, height, centers, window = _check_args(events, sensor_size, centers, window)
-    x, y, t, p = _fields(events)
-    shape = (centers.shape[0], 2, height, width)
+    ev = _kernel_events(events)
+    width, height = int(sensor_size[0]), int(sensor_size[1])
+    centers_arr = np.asarray(centers, dtype=np.float64)
+    windows = np.asarray(window, dtype=np.float64)
+    if width <= 0 or height <= 0 or centers_arr.ndim > 1:
+        _check_args(events, sensor_size, centers, window)  # raises
+    centers_arr = np.ascontiguousarray(centers_arr.reshape(-1))
+    if windows.ndim == 0:
+        windows = windows.reshape(1)
+    elif windows.shape != centers_arr.shape:  # numpy's broadcasting error where it does not fit, as always
+        windows = np.ascontiguousarray(np.broadcast_to(windows, centers_arr.shape))
+    else:
+        windows = np.ascontiguousarray(windows)
+    shape = (centers_arr.shape[0], 2, height, width)
     if out is None:
         out = np.zeros(shape, dtype=np.float32)
     else:
         if out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+            _check_args(events, sensor_size, centers, window)  # argument errors first, as they always were
             raise ValueError(f"to_frames: out must be a C-contiguous float32 array of shape {shape}")
         out.fill(0.0)
-    if events.shape[0] and centers.shape[0]:
-        lo, hi = window_edges(centers, window)
-        if parallel is None:
-            parallel = centers.shape[0] > 1 and events.shape[0] >= PARALLEL_MIN_EVENTS
-        kernel = _bin_parallel if parallel else _bin_serial
-        bad = kernel(x, y, t, p, lo, hi, out, width, height)
-        if bad >= 0:
-            raise EventFormatError(f"to_frames: {_describe_bad(x, y, t, p, int(bad), width, height)}")
+    if centers_arr.shape[0] == 0:
+        return out
+    if parallel is None:
+        parallel = ev.shape[0] >= PARALLEL_MIN_EVENTS
+    threads = numba.get_num_threads() if parallel else 1
+    if threads > 1:
+        bad = _bin_threads(ev, centers_arr, windows, out.reshape(-1), width, height, threads)
+    else:
+        bad = _bin_serial(ev, centers_arr, windows, out.reshape(-1), width, height)
+    if bad == _BAD_ARGS:
+        _check_args(events, sensor_size, centers, window)  # raises the argument's error
+        raise ValueError("to_frames: centers and window must be finite, windows positive")
+    if bad >= 0:
+        x, y, t, p = events["x"], events["y"], events["t"], events["p"]
+        raise EventFormatError(f"to_frames: {_describe_bad(x, y, t, p, int(bad), width, height)}")
     return out
 
 
