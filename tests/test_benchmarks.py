@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -299,3 +300,61 @@ def test_nmnist_ablation_tiny_run(tmp_path):
         assert r["test_recordings"] == 30 and 0.0 <= r["test_acc"] <= 1.0 and r["fit_seconds"] > 0
     md = (tmp_path / "results" / "nmnist_ablation.md").read_text()
     assert "| paper | 1 |" in md and "| no_lec | 1 |" in md
+
+
+# --------------------------------------------------------------------------------------------------
+# the generic ablation / cross-validation script
+
+
+def test_paired_difference_by_hand():
+    ab = _load("ablation")
+    d = ab.paired_difference([0.90, 0.92, 0.94], [0.91, 0.95, 0.95])  # differences 0.01, 0.03, 0.01
+    assert d["mean"] == pytest.approx(0.05 / 3) and d["n"] == 3
+    sd = float(np.std([0.01, 0.03, 0.01], ddof=1))
+    assert d["sd"] == pytest.approx(sd)
+    half = 4.303 * sd / np.sqrt(3)  # t(0.975, 2 df)
+    assert d["ci95"] == pytest.approx([0.05 / 3 - half, 0.05 / 3 + half])
+    assert np.isnan(ab.paired_difference([0.5], [0.6])["ci95"][0])
+    assert ab.parse_variant("no_lec=--model.alpha=0 --x=1") == ("no_lec", ["--model.alpha=0", "--x=1"])
+    assert ab.parse_variant("config=") == ("config", [])
+    with pytest.raises(Exception, match="NAME=OVERRIDES"):
+        ab.parse_variant("oops")
+
+
+def test_ablation_summary_averages_folds_then_seeds():
+    ab = _load("ablation")
+    rows = []
+    for variant, base in (("a", 0.8), ("b", 0.9)):
+        for seed in (0, 1):
+            for fold, bump in ((0, 0.0), (1, 0.1)):
+                acc = base + bump + 0.02 * seed
+                rows.append({"variant": variant, "seed": seed, "fold": fold, "test_acc": acc, "test_macro_acc": acc,
+                             "rec_acc": 1.0, "rec_macro_acc": 1.0, "windows": True, "fit_seconds": 10.0,
+                             "tested_epoch": 4})
+    s = ab.summarize(rows, ["a", "b"], "a", folds=2)
+    m, sd = s["variants"]["a"]["test_acc"]
+    assert m == pytest.approx(0.86) and sd == pytest.approx(np.std([0.85, 0.87], ddof=1))
+    assert s["variants"]["b"]["paired"]["test_acc"]["mean"] == pytest.approx(0.1)
+    md = ab.markdown({"summary": s, "rows": rows, "folds": 2})
+    assert "| a | 2 | 86.0 ± 1.4 |" in md and "| b | +10.0 [" in md and "mean over folds" in md
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "dvs128_human_actions").is_dir(),
+                    reason="../shared/data/dvs128_human_actions (real DVS128 recordings) is not here")
+def test_ablation_script_crossval_tiny(tmp_path):
+    """2 variants x 1 seed x 2 folds of configs/folder.yaml on the real recordings, 1 tiny epoch each."""
+    root = ROOT.parent / "shared" / "data" / "dvs128_human_actions"
+    _run(sys.executable, str(BENCH / "ablation.py"), "--config", str(ROOT / "configs" / "folder.yaml"),
+         "--variant", "a=", "--variant", "b=--model.alpha=0", "--seeds", "0", "--folds", "2", "--checkpoint", "last",
+         "--name", "tiny", "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
+         f"--data.init_args.root={root}", f"--data.init_args.cache_dir={tmp_path / 'cache'}",
+         "--trainer.max_epochs=1", "--trainer.limit_train_batches=2", "--data.init_args.num_workers=0",
+         "--data.init_args.frames.img_size=32", timeout=900)
+    payload = json.loads((tmp_path / "results" / "tiny.json").read_text())
+    assert [(r["variant"], r["fold"]) for r in payload["rows"]] == [("a", 0), ("b", 0), ("a", 1), ("b", 1)]
+    tested = [r["test_recordings"] for r in payload["rows"] if r["variant"] == "a"]
+    assert sum(tested) == 8  # every recording tested once over the folds
+    assert all(r["windows"] and 0.0 <= r["rec_acc"] <= 1.0 for r in payload["rows"])
+    md = (tmp_path / "results" / "tiny.md").read_text()
+    assert "| a | 1 |" in md and "Paired by seed against `a`" in md

@@ -185,3 +185,48 @@ def test_base_module_batches():
     no_twin = TinyModule(frames=SPEC, batch_size=2, make_twin=False)
     assert "twin" not in next(iter(no_twin.train_dataloader()))
     assert dm.num_classes == 3 and dm.state_dict()["classes"] == ["a", "b", "c"]
+
+
+def _ev(x: int, y: int, t: int, p: int) -> np.ndarray:
+    return make_events([x], [y], [t], [p])
+
+
+def test_warp_events_identity_shift_rotation_and_outside_count():
+    from eventtransact.data.augment import warp_events
+    from eventtransact.events import to_frames
+
+    ev = _ev(3, 2, 100, 1)
+    ev = np.concatenate([ev, _ev(0, 0, 200, 0), _ev(9, 7, 300, 1)])
+    same, out = warp_events(ev, (10, 8), (0, 0, 10, 8))
+    assert out == 0 and np.array_equal(same, ev)
+    # a box shifted by (+2, +1): every event moves by (-2, -1); the one at (0, 0) leaves the sensor
+    moved, out = warp_events(ev, (10, 8), (2, 1, 10, 8))
+    assert out == 1 and moved["x"].tolist() == [1, 7] and moved["y"].tolist() == [1, 6]
+    # the same shift on frames: crop_frames of the binned frames is the binning of the moved events
+    frames = to_frames(ev, (10, 8), np.array([200.0]), 1000.0)
+    assert torch.equal(crop_frames(torch.from_numpy(frames), (2, 1, 10, 8)),
+                       torch.from_numpy(to_frames(moved, (10, 8), np.array([200.0]), 1000.0)))
+    # 90 degrees about the centre of a 10x10 sensor: pixel (7, 5) -> (4, 7); a flip mirrors x
+    rot, _ = warp_events(_ev(7, 5, 0, 1), (10, 10), (0, 0, 10, 10), angle_deg=90.0)
+    assert (int(rot["x"][0]), int(rot["y"][0])) == (4, 7)
+    flip, _ = warp_events(_ev(7, 5, 0, 1), (10, 10), (0, 0, 10, 10), flip=True)
+    assert (int(flip["x"][0]), int(flip["y"][0])) == (2, 5)
+    # zoom x2 on the top-left quarter: (1, 1) -> (2 or 3, 2 or 3), (6, 6) leaves
+    zoom, out = warp_events(np.concatenate([_ev(1, 1, 0, 1), _ev(6, 6, 1, 1)]), (10, 10), (0, 0, 5, 5))
+    assert out == 1 and (int(zoom["x"][0]), int(zoom["y"][0])) == (3, 3)
+
+
+def test_spatial_on_events_gives_count_frames():
+    ev = np.sort(np.concatenate([_ev(x, y, t, 1) for x, y, t in
+                                 [(3, 3, 10), (4, 4, 20), (5, 5, 30), (6, 2, 40)]]), order="t")
+    rec = Recording(lambda: EventStream(ev, (16, 16)), 0, "r")
+    spec = FrameSpec(n_frames=1, spacing_us=100.0, rho_us=100.0, img_size=16, normalize="none")
+    ds = ClipDataset([rec], (16, 16), spec, train=True, spatial=SpatialAugment(scale=(0.6, 0.9), rotate=10, on="events"))
+    item = ds[(0, 0)]
+    vals = item["clip"].unique()
+    assert set(vals.tolist()) <= {0.0, 1.0, 2.0, 3.0, 4.0}  # counts, not interpolated values
+    assert 0.0 <= item["clip_outside"] <= 1.0
+    with pytest.raises(ValueError, match="rotate needs on: events"):
+        SpatialAugment(rotate=5)
+    with pytest.raises(ValueError, match="on must be one of"):
+        SpatialAugment(on="pixels")

@@ -137,27 +137,38 @@ def confusion_accuracy(csv_path: str | Path) -> tuple[float, int]:
     return (correct / total if total else float("nan")), total
 
 
-def fit_then_test(args: list[str], *, cwd: Path | None = None) -> dict:
-    """``eventtransact fit ARGS`` then ``eventtransact test ARGS --ckpt_path BEST`` in child processes.
+def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best") -> dict:
+    """``eventtransact fit ARGS`` then ``eventtransact test ARGS --ckpt_path RUN/checkpoints/<ckpt>.ckpt``
+    in child processes (``ckpt``: ``best``, chosen on validation, or ``last``, the final epoch).
 
-    Returns the run folder, the best validation accuracy (from the best checkpoint), the test accuracy
-    and recording count (from the test's confusion matrix) and the wall time of each command.
+    Returns the run folder, the best validation score and epoch (from the checkpoint callback's state),
+    the tested checkpoint's epoch, the test figures of the test's ``test_report.json`` (sample accuracy
+    and balanced accuracy, and per recording when samples are windows) and the wall time of each command.
     """
+    if ckpt not in ("best", "last"):
+        raise ValueError(f"ckpt must be 'best' or 'last', got {ckpt!r}")
     t0 = time.perf_counter()
     out = _cli(["fit", *args], cwd)
     fit_s = time.perf_counter() - t0
     run_dir = Path(_last_value(out, "run folder:"))
-    best = run_dir / "checkpoints" / "best.ckpt"
     from eventtransact.checkpoint import read_checkpoint
 
-    ckpt = read_checkpoint(best)
-    val = next(v for k, v in ckpt["callbacks"].items() if k.startswith("ModelCheckpoint"))["best_model_score"]
+    tested = run_dir / "checkpoints" / f"{ckpt}.ckpt"
+    state = read_checkpoint(tested)
+    cb = next(v for k, v in state["callbacks"].items() if k.startswith("ModelCheckpoint"))
+    best = read_checkpoint(run_dir / "checkpoints" / "best.ckpt")["epoch"] if ckpt != "best" else state["epoch"]
     t0 = time.perf_counter()
-    out = _cli(["test", *args, f"--ckpt_path={best}"], cwd)
+    out = _cli(["test", *args, f"--ckpt_path={tested}"], cwd)
     test_s = time.perf_counter() - t0
-    cm_csv = Path(_last_value(out, "confusion matrix:").split(" and ")[0])
-    if not cm_csv.is_absolute() and cwd is not None:
-        cm_csv = Path(cwd) / cm_csv
-    acc, n = confusion_accuracy(cm_csv)
-    return {"run_dir": str(run_dir), "best_epoch": int(ckpt["epoch"]), "val_acc": float(val), "test_acc": acc,
-            "test_recordings": n, "confusion_csv": str(cm_csv), "fit_seconds": fit_s, "test_seconds": test_s}
+    report_path = Path(_last_value(out, "test report:"))
+    if not report_path.is_absolute() and cwd is not None:
+        report_path = Path(cwd) / report_path
+    report = json.loads(report_path.read_text())
+    rec = report["recording"]
+    return {"run_dir": str(run_dir), "checkpoint": ckpt, "tested_epoch": int(state["epoch"]), "best_epoch": int(best),
+            "val_score": float(cb["best_model_score"]), "monitor": cb.get("monitor"),
+            "test_acc": report["sample"]["acc"], "test_macro_acc": report["sample"]["macro_acc"],
+            "test_samples": report["samples"], "test_recordings": report["recordings"],
+            "windows": report["windows"], "rec_acc": rec["acc"], "rec_macro_acc": rec["macro_acc"],
+            "report": str(report_path), "confusion_csv": str(report_path.parent / "confusion_matrix.csv"),
+            "fit_seconds": fit_s, "test_seconds": test_s}

@@ -173,13 +173,13 @@ class EventTransAct(L.LightningModule):
         ds = self._test_dataset()
         names = [ds.recordings[i].name for i in index.tolist()] if ds is not None else [str(i) for i in index.tolist()]
         groups = [ds.recordings[i].group or ds.recordings[i].name for i in index.tolist()] if ds is not None else names
-        report = test_report(probs, labels, names, groups, self._class_names())
+        report = evaluation_report(probs, labels, names, groups, self._class_names())
         if report["windows"]:
             self.log("test/rec_acc", report["recording"]["acc"])
             self.log("test/rec_macro_acc", report["recording"]["macro_acc"])
         folder = Path(self.trainer.log_dir or self.trainer.default_root_dir)  # a broadcast: on every process
         if self.trainer.is_global_zero:
-            paths = write_test_report(report, folder)
+            paths = write_report(report, folder)
             self.print(f"confusion matrix: {paths[0]} and {paths[1]}")
             self.print(f"test report: {paths[-1]}")
 
@@ -218,7 +218,7 @@ def confusion(labels: torch.Tensor, preds: torch.Tensor, n: int) -> torch.Tensor
     return torch.bincount(labels.long() * n + preds.long(), minlength=n * n).view(n, n)
 
 
-def test_report(
+def evaluation_report(
     probs: torch.Tensor, labels: torch.Tensor, names: list[str], groups: list[str], class_names: list[str],
 ) -> dict:
     """Accuracy, balanced accuracy and confusion of the test samples, and of their recordings.
@@ -251,7 +251,7 @@ def test_report(
     return report
 
 
-def write_test_report(report: dict, folder: Path) -> tuple[Path, ...]:
+def write_report(report: dict, folder: Path) -> tuple[Path, ...]:
     """``confusion_matrix.csv/.png`` (samples), ``recording_confusion_matrix.csv/.png`` when samples are
     windows of longer recordings, ``predictions.csv`` and ``test_report.json``; returns their paths,
     the sample confusion matrix first and the JSON last."""

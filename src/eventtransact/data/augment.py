@@ -50,3 +50,36 @@ def drop_area(
     x, y = events["x"], events["y"]
     inside = (x >= x0) & (x < x0 + bw) & (y >= y0) & (y < y0 + bh)
     return events[~inside]
+
+
+def warp_events(
+    events: np.ndarray,
+    sensor_size: tuple[int, int],
+    box: tuple[int, int, int, int],
+    angle_deg: float = 0.0,
+    flip: bool = False,
+) -> tuple[np.ndarray, int]:
+    """Map the sensor box ``(x0, y0, w, h)`` onto the whole sensor (a crop, zoom and shift), rotate by
+    ``angle_deg`` about the sensor's centre and optionally mirror left-right, on the event coordinates
+    themselves (pixel centres, rounded). Returns the new events and how many fell outside the sensor
+    (left out). Frames binned from them stay exact counts: no interpolation, unlike resizing frames."""
+    width, height = sensor_size
+    x0, y0, w, h = box
+    if events.shape[0] == 0:
+        return events, 0
+    u = (events["x"].astype(np.float32) + 0.5 - x0) * (width / w)  # box -> sensor
+    v = (events["y"].astype(np.float32) + 0.5 - y0) * (height / h)
+    if angle_deg:
+        a = np.deg2rad(angle_deg)
+        cx, cy = width / 2.0, height / 2.0
+        du, dv = u - cx, v - cy
+        u, v = cx + np.cos(a) * du - np.sin(a) * dv, cy + np.sin(a) * du + np.cos(a) * dv
+    xi = np.floor(u).astype(np.int64)
+    yi = np.floor(v).astype(np.int64)
+    if flip:
+        xi = width - 1 - xi
+    keep = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
+    out = events[keep].copy()
+    out["x"] = xi[keep]
+    out["y"] = yi[keep]
+    return out, int(events.shape[0] - out.shape[0])

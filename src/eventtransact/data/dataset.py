@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, DistributedSampler
 
+from eventtransact.data.augment import warp_events
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.transforms import NO_AUGMENT, EventAugment, FrameSpec, SpatialAugment, make_clip
 from eventtransact.events import EventStream
@@ -135,9 +136,15 @@ class ClipDataset(ClipSampling):
             n_before = ev.shape[0]
             if aug is not None:
                 ev = EventAugment.apply(ev, params, self.sensor_size, (lo, hi), rng)
-            out[key] = make_clip(ev, self.sensor_size, centers, spec, rho_us=rho, spatial=spatial)
-            out[f"{key}_rho_us"] = float(rho)
             out[f"{key}_dropped"] = float(1.0 - ev.shape[0] / n_before) if n_before else 0.0
+            frame_spatial = spatial
+            if spatial is not None and self.spatial.on == "events":
+                n_kept = ev.shape[0]
+                ev, outside = warp_events(ev, self.sensor_size, spatial["box"], spatial.get("angle", 0.0), spatial["flip"])
+                out[f"{key}_outside"] = float(outside / n_kept) if n_kept else 0.0
+                frame_spatial = None
+            out[key] = make_clip(ev, self.sensor_size, centers, spec, rho_us=rho, spatial=frame_spatial)
+            out[f"{key}_rho_us"] = float(rho)
         return out
 
 

@@ -121,28 +121,45 @@ DEFAULT_TWIN = EventAugment()
 NO_AUGMENT: dict = {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0}
 
 
+SPATIAL_DOMAINS = ("frames", "events")
+
+
 @dataclass(frozen=True)
 class SpatialAugment:
-    """Random crop/scale and translation applied identically to every frame of a clip (and both views).
+    """Random crop/scale, translation and rotation applied identically to every frame of a clip (and both views).
 
     ``scale``: fraction of the sensor's area kept by the crop; ``translate``: the largest shift as a
-    fraction of the sensor size (the crop may then reach outside; outside is empty). ``hflip_prob``
-    is 0 by default: DVS Gesture labels depend on handedness, so a flip can change the class.
+    fraction of the sensor size (the crop may then reach outside; outside is empty); ``rotate``: the
+    largest rotation in degrees (``events`` only). ``hflip_prob`` is 0 by default: DVS Gesture labels
+    depend on handedness, so a flip can change the class.
+
+    ``on``: ``frames`` crops the binned frames and resizes the crop (bilinear: a zoomed training frame is
+    smoother than an unzoomed test frame), ``events`` moves the events themselves before binning
+    (:func:`~eventtransact.data.augment.warp_events`), so training and test frames are the same kind of
+    exact counts; events moved off the sensor are left out (their share is the item's ``*_outside``).
     """
 
     scale: tuple[float, float] = (1.0, 1.0)
     translate: float = 0.0
     hflip_prob: float = 0.0
+    rotate: float = 0.0
+    on: str = "frames"
 
     def __post_init__(self) -> None:
         _check_range("scale", self.scale, 1e-3, 1.0)
         if not 0.0 <= self.translate <= 0.5:
             raise ValueError(f"translate must be in [0, 0.5], got {self.translate}")
         _check_prob("hflip_prob", self.hflip_prob)
+        if not 0.0 <= self.rotate <= 180.0:
+            raise ValueError(f"rotate must be in [0, 180] degrees, got {self.rotate}")
+        if self.on not in SPATIAL_DOMAINS:
+            raise ValueError(f"on must be one of {SPATIAL_DOMAINS}, got {self.on!r}")
+        if self.rotate and self.on != "events":
+            raise ValueError("rotate needs on: events (frames are only cropped and resized)")
 
     @property
     def active(self) -> bool:
-        return self.scale != (1.0, 1.0) or self.translate > 0 or self.hflip_prob > 0
+        return self.scale != (1.0, 1.0) or self.translate > 0 or self.hflip_prob > 0 or self.rotate > 0
 
     def sample(self, rng: np.random.Generator, sensor_size: tuple[int, int]) -> dict:
         """A crop box ``(x0, y0, w, h)`` in sensor pixels and a flip flag."""
@@ -151,7 +168,10 @@ class SpatialAugment:
         w, h = max(1, round(width * side)), max(1, round(height * side))
         x0 = rng.uniform(0, width - w) + rng.uniform(-self.translate, self.translate) * width
         y0 = rng.uniform(0, height - h) + rng.uniform(-self.translate, self.translate) * height
-        return {"box": (int(round(x0)), int(round(y0)), int(w), int(h)), "flip": bool(rng.random() < self.hflip_prob)}
+        out = {"box": (int(round(x0)), int(round(y0)), int(w), int(h)), "flip": bool(rng.random() < self.hflip_prob)}
+        if self.rotate:
+            out["angle"] = float(rng.uniform(-self.rotate, self.rotate))
+        return out
 
 
 def crop_frames(frames: torch.Tensor, box: tuple[int, int, int, int]) -> torch.Tensor:

@@ -1,5 +1,6 @@
 """Models: the VTN (timm spatial encoder, Longformer-style temporal encoder, heads)."""
 
+from . import encoders  # noqa: F401  (registers the EventCNN encoders in timm)
 from .baselines import BASELINES, VideoBaseline, build_baseline, count_parameters
 from .heads import ClassificationHead, ProjectionHead
 from .temporal import LongformerTemporalEncoder, TemporalBlock, longformer_attention_mask

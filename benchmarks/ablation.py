@@ -1,0 +1,192 @@
+"""Variants of a config over seeds (and folds), with paired differences: the accuracy tables of the README.
+
+Each variant is a name and CLI overrides; every (variant, seed[, fold]) is one ``eventtransact fit`` then
+``eventtransact test`` in child processes. With ``--folds K`` the data module's k-fold by recording is
+run (``data.folds``/``data.fold``, the folder data module) and a seed's figure is the mean over its folds
+(every recording tested once). Variants are compared with the first (``--baseline``) paired by seed: the
+mean difference with a 95 % t interval.
+
+    python benchmarks/ablation.py --config configs/nmnist.yaml --seeds 0 1 2 3 4 \\
+        --variant recipe= --variant no_lec=--model.alpha=0 --name nmnist_lec -- --data.init_args.root=DIR
+    python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --name dvs128_loro \\
+        -- --data.init_args.root=../shared/data/dvs128_human_actions
+
+Writes ``benchmarks/results/<name>.json`` and ``.md``; ``--resume`` keeps finished runs of the same
+command. Overrides of a variant are separated by spaces (``NAME="--a=1 --b=2"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shlex
+import statistics
+import time
+from pathlib import Path
+
+from eventtransact.benchmarking import fit_then_test, machine_info, mean_sd, write_json
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results"
+
+#: two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom
+_T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+
+#: the figures a run reports (from the test's test_report.json), in table order
+METRICS = {"test_acc": "test acc", "test_macro_acc": "balanced", "rec_acc": "recording acc",
+           "rec_macro_acc": "recording balanced"}
+
+
+def paired_difference(a: list[float], b: list[float]) -> dict:
+    """Mean of ``b - a`` (paired), its standard deviation and a 95 % t interval (``nan`` for one pair)."""
+    d = [y - x for x, y in zip(a, b, strict=True)]
+    m, sd = mean_sd(d)
+    if len(d) < 2:
+        return {"mean": m, "sd": sd, "ci95": [math.nan, math.nan], "n": len(d)}
+    half = _T95[min(len(d) - 1, len(_T95)) - 1] * sd / math.sqrt(len(d))
+    return {"mean": m, "sd": sd, "ci95": [m - half, m + half], "n": len(d)}
+
+
+def parse_variant(text: str) -> tuple[str, list[str]]:
+    """``NAME=--a=1 --b=2`` -> (``NAME``, [``--a=1``, ``--b=2``]); ``NAME=`` is the config as it is."""
+    name, sep, rest = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"--variant takes NAME=OVERRIDES, got {text!r}")
+    return name, shlex.split(rest)
+
+
+def per_seed(rows: list[dict], variant: str, key: str) -> dict[int, float]:
+    """A variant's figure per seed: the mean over that seed's folds (or its one run)."""
+    out: dict[int, list[float]] = {}
+    for r in rows:
+        if r["variant"] == variant and r.get(key) is not None:
+            out.setdefault(r["seed"], []).append(r[key])
+    return {s: statistics.mean(v) for s, v in sorted(out.items())}
+
+
+def summarize(rows: list[dict], variants: list[str], baseline: str, folds: int | None) -> dict:
+    """Mean ± sd over seeds of every figure, and each variant's paired difference against ``baseline``."""
+    windows = any(r.get("windows") for r in rows)
+    keys = list(METRICS) if windows else ["test_acc", "test_macro_acc"]
+    table = {}
+    for v in variants:
+        rs = [r for r in rows if r["variant"] == v]
+        if not rs:
+            continue
+        entry = {"runs": len(rs), "seeds": sorted({r["seed"] for r in rs}),
+                 "fit_seconds": statistics.mean(r["fit_seconds"] for r in rs)}
+        for k in keys:
+            entry[k] = mean_sd(list(per_seed(rows, v, k).values()))
+        if folds:  # spread over folds, pooled over seeds
+            entry["fold_sd"] = {k: mean_sd([r[k] for r in rs])[1] for k in keys}
+        base, mine = per_seed(rows, baseline, keys[0]), per_seed(rows, v, keys[0])
+        common = sorted(set(base) & set(mine))
+        if v != baseline and common:
+            entry["paired"] = {k: paired_difference([per_seed(rows, baseline, k)[s] for s in common],
+                                                    [per_seed(rows, v, k)[s] for s in common]) for k in keys}
+        table[v] = entry
+    return {"metrics": keys, "variants": table, "baseline": baseline}
+
+
+def markdown(payload: dict) -> str:
+    """The tables: one row per variant (mean ± sd over seeds, in %), then the paired differences."""
+    s, keys = payload["summary"], payload["summary"]["metrics"]
+    unit = "mean over folds, then " if payload.get("folds") else ""
+    lines = [f"| variant | seeds | {' | '.join(METRICS[k] + ' %' for k in keys)} | fit s (mean) |",
+             "|---|---|" + "---|" * len(keys) + "---|"]
+    for v, e in s["variants"].items():
+        cells = " | ".join(f"{100 * e[k][0]:.1f} ± {100 * e[k][1]:.1f}" for k in keys)
+        lines.append(f"| {v} | {len(e['seeds'])} | {cells} | {e['fit_seconds']:.0f} |")
+    lines += ["", f"Figures: {unit}mean ± sd over seeds.", ""]
+    diffs = [(v, e["paired"]) for v, e in s["variants"].items() if "paired" in e]
+    if diffs:
+        lines += [f"Paired by seed against `{s['baseline']}` (difference in points, 95 % t interval):", "",
+                  f"| variant | {' | '.join(METRICS[k] for k in keys)} |", "|---|" + "---|" * len(keys)]
+        for v, p in diffs:
+            lines.append(f"| {v} | " + " | ".join(
+                f"{100 * p[k]['mean']:+.1f} [{100 * p[k]['ci95'][0]:+.1f}, {100 * p[k]['ci95'][1]:+.1f}]" for k in keys)
+                + " |")
+    lines += ["", "Per run:", "", "| variant | seed | fold | tested epoch | test acc % | recording acc % | fit s |",
+              "|---|---|---|---|---|---|---|"]
+    for r in payload["rows"]:
+        lines.append(f"| {r['variant']} | {r['seed']} | {r.get('fold', '')} | {r['tested_epoch'] + 1} | "
+                     f"{100 * r['test_acc']:.1f} | {100 * r['rec_acc']:.1f} | {r['fit_seconds']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
+            extra: list[str], workdir: Path, results: Path, ckpt: str, resume: bool, command: str,
+            baseline: str | None = None) -> dict:
+    """Every (variant, seed, fold); the JSON is rewritten after each run so an interruption keeps them."""
+    out_json = results / f"{name}.json"
+    rows: list[dict] = []
+    if resume and out_json.is_file():
+        old = json.loads(out_json.read_text())
+        if old.get("command") != command:
+            raise SystemExit(f"--resume: {out_json} was made by `{old.get('command')}`, not `{command}`")
+        rows = old["rows"]
+    done = {(r["variant"], r["seed"], r.get("fold")) for r in rows}
+    payload: dict = {}
+    for seed in seeds:
+        for fold in (range(folds) if folds else [None]):
+            for variant, overrides in variants.items():
+                if (variant, seed, fold) in done:
+                    continue
+                tag = f"{variant}_s{seed}" + (f"_f{fold}" if fold is not None else "")
+                args = ["--config", str(config), f"--trainer.logger.init_args.save_dir={workdir}",
+                        f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
+                        f"--seed_everything={seed}", f"--data.init_args.seed={seed}", *extra, *overrides]
+                if fold is not None:
+                    args += [f"--data.init_args.folds={folds}", f"--data.init_args.fold={fold}"]
+                r = {"variant": variant, "seed": seed, "fold": fold, **fit_then_test(args, cwd=REPO, ckpt=ckpt)}
+                rows.append(r)
+                print(f"{tag}: test {100 * r['test_acc']:.1f} % (balanced {100 * r['test_macro_acc']:.1f}, "
+                      f"recordings {100 * r['rec_acc']:.1f}), fit {r['fit_seconds']:.0f} s", flush=True)
+                payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
+                           "load_average_at_end": list(os.getloadavg()), "config": str(config.relative_to(REPO))
+                           if config.is_relative_to(REPO) else str(config), "variants": variants, "seeds": seeds,
+                           "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
+                payload["summary"] = summarize(rows, list(variants), baseline or next(iter(variants)), folds)
+                write_json(out_json, payload)
+    if not payload:
+        payload = json.loads(out_json.read_text())
+    (results / f"{name}.md").write_text(
+        f"# {name}\n\nMeasured by `{command}` on {payload['machine']['cpu']} ({payload['machine']['cpu_count']} cores), "
+        f"torch {payload['machine'].get('torch')}, {payload['date']}; tested checkpoint: {ckpt}.\n\n" + markdown(payload))
+    return payload
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", type=Path, required=True)
+    parser.add_argument("--variant", type=parse_variant, action="append", default=None,
+                        help="NAME=OVERRIDES (repeatable; default: the config as it is, named 'config')")
+    parser.add_argument("--baseline", default=None, help="the variant the others are paired with (default: the first)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--folds", type=int, default=None, help="k-fold cross-validation by recording")
+    parser.add_argument("--checkpoint", choices=["best", "last"], default="best",
+                        help="test the checkpoint chosen on validation (best) or the final epoch (last)")
+    parser.add_argument("--name", default=None, help="results file name (default: the config's stem)")
+    parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "ablation")
+    parser.add_argument("--results", type=Path, default=RESULTS)
+    parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
+    parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
+    args = parser.parse_args(argv)
+    variants = dict(args.variant or [("config", [])])
+    if args.baseline is not None and args.baseline not in variants:
+        parser.error(f"--baseline {args.baseline!r} is not one of the variants {list(variants)}")
+    name = args.name or args.config.stem
+    command = "python benchmarks/ablation.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else
+                                                                                   __import__("sys").argv[1:]))
+    command = command.replace(" --resume", "")
+    payload = run_all(args.config.resolve(), variants, args.seeds, args.folds, name, args.extra,
+                      args.workdir / name, args.results, args.checkpoint, args.resume, command, args.baseline)
+    print((args.results / f"{name}.md").read_text())
+    del payload
+
+
+if __name__ == "__main__":
+    main()

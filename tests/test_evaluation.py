@@ -1,0 +1,161 @@
+"""Validation that a constant predictor cannot win: stratified splits, the class-coverage warning,
+balanced accuracy, the class-balanced sampler, k-fold assignment and window/recording test figures."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from eventtransact.data import EventFolderDataModule, FrameSpec, Recording
+from eventtransact.data.dataset import BalancedEpochSampler
+from eventtransact.data.splits import SplitWarning, check_class_coverage, seeded_split, stratified_folds
+from eventtransact.module import (
+    balanced_accuracy,
+    class_accuracies,
+    confusion,
+    evaluation_report,
+    write_report,
+)
+
+HUMAN = {"walking": "walking", "standing_up": "standing_up", "clamp": "clamp"}
+SMALL = FrameSpec(n_frames=2, spacing_us=200_000, rho_us=100_000, img_size=16)
+
+
+def human_folder(shared_data: Path, tmp_path: Path, **kw) -> EventFolderDataModule:
+    return EventFolderDataModule(
+        root=str(shared_data / "dvs128_human_actions"), class_from="filename", classes=list(HUMAN),
+        class_patterns=HUMAN, cache_dir=str(tmp_path / "cache"), frames=SMALL, **kw)
+
+
+def test_balanced_accuracy_by_hand() -> None:
+    # true: 4 x class 0, 1 x class 1, 1 x class 2; a constant "0" is right 4 / 6 times
+    labels = torch.tensor([0, 0, 0, 0, 1, 2])
+    preds = torch.zeros(6, dtype=torch.long)
+    cm = confusion(labels, preds, 3)
+    assert cm.tolist() == [[4, 0, 0], [1, 0, 0], [1, 0, 0]]
+    assert class_accuracies(cm) == [1.0, 0.0, 0.0]
+    assert balanced_accuracy(cm) == pytest.approx(1 / 3)  # not 4 / 6
+    preds = torch.tensor([0, 0, 1, 1, 1, 2])
+    assert balanced_accuracy(confusion(labels, preds, 3)) == pytest.approx((0.5 + 1 + 1) / 3)
+    # an absent class is left out of the mean, and reported as None
+    assert class_accuracies(confusion(torch.tensor([0, 1]), torch.tensor([0, 0]), 3)) == [1.0, 0.0, None]
+
+
+def test_module_logs_macro_accuracy_like_the_hand_computation() -> None:
+    from torchmetrics.classification import MulticlassAccuracy
+
+    labels = torch.tensor([0, 0, 0, 0, 1, 2])
+    preds = torch.tensor([0, 0, 1, 1, 1, 2])
+    m = MulticlassAccuracy(3, average="macro")  # what EventTransAct logs as val/macro_acc
+    assert float(m(preds, labels)) == pytest.approx(balanced_accuracy(confusion(labels, preds, 3)))
+
+
+def test_stratified_split_puts_every_class_in_validation(shared_data: Path, tmp_path: Path) -> None:
+    dm = human_folder(shared_data, tmp_path, val_fraction=0.25, test_fraction=0.25)
+    counts = dm.split_class_counts()  # walking 2, standing_up 4, clamp 2 recordings
+    assert all(n >= 1 for n in counts["val"]), counts
+    assert [a + b + c for a, b, c in zip(counts["train"], counts["val"], counts["test"], strict=True)] == [2, 4, 2]
+    # two recordings cannot fill train, val and test: the test split lacks walking and clamp, loudly
+    with pytest.warns(SplitWarning, match=r"test split has no sample of class\(es\) \['walking', 'clamp'\]"):
+        dm.setup("test")
+
+
+def test_class_coverage_warning_names_counts_and_remedies() -> None:
+    recs = [Recording(None, 1, "a"), Recording(None, 1, "b")]
+    with pytest.warns(SplitWarning) as w:
+        missing = check_class_coverage("M", "val", recs, ["x", "y", "z"])
+    assert missing == ["x", "z"]
+    text = str(w[0].message)
+    assert "best.ckpt" in text and "x: val 0" in text and "y: val 2" in text and "folds" in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_class_coverage("M", "val", recs + [Recording(None, 0, "c"), Recording(None, 2, "d")],
+                                    ["x", "y", "z"]) == []
+
+
+def test_seeded_split_keeps_every_class_in_val_when_possible() -> None:
+    groups = {"a": list(range(2)), "b": list(range(10, 13)), "c": list(range(20, 40))}
+    s = seeded_split(groups, 0.1, 0.1, seed=3)
+    for lo, hi in ((0, 2), (10, 13), (20, 40)):
+        assert any(lo <= v < hi for v in s["val"]) and any(lo <= v < hi for v in s["train"])
+    assert sorted(s["train"] + s["val"] + s["test"]) == sorted(v for g in groups.values() for v in g)
+
+
+def test_balanced_sampler_class_frequencies() -> None:
+    labels = [0] * 90 + [1] * 9 + [2] * 1
+    sampler = BalancedEpochSampler(labels, seed=0)
+    draws = Counter()
+    for epoch in range(30):
+        sampler.set_epoch(epoch)
+        items = list(sampler)
+        assert len(items) == 100 and all(e == epoch for e, _ in items)
+        draws.update(labels[i] for _, i in items)
+    freq = np.array([draws[c] for c in range(3)]) / 3000
+    assert np.allclose(freq, 1 / 3, atol=0.03), freq  # not 0.9 / 0.09 / 0.01
+    sampler.set_epoch(4)
+    assert list(sampler) == list(sampler)  # seeded by (seed, epoch)
+    # sharded over 2 processes: disjoint halves of the same draw
+    a, b = BalancedEpochSampler(labels, 2, 0, seed=0), BalancedEpochSampler(labels, 2, 1, seed=0)
+    full = a.draw(0)
+    assert [i for _, i in a] == full[0::2].tolist() and [i for _, i in b] == full[1::2].tolist()
+
+
+def test_balanced_option_of_the_data_module(shared_data: Path, tmp_path: Path) -> None:
+    dm = human_folder(shared_data, tmp_path, val_fraction=0.0, test_fraction=0.0, sample_length_ms=2000,
+                      sample_stride_ms=1000, balanced=True, make_twin=False, batch_size=4)
+    with pytest.warns(SplitWarning):
+        dm.setup("fit")
+    loader = dm.train_dataloader()
+    assert isinstance(loader.sampler, BalancedEpochSampler)
+    labels = [dm.datasets["train"].recordings[i].label for _, i in loader.sampler]
+    assert len(set(labels)) == 3
+
+
+def test_fold_assignment_stratified_and_complete() -> None:
+    groups = {"a": list(range(7)), "b": list(range(10, 13)), "c": list(range(20, 25))}
+    folds = stratified_folds(groups, 3, seed=0)
+    every = [v for f in folds for v in f]
+    assert sorted(every) == sorted(v for g in groups.values() for v in g) and len(every) == len(set(every))
+    assert max(map(len, folds)) - min(map(len, folds)) <= 1
+    for lo, hi in ((0, 7), (10, 13), (20, 25)):  # each class spread over the folds
+        per = [sum(lo <= v < hi for v in f) for f in folds]
+        assert max(per) - min(per) <= 1
+    loo = stratified_folds(groups, 15, seed=0)
+    assert all(len(f) == 1 for f in loo)
+    with pytest.raises(ValueError, match="folds must be between 2 and the number of recordings"):
+        stratified_folds(groups, 16, seed=0)
+
+
+def test_folder_folds_test_every_recording_once(shared_data: Path, tmp_path: Path) -> None:
+    seen: list[str] = []
+    for fold in range(8):
+        dm = human_folder(shared_data, tmp_path, folds=8, fold=fold, val_fraction=0.0)
+        test = dm.split_files("test")
+        assert len(test) == 1 and not set(test) & set(dm.split_files("train"))
+        seen += test
+    assert len(seen) == 8 == len(set(seen))
+    with pytest.raises(ValueError, match="fold in"):
+        human_folder(shared_data, tmp_path, folds=8, fold=8)
+
+
+def test_report_counts_windows_and_recordings(tmp_path: Path) -> None:
+    # recording r1 (class a): windows right, wrong, right; r2 (class b): one window, right
+    probs = torch.tensor([[0.9, 0.1], [0.4, 0.6], [0.8, 0.2], [0.3, 0.7]])
+    labels = torch.tensor([0, 0, 0, 1])
+    rep = evaluation_report(probs, labels, ["r1@0", "r1@1", "r1@2", "r2@0"], ["r1", "r1", "r1", "r2"], ["a", "b"])
+    assert rep["windows"] and rep["samples"] == 4 and rep["recordings"] == 2
+    assert rep["sample"]["acc"] == pytest.approx(0.75) and rep["recording"]["acc"] == 1.0
+    assert rep["sample"]["per_class"] == [pytest.approx(2 / 3), 1.0]
+    paths = write_report(rep, tmp_path)
+    names = {p.name for p in paths}
+    assert {"confusion_matrix.csv", "recording_confusion_matrix.csv", "predictions.csv", "test_report.json"} <= names
+    header = (tmp_path / "confusion_matrix.csv").read_text().splitlines()
+    assert header[0].endswith("class accuracy") and header[1].endswith("0.6667")
+    assert json.loads((tmp_path / "test_report.json").read_text())["recording"]["acc"] == 1.0
+    assert len((tmp_path / "predictions.csv").read_text().splitlines()) == 5
