@@ -1,21 +1,67 @@
-"""Callbacks: tell the user where a run's files are."""
+"""Callbacks: a run's checkpoints, and telling the user where a run's files are."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import lightning as L
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.trainer.states import TrainerFn
+
+
+class RunCheckpoint(ModelCheckpoint):
+    """:class:`~lightning.pytorch.callbacks.ModelCheckpoint` whose ``last.ckpt`` is always the latest state.
+
+    Lightning writes ``last.ckpt`` only when a top-k checkpoint was written at the same step, so an epoch
+    that does not improve the monitored metric left ``last.ckpt`` behind. Here it is written at the end of
+    every training epoch and of every validation within one (whatever validation does) and when the fit is
+    interrupted (an exception, ``SIGTERM``, Ctrl-C); a dry run (``fast_dev_run``) writes nothing.
+    """
+
+    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):  # else top-k is chosen at the epoch end, after this
+            self.save_latest(trainer)
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        self.save_latest(trainer)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not trainer.fast_dev_run:  # Lightning's own end-of-fit save ignores fast_dev_run
+            super().on_train_end(trainer, pl_module)
+
+    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+        super().on_exception(trainer, pl_module, exception)  # top-k on exception only with save_on_exception
+        self.save_latest(trainer)
+
+    def save_latest(self, trainer: L.Trainer) -> None:
+        """Write ``last.ckpt`` unless it already holds this step (or this is not a real fit)."""
+        if (
+            not self.save_last
+            or trainer.fast_dev_run
+            or trainer.sanity_checking
+            or trainer.state.fn != TrainerFn.FITTING
+            or (self._last_global_step_saved == trainer.global_step and self.last_model_path)
+        ):
+            return
+        self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
 
 
 class RunFolder(L.Callback):
     """Prints the run folder at the start and the checkpoints at the end of ``fit``, and records the
-    latest run folder in ``<logger save_dir>/<name>/LATEST`` so scripts can find ``best.ckpt``."""
+    latest run folder in ``<logger save_dir>/<name>/LATEST`` so scripts can find ``best.ckpt``. A dry run
+    (``fast_dev_run``) has no run folder: it says so and writes nothing."""
 
     def _folder(self, trainer: L.Trainer) -> Path:
         """The run folder. ``trainer.log_dir`` is a collective (a broadcast): call it on every process."""
         return Path(trainer.log_dir or trainer.default_root_dir).resolve()
 
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.fast_dev_run:
+            if trainer.is_global_zero:
+                print("dry run (fast_dev_run): no run folder, no checkpoints or logs are written")
+            return
         folder = self._folder(trainer)
         if not trainer.is_global_zero:
             return
@@ -24,12 +70,17 @@ class RunFolder(L.Callback):
         print(f"run folder: {folder}")
 
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.fast_dev_run:
+            if trainer.is_global_zero:
+                print("dry run (fast_dev_run) finished: nothing was written")
+            return
         folder = self._folder(trainer)
         if not trainer.is_global_zero:
             return
         cb = trainer.checkpoint_callback
         if cb is not None:
-            print(f"best checkpoint ({cb.monitor}={_fmt(cb.best_model_score)}): {cb.best_model_path}")
+            if cb.best_model_path:
+                print(f"best checkpoint ({cb.monitor}={_fmt(cb.best_model_score)}): {cb.best_model_path}")
             if getattr(cb, "last_model_path", ""):
                 print(f"last checkpoint: {cb.last_model_path}")
         print(f"run folder: {folder}")

@@ -28,8 +28,9 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used: refused by the safe loader, or missing or holding bad entries."""
 
 
-def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """The dictionary stored in the checkpoint at ``path``, loaded with ``weights_only=True``.
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu", *, mmap: bool = False) -> dict[str, Any]:
+    """The dictionary stored in the checkpoint at ``path``, loaded with ``weights_only=True`` (``mmap``:
+    tensors memory-mapped, for a cheap look at the other entries).
 
     Raises :class:`CheckpointError` (naming the file and the refused object) when the file holds
     anything beyond tensors, plain containers and :data:`CHECKPOINT_TYPES`.
@@ -39,7 +40,7 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise FileNotFoundError(f"checkpoint not found: {path}")
     try:
         with torch.serialization.safe_globals(list(CHECKPOINT_TYPES)):
-            ckpt = torch.load(path, map_location=map_location, weights_only=True)
+            ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as err:
         reason = _refusal(str(err))
         raise CheckpointError(
