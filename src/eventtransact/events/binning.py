@@ -98,18 +98,40 @@ def _count(ev, start, stop, prev, flat, base, width, height):
     """Add events ``start..stop-1`` into ``flat[base:base + 2HW]``; the index of the first invalid
     event, or -1.
 
-    Checks, fused into the loop: coordinates inside the sensor and polarity 0/1 (one unsigned
-    comparison each: a negative value wraps to a huge one), and timestamps non-decreasing from
-    ``prev`` on (the binary search relies on sorted ``t``). Unsigned indices: no wrap-around code.
+    Event ``i`` adds one at ``base + p * HW + y * W + x``. Checks, fused into the loop: coordinates
+    inside the sensor and polarity 0/1 (one unsigned comparison each: a negative value wraps to a
+    huge one), and timestamps non-decreasing from ``prev`` on (the binary search relies on sorted
+    ``t``). Unsigned indices: no wrap-around code. Events go in groups of four with one prefetch
+    each (two for records over 16 bytes), so that every cache line of the record stream is
+    requested ``_PREFETCH_AHEAD`` records ahead. (The loop body is written twice, for the groups
+    and for the last events: a helper taking the arrays would cost two reference counts per event.)
     """
     w = np.uint64(width)
     h = np.uint64(height)
     hw = w * h
-    one = np.uint64(1)
     b = np.uint64(base)
+    one = np.uint64(1)
+    group = np.uint64(4)
     ahead = np.uint64(_PREFETCH_AHEAD)
-    for i in range(np.uint64(start), np.uint64(stop)):
+    wide = ev.strides[0] > 16
+    i = np.uint64(start)
+    end = np.uint64(stop)
+    while i + group <= end:
         _prefetch(ev, i + ahead)
+        if wide:
+            _prefetch(ev, i + ahead + np.uint64(2))
+        for j in range(4):
+            q = i + np.uint64(j)
+            xi = np.uint64(ev[q].x)
+            yi = np.uint64(ev[q].y)
+            pi = np.uint64(ev[q].p)
+            ti = ev[q].t
+            if xi >= w or yi >= h or pi > one or ti < prev:
+                return np.int64(q)
+            prev = ti
+            flat[b + pi * hw + yi * w + xi] += np.float32(1.0)
+        i += group
+    while i < end:
         xi = np.uint64(ev[i].x)
         yi = np.uint64(ev[i].y)
         pi = np.uint64(ev[i].p)
@@ -118,6 +140,7 @@ def _count(ev, start, stop, prev, flat, base, width, height):
             return np.int64(i)
         prev = ti
         flat[b + pi * hw + yi * w + xi] += np.float32(1.0)
+        i += one
     return np.int64(-1)
 
 
