@@ -71,8 +71,10 @@ def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return proc
 
 
-def test_cli_fit_fast_dev_run_then_test(tmp_path):
-    proc = _cli(["fit", "--config", str(CONFIG), "--trainer.fast_dev_run=true", *tiny_overrides(tmp_path)], tmp_path)
+def test_cli_fit_then_test(tmp_path):
+    """A one-batch fit, then `test` on its checkpoint (a fast_dev_run writes none: see test_runs.py)."""
+    proc = _cli(["fit", "--config", str(CONFIG), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",
+                 "--trainer.limit_val_batches=1", *tiny_overrides(tmp_path)], tmp_path)
     assert "run folder:" in proc.stdout
     ckpts = list(tmp_path.rglob("last.ckpt"))
     assert ckpts, proc.stdout[-2000:]
@@ -96,7 +98,8 @@ def test_describe_reports_a_bad_file(tmp_path):
 
 
 def test_resume_continues_the_same_run(tmp_path):
-    """1 epoch + resume to 2 epochs gives the same weights as 2 epochs straight (no dropout)."""
+    """1 epoch + resume to 2 epochs gives the same weights as 2 epochs straight (no dropout), in the same
+    run folder, whose metrics.csv keeps the first epoch's rows."""
     from eventtransact.lightning_cli import run_lightning_cli
 
     common = [
@@ -109,10 +112,14 @@ def test_resume_continues_the_same_run(tmp_path):
                                   "--trainer.logger.init_args.name=straight"])
     first = run_lightning_cli(["fit", *common, "--trainer.max_epochs=1", "--trainer.logger.init_args.name=resumed"])
     last = Path(first.trainer.checkpoint_callback.last_model_path)
+    first_rows = (last.parent.parent / "metrics.csv").read_text().splitlines()
     resumed = run_lightning_cli(["fit", *common, "--trainer.max_epochs=2", f"--ckpt_path={last}",
                                  "--trainer.logger.init_args.name=resumed"])
     assert resumed.trainer.global_step == straight.trainer.global_step
     assert Path(resumed.trainer.log_dir) == last.parent.parent  # the same run folder
+    rows = (last.parent.parent / "metrics.csv").read_text().splitlines()
+    assert rows[: len(first_rows)] == first_rows  # every earlier row kept, the resumed epoch appended
+    assert rows == (Path(straight.trainer.log_dir) / "metrics.csv").read_text().splitlines()
     a, b = straight.model.state_dict(), resumed.model.state_dict()
     for k in a:
         torch.testing.assert_close(a[k], b[k], msg=k)
