@@ -33,6 +33,7 @@ def test_last_ckpt_is_the_latest_epoch_when_val_does_not_improve(tmp_path):
     last = read_checkpoint(cb.last_model_path, mmap=True)
     assert Path(cb.last_model_path) == run / "checkpoints" / "last.ckpt"
     assert last["epoch"] == 2 and last["global_step"] == cli.trainer.global_step
+    assert [k for k in last["callbacks"] if k.startswith("ModelCheckpoint{")]  # the state key Lightning's callback has
     best = read_checkpoint(cb.best_model_path, mmap=True)
     scores = [float(s) for s in cb.best_k_models.values()]
     assert best["global_step"] <= last["global_step"] and float(cb.best_model_score) == max(scores)

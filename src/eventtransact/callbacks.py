@@ -18,6 +18,12 @@ class RunCheckpoint(ModelCheckpoint):
     interrupted (an exception, ``SIGTERM``, Ctrl-C); a dry run (``fast_dev_run``) writes nothing.
     """
 
+    @property
+    def state_key(self) -> str:
+        """``ModelCheckpoint{...}`` as Lightning's own: checkpoints of earlier runs resume with their best score,
+        and tools that look the callback's state up by that name find it."""
+        return "ModelCheckpoint" + super().state_key.removeprefix(type(self).__qualname__)
+
     def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         super().on_validation_end(trainer, pl_module)
         if not self._should_save_on_train_epoch_end(trainer):  # else top-k is chosen at the epoch end, after this
