@@ -117,6 +117,7 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
         raise CheckpointError(f"{path}: not an EventTransAct checkpoint (it has no vtn_config entry)")
     config = dict(ckpt["vtn_config"])
     config["pretrained_path"] = None  # the weights come from the checkpoint
+    config["pretrained"] = False  # nothing is fetched from a model hub either
     full_state = _entry(ckpt, "state_dict", "checkpoint", path)
     state = {k.removeprefix("model."): v for k, v in full_state.items() if k.startswith("model.")}
     if not state:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import inspect
 import logging
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -25,6 +25,7 @@ from timm.models import adapt_input_conv
 from torch import Tensor, nn
 
 from .heads import ClassificationHead, ProjectionHead
+from .hub import create_pretrained, resolve_pretrained, weights_report
 from .temporal import LongformerTemporalEncoder
 
 __all__ = ["VTN", "LoadReport", "SpatialEncoder", "VTNOutput", "load_pretrained_weights"]
@@ -64,6 +65,10 @@ class LoadReport:
                 f"{len(self.missing_keys)} missing, {len(self.foreign_keys)} unexpected, "
                 f"{len(self.mismatched_keys)} mismatched")
         return text + (f", {len(self.ignored_keys)} ignored (classifier / other modules)" if self.ignored_keys else "")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as plain data (for ``pretrained_report.json``)."""
+        return {**asdict(self), "foreign_keys": self.foreign_keys, "fits": self.fits}
 
 
 def _read_state_dict(path: Path) -> dict[str, Tensor]:
@@ -210,16 +215,33 @@ def _misfit_message(report: LoadReport, model_name: str) -> str:
 # spatial encoder F
 
 
-def _create_timm_model(name: str, in_chans: int, img_size: int, **kwargs: Any) -> tuple[nn.Module, bool]:
-    """``timm.create_model`` with ``img_size`` where the model takes it; returns (model, took_img_size)."""
+def _create_timm_model(
+    name: str, in_chans: int, img_size: int, pretrained: bool | str = False, **kwargs: Any
+) -> tuple[nn.Module, bool]:
+    """``timm.create_model`` with ``img_size`` where the model takes it; returns (model, took_img_size).
+    ``pretrained`` (see :mod:`eventtransact.models.hub`): timm fetches the weights and adapts them."""
+    source = resolve_pretrained(name, pretrained) if pretrained else None
+
+    def create(**extra: Any) -> nn.Module:
+        if source is None:
+            return timm.create_model(name, pretrained=False, num_classes=0, in_chans=in_chans, **extra, **kwargs)
+        return create_pretrained(source, num_classes=0, in_chans=in_chans, **extra, **kwargs)
+
     try:
-        return timm.create_model(
-            name, pretrained=False, num_classes=0, in_chans=in_chans, img_size=img_size, **kwargs
-        ), True
+        return create(img_size=img_size), True
     except TypeError as e:
         if "img_size" not in str(e):
             raise
-    return timm.create_model(name, pretrained=False, num_classes=0, in_chans=in_chans, **kwargs), False
+    return create(), False
+
+
+def _hub_report(model: nn.Module, backbone: str, pretrained: bool | str) -> LoadReport:
+    """What timm loaded from the hub file, compared tensor by tensor (timm loads strictly)."""
+    source = resolve_pretrained(backbone, pretrained)
+    path = source.cached_file()
+    if path is None:  # loaded, so it is cached; a cache timm bypassed would be a surprise worth naming
+        raise RuntimeError(f"timm loaded {source.hub_id} but no weight file of it is in {source.cache_folder()}")
+    return LoadReport(**weights_report(model, path, _classifier_prefixes(model)))
 
 
 class SpatialEncoder(nn.Module):
@@ -227,7 +249,11 @@ class SpatialEncoder(nn.Module):
 
     Args:
         name: timm model name, e.g. ``vit_base_patch16_224`` (the paper), ``vit_tiny_patch16_224``,
-            ``resnet18``. Always created with ``pretrained=False``; use ``pretrained_path`` for weights.
+            ``resnet18``.
+        pretrained: ``True``: timm's ImageNet weights of ``name``, fetched by timm into the Hugging Face hub
+            cache on first use; a string: other weights (``<name>.<tag>`` or a hub repository such as
+            ``timm/vit_base_patch16_224.augreg2_in21k_ft_in1k``), see :mod:`eventtransact.models.hub`.
+            ``False`` (default): random weights, nothing fetched. Offline, the error names the file to place.
         in_chans: input channels (2 polarities; 3 where a 3-channel stem is wanted).
         img_size: frame size, passed to models that take ``img_size`` (ViTs etc.).
         pretrained_path: local state-dict file, see :func:`load_pretrained_weights`; its loading report is printed.
@@ -249,19 +275,32 @@ class SpatialEncoder(nn.Module):
         grad_checkpointing: bool = False,
         model_kwargs: dict[str, Any] | None = None,
         pretrained_strict: bool = True,
+        pretrained: bool | str = False,
     ) -> None:
         super().__init__()
+        if pretrained and pretrained_path is not None:
+            raise ValueError(
+                f"pretrained={pretrained!r} and pretrained_path={pretrained_path!r} both name weights; "
+                "set one (pretrained: false to load the local file)"
+            )
         if pretrained_path is not None and not Path(pretrained_path).expanduser().is_file():
             raise FileNotFoundError(  # before building the model: fail fast
                 f"pretrained weights not found: {Path(pretrained_path).expanduser()} "
                 "(give a local .pth/.bin/.safetensors file)"
             )
-        self.model, self.takes_img_size = _create_timm_model(name, in_chans, img_size, **(model_kwargs or {}))
+        self.model, self.takes_img_size = _create_timm_model(
+            name, in_chans, img_size, pretrained=pretrained, **(model_kwargs or {})
+        )
         self.name = name
         self.in_chans = in_chans
         self.img_size = img_size
         self.embed_dim: int = int(getattr(self.model, "head_hidden_size", None) or self.model.num_features)
+        #: What was loaded into the backbone (None: random weights); written to the run folder by
+        #: :class:`eventtransact.pretrained_report.PretrainedReport`.
         self.load_report: LoadReport | None = None
+        if pretrained:
+            self.load_report = _hub_report(self.model, name, pretrained)
+            print(self.load_report, flush=True)
         if pretrained_path is not None:
             self.load_report = load_pretrained_weights(self.model, pretrained_path, strict=pretrained_strict)
             print(self.load_report, flush=True)
@@ -329,7 +368,8 @@ class VTN(nn.Module):
         head_hidden, head_dropout: hidden width and dropout of G.
         proj_dim: output width of P (128 in the paper); None builds no projection head.
         proj_hidden: hidden width of P; None uses F's ``embed_dim``.
-        pretrained_path, freeze_backbone, grad_checkpointing: see :class:`SpatialEncoder`.
+        pretrained, pretrained_path, freeze_backbone, grad_checkpointing: see :class:`SpatialEncoder`
+            (``pretrained: true``: timm's ImageNet weights, fetched on first use).
         pretrained_strict: ``pretrained_strict`` of :class:`SpatialEncoder` (default: refuse a file that does
             not fit the backbone).
         backbone_kwargs: extra ``timm.create_model`` arguments.
@@ -356,6 +396,7 @@ class VTN(nn.Module):
         grad_checkpointing: bool = False,
         backbone_kwargs: dict[str, Any] | None = None,
         pretrained_strict: bool = True,
+        pretrained: bool | str = False,
     ) -> None:
         super().__init__()
         #: The constructor arguments, stored in checkpoints so a trained model can be rebuilt.
@@ -373,6 +414,7 @@ class VTN(nn.Module):
             grad_checkpointing=grad_checkpointing,
             model_kwargs=backbone_kwargs,
             pretrained_strict=pretrained_strict,
+            pretrained=pretrained,
         )
         self.embed_dim = self.spatial.embed_dim
         self.temporal_dim = self.embed_dim if temporal_dim is None else temporal_dim
@@ -400,6 +442,11 @@ class VTN(nn.Module):
         self.projector: ProjectionHead | None = (
             None if proj_dim is None else ProjectionHead(self.embed_dim, proj_dim, hidden_dim=proj_hidden)
         )
+
+    @property
+    def load_report(self) -> LoadReport | None:
+        """What was loaded into the spatial encoder (``pretrained`` / ``pretrained_path``), None: random."""
+        return self.spatial.load_report
 
     def forward_features(self, x: Tensor) -> Tensor:
         """F on every frame: ``(B, n, C, H, W)`` -> frame embeddings ``(B, n, D)``."""
