@@ -21,6 +21,7 @@ COMMANDS = {
     "show-clip": "eventtransact.viz.cli:show_clip_main",
     "show-errors": "eventtransact.viz.cli:show_errors_main",
     "cache": "eventtransact.data.cache:main",
+    "download": "eventtransact.data.download:main",
 }
 
 USAGE = """usage: eventtransact COMMAND [ARGS]
@@ -40,6 +41,8 @@ commands:
   export --ckpt_path CKPT --format onnx|torchscript --output FILE
                              export a trained model for deployment
   cache --config CFG         decode a data set's recordings into the on-disk cache ahead of training
+  download dvs-gesture --root PATH
+                             fetch DVS128 Gesture (tonic's archives, md5-checked) into PATH
   fit | validate | test | predict
                              train / evaluate with a YAML config (Lightning CLI; see --help of each)
 

@@ -1,6 +1,6 @@
 """IBM DVS128 Gesture (Amir et al. 2017): 11 hand and arm gestures, 29 subjects, 5 lighting conditions.
 
-Two on-disk layouts are read (nothing is downloaded):
+Two on-disk layouts are read (nothing is downloaded here; ``eventtransact download dvs-gesture --root PATH`` fetches tonic's):
 
 * tonic's ``DVSGesture``: ``ibmGestureTrain/`` and ``ibmGestureTest/`` (under ``root`` or
   ``root/DVSGesture``), one folder ``userNN_<lighting>`` per recording session holding one ``<label>.npy``
