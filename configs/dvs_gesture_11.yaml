@@ -41,7 +41,11 @@ model:
       temporal_depth: 3
       temporal_heads: 8
       proj_dim: 128
-      # ImageNet weights for the ViT-B (a local .pth/.safetensors file; null trains from scratch)
+      # ImageNet-pretrained ViT-B/16 as in the paper: timm's vit_base_patch16_224.augreg2_in21k_ft_in1k, downloaded
+      # on first use (~350 MB) into the Hugging Face cache (HF_HOME, default ~/.cache/huggingface); offline, the
+      # error names the file to place. Or pretrained: false with a local file as pretrained_path; false and null
+      # train from scratch.
+      pretrained: true
       pretrained_path: null
 data:
   class_path: eventtransact.data.DVSGestureDataModule

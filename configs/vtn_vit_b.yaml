@@ -34,7 +34,10 @@ model:
       temporal_depth: 3
       temporal_heads: 8
       proj_dim: 128
-      pretrained_path: null  # a local ImageNet checkpoint (.pth/.safetensors); adapted to 2 channels
+      # ImageNet-pretrained ViT-B/16 as in the paper (timm's default weights), downloaded on first use (~350 MB)
+      # into the Hugging Face cache (HF_HOME); adapted to 2 channels. Offline, the error names the file to place.
+      pretrained: true
+      pretrained_path: null  # instead a local ImageNet checkpoint (.pth/.safetensors), with pretrained: false
 data:
   class_path: eventtransact.data.SyntheticGesturesDataModule
   init_args:

@@ -137,3 +137,14 @@ def test_load_trained_never_fetches(hub, tmp_path):
     assert trained.model.load_report is None
     torch.testing.assert_close(trained.model.spatial.model.state_dict()["conv1.0.weight"],
                                vtn.spatial.model.state_dict()["conv1.0.weight"])
+
+
+@pytest.mark.parametrize("name", ["dvs_gesture_10", "dvs_gesture_11", "nepic_d1", "nepic_d1_d2", "nepic_d1_d3", "vtn_vit_b"])
+def test_paper_configs_use_imagenet_vit_b(name):
+    from pathlib import Path
+
+    import yaml
+
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / f"{name}.yaml").read_text())
+    args = cfg["model"]["model"]["init_args"]
+    assert args["backbone"] == "vit_base_patch16_224" and args["pretrained"] is True and args["pretrained_path"] is None
