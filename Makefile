@@ -2,7 +2,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo bench bench-results ablation bench-gpu lint clean
+.PHONY: install test test-slow demo bench bench-results ablation bench-gpu reproduce-dvs-gesture reproduce-nepic lint clean
 
 install: $(STAMP)
 
@@ -43,6 +43,16 @@ ablation: install
 
 bench-gpu: install
 	bash benchmarks/gpu.sh
+
+# The paper's protocols (fit + test with the configs' settings; a GPU job): ROOT is the data set's folder,
+# ARGS go to fit and test, e.g. ARGS=--trainer.precision=bf16-mixed. Results: benchmarks/results/reproduce-*.
+reproduce-dvs-gesture: install
+	@test -n "$(ROOT)" || { echo "usage: make reproduce-dvs-gesture ROOT=PATH (eventtransact download dvs-gesture --root PATH fetches it)"; exit 2; }
+	$(PY) benchmarks/reproduce.py dvs-gesture --root "$(ROOT)" -- $(ARGS)
+
+reproduce-nepic: install
+	@test -n "$(ROOT)" || { echo "usage: make reproduce-nepic ROOT=PATH (voxels_xy_3/ and the MM-SADA split pickles)"; exit 2; }
+	$(PY) benchmarks/reproduce.py nepic --root "$(ROOT)" -- $(ARGS)
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks
