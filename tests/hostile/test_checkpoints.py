@@ -190,3 +190,13 @@ def test_the_real_split_pickles_read_with_the_restricted_unpickler(shared_data):
         rows[path.stem] = len(df)
     assert rows == {"D1_train": 1543, "D1_test": 435, "D2_train": 2495, "D2_test": 750,
                     "D3_train": 3897, "D3_test": 974}
+
+
+def test_a_split_table_written_by_this_pandas_reads_back(tmp_path):
+    pd = pytest.importorskip("pandas")
+    from eventtransact.data.nepic_kitchens import read_split_pickle
+
+    df = pd.DataFrame({"video_id": ["P08_01", "P08_02"], "narration": ["take cup", "open tap"],
+                       "start_frame": [10, 50], "stop_frame": [40, 90], "verb_class": [0, 2]})
+    df.to_pickle(tmp_path / "D1_test.pkl")
+    pd.testing.assert_frame_equal(read_split_pickle(tmp_path / "D1_test.pkl"), df)

@@ -274,7 +274,9 @@ class VoxelClipDataset(ClipSampling):
 
 
 #: The globals the MM-SADA split pickles need (found by reading all six): a DataFrame, its block
-#: manager and indexes, and numpy arrays. Nothing else is rebuilt, so a crafted pickle cannot run code.
+#: manager and indexes, and numpy arrays; and those of the same table written by pandas 3 (``to_pickle``:
+#: string columns, blocks rebuilt by pandas' own unpickle helpers). Nothing else is rebuilt, so a crafted
+#: pickle cannot run code.
 SPLIT_PICKLE_GLOBALS = frozenset({
     ("pandas.core.frame", "DataFrame"),
     ("pandas.core.internals.managers", "BlockManager"),
@@ -285,6 +287,16 @@ SPLIT_PICKLE_GLOBALS = frozenset({
     ("numpy", "dtype"),
     ("numpy.core.multiarray", "_reconstruct"),
     ("numpy._core.multiarray", "_reconstruct"),  # the same function, as numpy >= 2 names it
+    # written by pandas 3
+    ("pandas", "DataFrame"),
+    ("pandas", "Index"),
+    ("pandas", "RangeIndex"),
+    ("pandas", "StringDtype"),
+    ("pandas.arrays", "StringArray"),
+    ("pandas._libs.arrays", "__pyx_unpickle_NDArrayBacked"),
+    ("pandas._libs.internals", "_unpickle_block"),
+    ("numpy._core.numeric", "_frombuffer"),
+    ("builtins", "slice"),
 })
 
 
