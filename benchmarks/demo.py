@@ -37,7 +37,7 @@ def main() -> None:
                **r, "total_seconds": r["fit_seconds"] + r["test_seconds"]}
     write_json(args.out, payload)
     print(f"test accuracy {100 * r['test_acc']:.1f} % on {r['test_recordings']} recordings, best val "
-          f"{100 * r['val_acc']:.1f} %, {payload['total_seconds']:.0f} s in all; wrote {args.out}")
+          f"{100 * r['val_score']:.1f} % ({r['monitor']}), {payload['total_seconds']:.0f} s in all; wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import json
 import re
 from pathlib import Path
 
-from eventtransact.benchmarking import mean_sd, read_confusion
+from eventtransact.benchmarking import read_confusion
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
@@ -30,6 +30,14 @@ def _duration(seconds: float) -> str:
     return f"{m} min {s} s" if m else f"{s} s"
 
 
+def _val(d: dict) -> float:
+    return d["val_score"] if "val_score" in d else d["val_acc"]  # files written before the monitor was balanced
+
+
+def _monitor(d: dict) -> str:
+    return "balanced accuracy" if d.get("monitor") == "val/macro_acc" else "accuracy"
+
+
 def demo() -> str | None:
     d = _load("demo.json")
     if not d:
@@ -43,41 +51,39 @@ def demo() -> str | None:
     data = "simulating the recordings included" if d.get("fresh_data") else "recordings already cached"
     return (f"Measured by `python benchmarks/demo.py` (the two commands of `make demo`) on {_machine(d['machine'])}, "
             f"{d['date']}: fit {_duration(d['fit_seconds'])} ({data}), test {_duration(d['test_seconds'])}, "
-            f"**{_duration(d['total_seconds'])}** in all; best validation accuracy {100 * d['val_acc']:.1f} % "
+            f"**{_duration(d['total_seconds'])}** in all; best validation {_monitor(d)} {100 * _val(d):.1f} % "
             f"(epoch {d['best_epoch'] + 1}); **test accuracy {100 * d['test_acc']:.1f} %** on {d['test_recordings']} "
             f"unseen recordings (5 clips each, probabilities averaged).{per_class}")
 
 
-def nmnist() -> str | None:
-    d = _load("nmnist_ablation.json")
-    md = RESULTS / "nmnist_ablation.md"
-    if not d or not md.is_file():
+def ablation(name: str) -> str | None:
+    """The tables of a ``benchmarks/ablation.py`` results file (without the per-run rows)."""
+    d = _load(f"{name}.json")
+    md = RESULTS / f"{name}.md"
+    if not d or "summary" not in d or not md.is_file():
         return None
-    def stats(variant: str) -> tuple[float, float, int] | None:
-        xs = [100 * r["test_acc"] for r in d["rows"] if r["variant"] == variant]
-        return (*mean_sd(xs), len(xs)) if xs else None
+    table = md.read_text().split("\n\n", 2)[-1].split("\nPer run:")[0].strip()
+    load = d.get("load_average_at_end")
+    load_text = f", load average {load[0]:.1f} when it ended" if load else ""
+    return (f"Measured by `{d['command']}` on {_machine(d['machine'])}, {d['date']}{load_text}; tested checkpoint: "
+            f"{d.get('checkpoint', 'best')} (all runs: `benchmarks/results/{name}.md`):\n\n{table}")
 
-    base = stats("paper")
-    if base is None:
+
+def nmnist_baseline() -> str | None:
+    d = _load("nmnist_baseline.json")
+    if not d:
         return None
-    table = md.read_text().split("\n\n", 2)[-1].split("\n\nPer run:")[0].strip()
-    fit = [r["fit_seconds"] for r in d["rows"] if r["variant"] == "paper"]
-    lines = [f"Measured by `python benchmarks/nmnist_ablation.py` on {_machine(d['machine'])}, {d['date']} "
-             f"(all runs: `benchmarks/results/nmnist_ablation.md`). The recipe (`paper` row: `L_C + L_EC`, "
-             f"event augmentations on) fits in {sum(fit) / len(fit) / 60:.1f} min on average and reaches "
-             f"**{base[0]:.1f} % ± {base[1]:.1f}** held-out test accuracy over {base[2]} seed(s):", "", table, ""]
-    names = {"no_lec": "without `L_EC` (alpha = 0)", "no_event_aug": "without the event augmentations of the twin",
-             "released_loss": "with the released code's loss (NT-Xent)"}
-    for variant, text in names.items():
-        st = stats(variant)
-        if st is None:
-            continue
-        diff = st[0] - base[0]
-        spread = max(st[1], base[1])
-        verdict = ("within the seed-to-seed spread, so no effect is shown at this size" if abs(diff) <= spread
-                   else f"{'better' if diff > 0 else 'worse'} by more than the larger standard deviation of the "
-                        f"two rows ({spread:.1f}; with {min(st[2], base[2])} seeds a hint, not a significance test)")
-        lines.append(f"- {text}: {st[0]:.1f} % ({diff:+.1f} points against `paper`), {verdict}.")
+    s = d["summary"]
+    lines = [f"Measured by `python benchmarks/nmnist_baseline.py --split` on {_machine(d['machine'])}, {d['date']} "
+             f"(load average {d['load_average'][0]:.1f}), {len(d['seeds'])} seeds, {d['epochs']} epochs:", "",
+             "| summed-frame CNN trained on | validation acc % | held-out test acc % (ids 801-1000) | fit s |",
+             "|---|---|---|---|"]
+    names = {"ids_1_800": "ids 1-800 (all)", "recipe_split": "the VTN recipe's training split (val held out)"}
+    for key, label in names.items():
+        if key in s:
+            val = s[key].get("val_acc")
+            lines.append(f"| {label} | {'-' if val is None else f'{val[0]:.1f} ± {val[1]:.1f}'} | "
+                         f"{s[key]['test_acc'][0]:.1f} ± {s[key]['test_acc'][1]:.1f} | {s[key]['fit_seconds']:.0f} |")
     return "\n".join(lines)
 
 
@@ -141,7 +147,10 @@ def bench() -> str | None:
 def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
-    for name, make in (("DEMO", demo), ("NMNIST", nmnist), ("BINNING", binning), ("STREAMING", streaming), ("BENCH", bench)):
+    blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
+              ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
+              ("BENCH", bench))
+    for name, make in blocks:
         block = make()
         if block is None:
             continue

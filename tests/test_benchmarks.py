@@ -230,8 +230,29 @@ def test_gpu_script_on_cpu(tmp_path):
     _run("bash", str(BENCH / "gpu.sh"), "--device", "cpu", "--quick", "--out", str(out), timeout=900)
     names = {p.name for p in out.iterdir()}
     assert {"latency-cpu-quick.json", "latency-cpu-bf16-quick.json", "train_throughput-cpu-bf16-quick.json",
-            "accuracy_latency-cpu-quick.png", "environment.txt", "run.log"} <= names
+            "accuracy_latency-cpu-quick.png", "environment.txt", "run.log", "train_check-quick.json", "steps.tsv"} <= names
     _check_latency(out / "latency-cpu-bf16-quick.json", ["vtn/vit_tiny_patch16_224@32", "r3d_18@32"])
+    summary = json.loads((tmp_path / "gpu-cpu-quick.json").read_text())  # beside the folder: gpu-<device>.json
+    status = {s["name"]: s["status"] for s in summary["steps"]}
+    assert status["train the paper's VTN, bf16: loss falls, speed as estimated"] == "ok"
+    assert status["DDP launch on one device"] == "ok" and status["latency fp32"] == "ok"
+    assert summary["complete"] is True and summary["device"] == "cpu"
+    check = summary["train_check-quick"]
+    assert check["steps"] == 30 and check["loss_falls"] and check["estimated_clips_per_s"] > 0
+    assert isinstance(check["as_estimated"], bool) and summary["latency-cpu-bf16-quick"]["rows"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("timeout") is None, reason="gpu.sh needs coreutils' timeout")
+def test_gpu_script_leaves_a_summary_when_steps_fail(tmp_path):
+    """A run that cannot do its steps (no budget left) still writes the summary, marked incomplete, and fails."""
+    out = tmp_path / "gpu"
+    proc = subprocess.run(["bash", str(BENCH / "gpu.sh"), "--device", "cpu", "--quick", "--out", str(out)],
+                          env={**ENV, "BUDGET_S": "10"}, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and "incomplete steps" in proc.stdout
+    summary = json.loads((tmp_path / "gpu-cpu-quick.json").read_text())
+    assert summary["complete"] is False and {s["status"] for s in summary["steps"]} <= {"skipped", "optional-skipped"}
+    assert len(summary["steps"]) == 8
 
 
 # --------------------------------------------------------------------------------------------------
@@ -249,19 +270,12 @@ def test_confusion_accuracy(tmp_path):
 
 def _ablation_rows() -> list[dict]:
     rows = []
-    for variant, accs in (("paper", [0.90, 0.92, 0.94]), ("no_lec", [0.80, 0.81, 0.79]), ("released_loss", [0.91, 0.93, 0.92])):
+    for variant, accs in (("recipe", [0.90, 0.92, 0.94]), ("lec_paper", [0.80, 0.81, 0.79])):
         for seed, acc in enumerate(accs):
-            rows.append({"variant": variant, "seed": seed, "val_acc": acc + 0.01, "test_acc": acc, "best_epoch": 3,
-                         "fit_seconds": 100.0 + seed, "test_seconds": 5.0, "test_recordings": 200})
+            rows.append({"variant": variant, "seed": seed, "fold": None, "test_acc": acc, "test_macro_acc": acc - 0.01,
+                         "rec_acc": acc, "rec_macro_acc": acc, "windows": False, "tested_epoch": 3,
+                         "fit_seconds": 100.0 + seed})
     return rows
-
-
-def test_ablation_table_means_and_spread():
-    table = _load("nmnist_ablation").table(_ablation_rows())
-    assert "| paper | 3 | 92.0 ± 2.0 | 93.0 ± 2.0 | 101 |" in table
-    assert "| no_lec | 3 | 80.0 ± 1.0 |" in table
-    assert "no_event_aug" not in table  # a variant without runs has no row
-    assert "| released_loss | 2 | 92.0 | 93.0 (4) | 102 |" in table
 
 
 def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
@@ -270,19 +284,23 @@ def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
     machine = {"cpu": "TestCPU", "cpu_count": 2, "torch": "x"}
     (tmp_path / "demo.json").write_text(json.dumps({
         "machine": machine, "date": "2026-01-01", "fresh_data": True, "fit_seconds": 200.0, "test_seconds": 15.0,
-        "total_seconds": 215.0, "val_acc": 0.9, "best_epoch": 9, "test_acc": 0.95, "test_recordings": 4}))
-    (tmp_path / "demo_confusion_matrix.csv").write_text("true \\ predicted,a,b\na,2,0\nb,1,1\n")
+        "total_seconds": 215.0, "val_score": 0.9, "monitor": "val/macro_acc", "best_epoch": 9, "test_acc": 0.95,
+        "test_recordings": 4}))
+    (tmp_path / "demo_confusion_matrix.csv").write_text("true \\ predicted,a,b,class accuracy\na,2,0,1.0\nb,1,1,0.5\n")
     block = summarize.demo()
     assert "**3 min 35 s** in all" in block and "**test accuracy 95.0 %** on 4" in block
-    assert "a 2/2, b 1/2" in block
+    assert "a 2/2, b 1/2" in block and "validation balanced accuracy 90.0 %" in block
+    ab = _load("ablation")
     rows = _ablation_rows()
-    (tmp_path / "nmnist_ablation.json").write_text(json.dumps({"machine": machine, "date": "2026-01-01", "rows": rows}))
-    ablation = _load("nmnist_ablation")
-    (tmp_path / "nmnist_ablation.md").write_text("# title\n\nMeasured by ...\n\n" + ablation.table(rows) + "\n")
-    block = summarize.nmnist()
-    assert "**92.0 % ± 2.0**" in block and "| no_lec | 3 |" in block and "Per run" not in block
-    assert "without `L_EC` (alpha = 0): 80.0 % (-12.0 points" in block and "worse by more than the larger standard deviation" in block
-    assert "NT-Xent): 92.0 % (+0.0 points" in block and "within the seed-to-seed spread" in block
+    payload = {"command": "python benchmarks/nmnist_ablation.py", "machine": machine, "date": "2026-01-01",
+               "load_average_at_end": [0.5, 0.4, 0.3], "checkpoint": "best", "rows": rows, "folds": None,
+               "summary": ab.summarize(rows, ["recipe", "lec_paper"], "recipe", None)}
+    (tmp_path / "nmnist_ablation.json").write_text(json.dumps(payload))
+    (tmp_path / "nmnist_ablation.md").write_text("# title\n\nMeasured by ...\n\n" + ab.markdown(payload))
+    block = summarize.ablation("nmnist_ablation")
+    assert "| recipe | 3 | 92.0 ± 2.0 | 91.0 ± 2.0 |" in block and "Per run" not in block
+    assert "| lec_paper | -12.0 [" in block and "load average 0.5" in block
+    assert summarize.ablation("missing") is None
 
 
 @pytest.mark.slow
@@ -290,16 +308,16 @@ def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
                     reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
 def test_nmnist_ablation_tiny_run(tmp_path):
     """The ablation script end to end: 2 variants x 1 seed on 3 recordings per digit, 1 epoch."""
-    _run(sys.executable, str(BENCH / "nmnist_ablation.py"), "--seeds", "0", "--variants", "paper", "no_lec",
+    _run(sys.executable, str(BENCH / "nmnist_ablation.py"), "--seeds", "0", "--variants", "recipe", "lec_paper",
          "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
          "--data.init_args.limit_per_class=3", "--trainer.max_epochs=1", "--data.init_args.num_workers=0",
          timeout=600)
     payload = json.loads((tmp_path / "results" / "nmnist_ablation.json").read_text())
-    assert [(r["variant"], r["seed"]) for r in payload["rows"]] == [("paper", 0), ("no_lec", 0)]
+    assert [(r["variant"], r["seed"]) for r in payload["rows"]] == [("recipe", 0), ("lec_paper", 0)]
     for r in payload["rows"]:
         assert r["test_recordings"] == 30 and 0.0 <= r["test_acc"] <= 1.0 and r["fit_seconds"] > 0
     md = (tmp_path / "results" / "nmnist_ablation.md").read_text()
-    assert "| paper | 1 |" in md and "| no_lec | 1 |" in md
+    assert "| recipe | 1 |" in md and "| lec_paper | 1 |" in md
 
 
 # --------------------------------------------------------------------------------------------------

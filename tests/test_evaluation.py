@@ -159,3 +159,24 @@ def test_report_counts_windows_and_recordings(tmp_path: Path) -> None:
     assert header[0].endswith("class accuracy") and header[1].endswith("0.6667")
     assert json.loads((tmp_path / "test_report.json").read_text())["recording"]["acc"] == 1.0
     assert len((tmp_path / "predictions.csv").read_text().splitlines()) == 5
+
+
+def test_grad_norms_of_both_loss_terms_are_logged() -> None:
+    from eventtransact.models import VTN
+    from eventtransact.module import EventTransAct
+
+    vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
+    m = EventTransAct(vtn, alpha=0.5, grad_norm_every=1)
+    logged: dict[str, object] = {}
+    m.log = lambda name, value, **kw: logged.__setitem__(name, value)  # outside a Trainer
+    gen = torch.Generator().manual_seed(0)
+    batch = {"clip": torch.rand(4, 2, 2, 16, 16, generator=gen), "twin": torch.rand(4, 2, 2, 16, 16, generator=gen),
+             "label": torch.tensor([0, 1, 2, 0])}
+    m.training_step(batch, 0)
+    assert float(logged["train/grad_norm_c"]) > 0 and float(logged["train/grad_norm_ec"]) > 0
+    logged.clear()
+    m.grad_norm_every = 2
+    m.training_step(batch, 1)  # not a multiple of 2: no extra backward
+    assert "train/loss_ec" in logged and "train/grad_norm_ec" not in logged
+    with pytest.raises(ValueError, match="grad_norm_every"):
+        EventTransAct(vtn, grad_norm_every=-1)

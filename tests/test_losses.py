@@ -25,8 +25,10 @@ def naive_loss(
     positive_in_denominator: bool = False,
     symmetric: bool = False,
     reduction_over_frames: str = "sum",
+    negatives: str = "clip",
 ) -> float:
-    """Eq. 2 straight from the formula, one clip and one anchor frame at a time."""
+    """Eq. 2 straight from the formula, one clip and one anchor frame at a time (``negatives="batch"``:
+    the whole batch's frames form the denominator, as if the batch were one long clip)."""
 
     def h(u: list[float], v: list[float]) -> float:
         return math.exp(_cos(u, v) / tau)
@@ -45,12 +47,21 @@ def naive_loss(
             losses.append(-math.log(numerator / denominator))
         return losses
 
-    per_clip = []
-    for clip, clip_aug in zip(z.tolist(), z_aug.tolist(), strict=True):
+    def frame_losses(clip: list, clip_aug: list) -> list[float]:
         frames = one_direction(clip, clip_aug)
         if symmetric:
             other_way = one_direction(clip_aug, clip)
             frames = [(a + b) / 2 for a, b in zip(frames, other_way, strict=True)]
+        return frames
+
+    n = z.shape[1]
+    if negatives == "batch":
+        flat = frame_losses([f for c in z.tolist() for f in c], [f for c in z_aug.tolist() for f in c])
+        clips = [flat[i : i + n] for i in range(0, len(flat), n)]
+    else:
+        clips = [frame_losses(c, ca) for c, ca in zip(z.tolist(), z_aug.tolist(), strict=True)]
+    per_clip = []
+    for frames in clips:
         total = sum(frames)
         per_clip.append(total if reduction_over_frames == "sum" else total / len(frames))
     return sum(per_clip) / len(per_clip)
@@ -58,8 +69,8 @@ def naive_loss(
 
 SHAPES = [(1, 2, 3), (2, 5, 4), (3, 4, 16)]
 OPTIONS = [
-    dict(positive_in_denominator=p, symmetric=s, reduction_over_frames=r)
-    for p, s, r in itertools.product([False, True], [False, True], ["sum", "mean"])
+    dict(positive_in_denominator=p, symmetric=s, reduction_over_frames=r, negatives=g)
+    for p, s, r, g in itertools.product([False, True], [False, True], ["sum", "mean"], ["clip", "batch"])
 ]
 
 
@@ -87,7 +98,7 @@ def test_matches_naive_every_option(options: dict) -> None:
 def test_paper_default_is_eq2() -> None:
     z, z_aug = torch.randn(2, 3, 4, 8).unbind(0)
     assert LOSS_VARIANTS["paper"] == dict(
-        positive_in_denominator=False, symmetric=False, reduction_over_frames="sum"
+        positive_in_denominator=False, symmetric=False, reduction_over_frames="sum", negatives="clip"
     )
     torch.testing.assert_close(
         event_contrastive_loss(z, z_aug), event_contrastive_loss(z, z_aug, 0.1, **LOSS_VARIANTS["paper"])

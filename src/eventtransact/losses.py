@@ -22,16 +22,31 @@ __all__ = ["LOSS_VARIANTS", "EventContrastiveLoss", "event_contrastive_loss"]
 
 Reduction = Literal["sum", "mean"]
 
+Negatives = Literal["clip", "batch"]
+
 LOSS_VARIANTS: dict[str, dict[str, bool | str]] = {
     # Eq. 2 as printed in the paper (the default)
-    "paper": dict(positive_in_denominator=False, symmetric=False, reduction_over_frames="sum"),
+    "paper": dict(positive_in_denominator=False, symmetric=False, reduction_over_frames="sum", negatives="clip"),
     # the authors' released code: SimCLR NT-Xent over the 2n frames of a clip pair
-    "released": dict(positive_in_denominator=True, symmetric=True, reduction_over_frames="mean"),
+    "released": dict(positive_in_denominator=True, symmetric=True, reduction_over_frames="mean", negatives="clip"),
+    # Eq. 2 averaged over frames instead of summed: the same direction, 1/n of the pull
+    "paper_mean": dict(positive_in_denominator=False, symmetric=False, reduction_over_frames="mean", negatives="clip"),
+    # NT-Xent with the frames of every clip in the batch as negatives (SimCLR's batch negatives)
+    "released_batch": dict(positive_in_denominator=True, symmetric=True, reduction_over_frames="mean",
+                           negatives="batch"),
 }
 
 
-def _anchor_loss(anchor: Tensor, other: Tensor, tau: float, positive_in_denominator: bool) -> Tensor:
-    """Per-frame ``-log(h(a_t, o_t) / denominator)`` for anchors ``a`` (B, n, D) unit vectors -> (B, n)."""
+def _anchor_loss(anchor: Tensor, other: Tensor, tau: float, positive_in_denominator: bool,
+                 negatives: Negatives = "clip") -> Tensor:
+    """Per-frame ``-log(h(a_t, o_t) / denominator)`` for anchors ``a`` (B, n, D) unit vectors -> (B, n).
+
+    ``negatives="batch"``: the denominator runs over the frames of every clip of the batch (both views),
+    not only the anchor's own clip."""
+    if negatives == "batch":
+        B, n = anchor.shape[:2]
+        flat = _anchor_loss(anchor.reshape(1, B * n, -1), other.reshape(1, B * n, -1), tau, positive_in_denominator)
+        return flat.view(B, n)
     n = anchor.shape[1]
     same = anchor @ anchor.transpose(1, 2) / tau  # (B, n, n): cos(a_t1, a_t2) / tau
     cross = anchor @ other.transpose(1, 2) / tau  # (B, n, n): cos(a_t1, o_t2) / tau
@@ -56,6 +71,7 @@ def event_contrastive_loss(
     positive_in_denominator: bool = False,
     symmetric: bool = False,
     reduction_over_frames: Reduction = "sum",
+    negatives: Negatives = "clip",
 ) -> Tensor:
     """Event-contrastive loss of frame projections ``z`` and their augmented twins ``z_aug`` (B, n, D).
 
@@ -67,6 +83,8 @@ def event_contrastive_loss(
         symmetric: also anchor on ``z~`` (its denominator: ``z~_t2`` and ``z_t2``, ``t2 != t1``) and
             average the two directions.
         reduction_over_frames: ``"sum"`` over anchor frames (Eq. 2) or ``"mean"``.
+        negatives: ``"clip"``: the other frames of the anchor's own clip and twin (Eq. 2); ``"batch"``:
+            the frames of every clip in the batch and their twins.
 
     Returns:
         A scalar: the per-clip loss averaged over the batch. Computed in float32.
@@ -83,12 +101,14 @@ def event_contrastive_loss(
         raise ValueError(f"tau must be > 0, got {tau}")
     if reduction_over_frames not in ("sum", "mean"):
         raise ValueError(f"reduction_over_frames must be 'sum' or 'mean', got {reduction_over_frames!r}")
+    if negatives not in ("clip", "batch"):
+        raise ValueError(f"negatives must be 'clip' or 'batch', got {negatives!r}")
     with torch.autocast(device_type=z.device.type, enabled=False):
         a = F.normalize(z.float(), dim=-1)
         b = F.normalize(z_aug.float(), dim=-1)
-        per_frame = _anchor_loss(a, b, tau, positive_in_denominator)  # (B, n)
+        per_frame = _anchor_loss(a, b, tau, positive_in_denominator, negatives)  # (B, n)
         if symmetric:
-            per_frame = 0.5 * (per_frame + _anchor_loss(b, a, tau, positive_in_denominator))
+            per_frame = 0.5 * (per_frame + _anchor_loss(b, a, tau, positive_in_denominator, negatives))
         per_clip = per_frame.sum(dim=1) if reduction_over_frames == "sum" else per_frame.mean(dim=1)
         return per_clip.mean()
 
@@ -106,6 +126,7 @@ class EventContrastiveLoss(nn.Module):
         positive_in_denominator: bool | None = None,
         symmetric: bool | None = None,
         reduction_over_frames: Reduction | None = None,
+        negatives: Negatives | None = None,
     ) -> None:
         super().__init__()
         if variant not in LOSS_VARIANTS:
@@ -117,6 +138,7 @@ class EventContrastiveLoss(nn.Module):
             positive_in_denominator=positive_in_denominator,
             symmetric=symmetric,
             reduction_over_frames=reduction_over_frames,
+            negatives=negatives,
         )
         options.update({k: v for k, v in overrides.items() if v is not None})
         self.tau = tau

@@ -38,6 +38,9 @@ class EventTransAct(L.LightningModule):
         min_lr_ratio: the cosine's final learning rate as a fraction of the base.
         label_smoothing: of the cross-entropy.
         class_names: for the confusion matrix; the data module's classes are used when empty.
+        grad_norm_every: every this many training steps, log the gradient norms of ``L_C`` and of
+            ``alpha * L_EC`` at the spatial encoder (``train/grad_norm_c``, ``train/grad_norm_ec``), to see
+            which term drives the frame embeddings (an extra backward pass on those steps; 0: off).
     """
 
     def __init__(
@@ -52,6 +55,7 @@ class EventTransAct(L.LightningModule):
         min_lr_ratio: float = 0.0,
         label_smoothing: float = 0.0,
         class_names: list[str] | None = None,
+        grad_norm_every: int = 0,
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -73,6 +77,9 @@ class EventTransAct(L.LightningModule):
         self.min_lr_ratio = min_lr_ratio
         self.label_smoothing = label_smoothing
         self.class_names = list(class_names or [])
+        if grad_norm_every < 0:
+            raise ValueError(f"grad_norm_every must be >= 0, got {grad_norm_every}")
+        self.grad_norm_every = grad_norm_every
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
         self.val_acc = MulticlassAccuracy(n, average="micro")
@@ -110,11 +117,23 @@ class EventTransAct(L.LightningModule):
             loss_ec = event_contrastive_loss(z[:B], z[B:], tau=self.tau, **self.loss_kwargs)
             loss = loss_c + self.alpha * loss_ec
             self.log("train/loss_ec", loss_ec, batch_size=B)
+            if self.grad_norm_every and batch_idx % self.grad_norm_every == 0:
+                self._log_grad_norms(loss_c, self.alpha * loss_ec, B)
         self.train_acc(logits.detach(), y)
         self.log("train/loss_c", loss_c, batch_size=B)
         self.log("train/loss", loss, prog_bar=True, batch_size=B)
         self.log("train/acc", self.train_acc, prog_bar=True, on_step=False, on_epoch=True, batch_size=B)
         return loss
+
+    def _log_grad_norms(self, loss_c: torch.Tensor, loss_ec: torch.Tensor, batch_size: int) -> None:
+        """The norms of d(loss_c)/dF and d(alpha * loss_ec)/dF over the spatial encoder's parameters."""
+        params = [p for p in self.model.spatial.parameters() if p.requires_grad]
+        if not params:
+            return
+        for name, value in (("c", loss_c), ("ec", loss_ec)):
+            grads = torch.autograd.grad(value, params, retain_graph=True, allow_unused=True)
+            norm = torch.sqrt(sum((g.detach().float() ** 2).sum() for g in grads if g is not None))
+            self.log(f"train/grad_norm_{name}", norm, batch_size=batch_size)
 
     def clip_probabilities(self, clips: torch.Tensor) -> torch.Tensor:
         """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``."""

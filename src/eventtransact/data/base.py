@@ -12,7 +12,14 @@ from pathlib import Path
 import lightning as L
 from torch.utils.data import DataLoader
 
-from eventtransact.data.dataset import BalancedEpochSampler, ClipDataset, EpochSampler, Recording, ShardSampler, collate
+from eventtransact.data.dataset import (
+    BalancedEpochSampler,
+    ClipDataset,
+    EpochSampler,
+    Recording,
+    ShardSampler,
+    collate,
+)
 from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
 

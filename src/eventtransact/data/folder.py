@@ -19,12 +19,13 @@ from eventtransact.data.splits import (
     val_fallback,
     windows,
 )
+from eventtransact.events.io import SUFFIXES
 
 __all__ = ["EventFolderDataModule", "EVENT_SUFFIXES", "data_not_found", "seeded_split", "split_counts", "val_fallback",
            "windows"]
 
 #: File suffixes scanned for recordings (the formats ``read_events`` reads).
-EVENT_SUFFIXES = (".aedat", ".aedat4", ".bin", ".bs2", ".raw", ".dat", ".npy", ".npz", ".h5", ".hdf5")
+EVENT_SUFFIXES = SUFFIXES  # the readers' registry
 CLASS_FROM = ("folder", "filename")
 
 
@@ -75,7 +76,7 @@ class EventFolderDataModule(EventDataModule):
         folds, fold: k-fold cross-validation by recording, stratified by class (seeded by
             ``split_seed``): the test split is fold ``fold`` (0-based) of ``folds``; validation is drawn
             from the other folds with ``val_fraction`` (``test_fraction`` is not used). ``folds`` = the
-            number of recordings is leave-one-recording-out; ``benchmarks/crossval.py`` runs every fold.
+            number of recordings is leave-one-recording-out; ``benchmarks/ablation.py --folds K`` runs every fold.
         sample_length_ms, sample_stride_ms: cut each recording into samples ``[t, t + length)`` every
             ``stride`` (default: the length); ``None``: one sample per recording.
         test_all: every recording under ``root`` is the test set (train and val empty): test a trained
@@ -94,7 +95,7 @@ class EventFolderDataModule(EventDataModule):
 
     def __init__(
         self,
-        root: str = ".",
+        root: str | None = None,
         classes: list[str] | None = None,
         class_from: str = "folder",
         class_patterns: dict[str, str] | None = None,
@@ -115,7 +116,8 @@ class EventFolderDataModule(EventDataModule):
         cache_dir: str | None = AUTO,
         **kwargs,
     ) -> None:
-        super().__init__(root=root, **kwargs)
+        super().__init__(root="." if root is None else root, **kwargs)
+        self.root_given = root is not None
         if class_from not in CLASS_FROM:
             raise ValueError(f"class_from must be one of {CLASS_FROM}, got {class_from!r}")
         if class_from == "filename" and not classes and not class_patterns:
@@ -184,6 +186,12 @@ class EventFolderDataModule(EventDataModule):
 
     # -- scanning ------------------------------------------------------------------------------
     def _check_root(self) -> None:
+        if not self.root_given:
+            raise ValueError(
+                f"{type(self).__name__}: no data folder given: set data.init_args.root (on the command line "
+                "--data.root PATH) to the folder of your recordings, root/<class_name>/<recording> or any files "
+                "whose names match class_patterns"
+            )
         if not self.root.is_dir():
             layout = (
                 "  root/<class_name>/<recording>  (any format read_events reads: " + ", ".join(EVENT_SUFFIXES) + ")"

@@ -117,7 +117,7 @@ def check_class_coverage(
         warnings.warn(
             f"{owner}: the {split} split has no sample of class(es) {missing} ({use}). Samples per class: {lines}. "
             "Add recordings of those classes, use cross-validation (data folds: K, fold: I, e.g. "
-            "benchmarks/crossval.py), list the split yourself (val_list / test_list), or set val_fraction: 0 "
+            "benchmarks/ablation.py --folds K), list the split yourself (val_list / test_list), or set val_fraction: 0 "
             "(validate on the training recordings) and test the last checkpoint.",
             SplitWarning,
             stacklevel=3,
