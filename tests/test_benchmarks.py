@@ -239,7 +239,7 @@ def test_gpu_script_on_cpu(tmp_path):
     assert summary["complete"] is True and summary["device"] == "cpu"
     check = summary["train_check-quick"]
     assert check["steps"] == 30 and check["loss_falls"] and check["estimated_clips_per_s"] > 0
-    assert isinstance(check["as_estimated"], bool) and summary["latency-cpu-bf16-quick"]["rows"]
+    assert isinstance(check["as_estimated"], bool) and summary["latency-cpu-bf16-quick"]["results"]
 
 
 @pytest.mark.slow
