@@ -221,12 +221,12 @@ def test_spatial_on_events_gives_count_frames():
                                  [(3, 3, 10), (4, 4, 20), (5, 5, 30), (6, 2, 40)]]), order="t")
     rec = Recording(lambda: EventStream(ev, (16, 16)), 0, "r")
     spec = FrameSpec(n_frames=1, spacing_us=100.0, rho_us=100.0, img_size=16, normalize="none")
-    ds = ClipDataset([rec], (16, 16), spec, train=True, spatial=SpatialAugment(scale=(0.6, 0.9), rotate=10, on="events"))
+    ds = ClipDataset([rec], (16, 16), spec, train=True, spatial=SpatialAugment(scale=(0.6, 0.9), rotate=10, domain="events"))
     item = ds[(0, 0)]
     vals = item["clip"].unique()
     assert set(vals.tolist()) <= {0.0, 1.0, 2.0, 3.0, 4.0}  # counts, not interpolated values
     assert 0.0 <= item["clip_outside"] <= 1.0
-    with pytest.raises(ValueError, match="rotate needs on: events"):
+    with pytest.raises(ValueError, match="rotate needs domain: events"):
         SpatialAugment(rotate=5)
-    with pytest.raises(ValueError, match="on must be one of"):
-        SpatialAugment(on="pixels")
+    with pytest.raises(ValueError, match="domain must be one of"):
+        SpatialAugment(domain="pixels")

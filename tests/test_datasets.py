@@ -360,7 +360,7 @@ def test_folder_test_all_class_folders_and_checkpoint_names(shared_data: Path, t
     np.save(tree / CACHE_DIRNAME / "ignored.npy", np.zeros(3))  # the cache folder is never scanned
     by_folder = EventFolderDataModule(root=str(tree), cache_dir="auto", test_all=True)
     assert by_folder.classes == ("clamp", "standing_up", "walking")  # sorted folder names
-    assert by_folder.cache_dir == tree / CACHE_DIRNAME
+    assert tree not in by_folder.cache_dir.parents  # auto: the user cache folder, never inside the data set
     # a checkpoint trained with the classes in another order: labels follow the checkpoint's names
     by_folder.load_state_dict({"classes": HUMAN_CLASSES})
     recs = by_folder.recordings("test")
@@ -464,10 +464,9 @@ def test_cache_concurrent_fillers(shared_data: Path, tmp_path: Path) -> None:
 def test_cache_dir_resolution_and_command(shared_data: Path, tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert resolve_cache_dir(None, tmp_path) is None
-    assert resolve_cache_dir("auto", tmp_path) == tmp_path / CACHE_DIRNAME
+    assert resolve_cache_dir("auto", tmp_path) == tmp_path / "xdg" / "eventtransact" / "events"  # even if writable
     ro = shared_data / "dvs128_human_actions"
-    if not os.access(ro, os.W_OK):
-        assert resolve_cache_dir("auto", ro) == tmp_path / "xdg" / "eventtransact" / "events"
+    assert resolve_cache_dir("auto", ro) == tmp_path / "xdg" / "eventtransact" / "events"
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(
         "trainer: {max_epochs: 1}\nmodel: {alpha: 1.0}\n"

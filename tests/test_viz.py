@@ -213,10 +213,11 @@ def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch):
     from eventtransact.lightning_cli import run_lightning_cli
     from test_training import tiny_overrides
 
-    monkeypatch.chdir(tmp_path)  # fast_dev_run writes its checkpoint under the working folder
-    run_lightning_cli(["fit", "--config", str(CONFIG), "--trainer.fast_dev_run=true", *tiny_overrides(tiny_cache),
-                       f"--trainer.default_root_dir={tmp_path}", "--data.init_args.duration_us=600000"])
-    ckpt = next(tmp_path.rglob("last.ckpt"))
+    monkeypatch.chdir(tmp_path)
+    run_lightning_cli(["fit", "--config", str(CONFIG), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",
+                       "--trainer.limit_val_batches=1", *tiny_overrides(tiny_cache),
+                       "--data.init_args.duration_us=600000"])
+    ckpt = next(tiny_cache.rglob("last.ckpt"))
     out = tmp_path / "errors.png"
     assert show_errors_main(["--ckpt_path", str(ckpt), "--config", str(CONFIG), "--max-clips", "3",
                              "--out", str(out), *_tiny_data(tiny_cache)]) == 0

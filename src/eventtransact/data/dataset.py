@@ -138,7 +138,7 @@ class ClipDataset(ClipSampling):
                 ev = EventAugment.apply(ev, params, self.sensor_size, (lo, hi), rng)
             out[f"{key}_dropped"] = float(1.0 - ev.shape[0] / n_before) if n_before else 0.0
             frame_spatial = spatial
-            if spatial is not None and self.spatial.on == "events":
+            if spatial is not None and self.spatial.domain == "events":
                 n_kept = ev.shape[0]
                 ev, outside = warp_events(ev, self.sensor_size, spatial["box"], spatial.get("angle", 0.0), spatial["flip"])
                 out[f"{key}_outside"] = float(outside / n_kept) if n_kept else 0.0

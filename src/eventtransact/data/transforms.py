@@ -130,10 +130,10 @@ class SpatialAugment:
 
     ``scale``: fraction of the sensor's area kept by the crop; ``translate``: the largest shift as a
     fraction of the sensor size (the crop may then reach outside; outside is empty); ``rotate``: the
-    largest rotation in degrees (``events`` only). ``hflip_prob`` is 0 by default: DVS Gesture labels
+    largest rotation in degrees (``domain: events`` only). ``hflip_prob`` is 0 by default: DVS Gesture labels
     depend on handedness, so a flip can change the class.
 
-    ``on``: ``frames`` crops the binned frames and resizes the crop (bilinear: a zoomed training frame is
+    ``domain``: ``frames`` crops the binned frames and resizes the crop (bilinear: a zoomed training frame is
     smoother than an unzoomed test frame), ``events`` moves the events themselves before binning
     (:func:`~eventtransact.data.augment.warp_events`), so training and test frames are the same kind of
     exact counts; events moved off the sensor are left out (their share is the item's ``*_outside``).
@@ -143,7 +143,7 @@ class SpatialAugment:
     translate: float = 0.0
     hflip_prob: float = 0.0
     rotate: float = 0.0
-    on: str = "frames"
+    domain: str = "frames"
 
     def __post_init__(self) -> None:
         _check_range("scale", self.scale, 1e-3, 1.0)
@@ -152,10 +152,10 @@ class SpatialAugment:
         _check_prob("hflip_prob", self.hflip_prob)
         if not 0.0 <= self.rotate <= 180.0:
             raise ValueError(f"rotate must be in [0, 180] degrees, got {self.rotate}")
-        if self.on not in SPATIAL_DOMAINS:
-            raise ValueError(f"on must be one of {SPATIAL_DOMAINS}, got {self.on!r}")
-        if self.rotate and self.on != "events":
-            raise ValueError("rotate needs on: events (frames are only cropped and resized)")
+        if self.domain not in SPATIAL_DOMAINS:
+            raise ValueError(f"domain must be one of {SPATIAL_DOMAINS}, got {self.domain!r}")
+        if self.rotate and self.domain != "events":
+            raise ValueError("rotate needs domain: events (frames are only cropped and resized)")
 
     @property
     def active(self) -> bool:
