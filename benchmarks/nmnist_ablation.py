@@ -8,7 +8,10 @@ They are laid out as ``Train/`` (ids 1-800; the data module holds a validation s
 * ``lec_paper``: ``+ L_EC`` as Eq. 2 writes it (``alpha = 1``, summed over frames, positive not in the
   denominator, other frames of the same clip as negatives);
 * ``lec_released``: ``+ L_EC`` in the released code's NT-Xent form (``alpha = 1``);
-* ``lec_paper_small``: Eq. 2 with ``alpha = 0.1`` (its pull scaled down towards the cross-entropy's).
+* ``lec_paper_small``: Eq. 2 with ``alpha = 0.1`` (its pull scaled down towards the cross-entropy's);
+* ``lec_released_batch``: NT-Xent with the frames of every clip in the batch as negatives.
+
+The ``L_EC`` variants log the gradient norms of both loss terms at the spatial encoder.
 
 Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
 (``--make-tree DIR`` only lays out the tree). Writes ``benchmarks/results/nmnist_ablation.md/.json``.
@@ -27,11 +30,13 @@ SHARED = REPO.parent / "shared" / "data" / "nmnist_small"
 RESULTS = REPO / "benchmarks" / "results"
 CONFIG = REPO / "configs" / "nmnist.yaml"
 
+_DIAG = ["--model.grad_norm_every=10"]  # gradient norms of both terms at the spatial encoder, every 10 steps
 VARIANTS = {
     "recipe": [],
-    "lec_paper": ["--model.alpha=1"],
-    "lec_released": ["--model.alpha=1", "--model.loss_variant=released"],
-    "lec_paper_small": ["--model.alpha=0.1"],
+    "lec_paper": ["--model.alpha=1", *_DIAG],
+    "lec_released": ["--model.alpha=1", "--model.loss_variant=released", *_DIAG],
+    "lec_paper_small": ["--model.alpha=0.1", *_DIAG],
+    "lec_released_batch": ["--model.alpha=1", "--model.loss_variant=released_batch", *_DIAG],
 }
 
 
@@ -57,7 +62,7 @@ def _ablation():
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--variants", nargs="+", default=["recipe", "lec_paper", "lec_released"], choices=list(VARIANTS))
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "nmnist_ablation")
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
     parser.add_argument("--results", type=Path, default=RESULTS, help="folder for nmnist_ablation.md/.json")

@@ -9,7 +9,7 @@
 # (DvsGesture/userNN_<lighting>.aedat + _labels.csv); see eventtransact.data.dvs_gesture.
 #   eventtransact cache --config configs/dvs_gesture_10.yaml --data.root PATH   # decode once
 #   eventtransact fit --config configs/dvs_gesture_10.yaml --data.root PATH
-# The authors' released code differed (DESIGN.md section 2): rho = 5 ms count frames every 25 ms
+# The authors' released code differed (README, "Choices, and where the authors' released code differs"): rho = 5 ms count frames every 25 ms
 # (frames.rho_us: 5000, frames.normalize: none), training on the first 500 ms of each gesture
 # (data.train_first_ms: 500), SimCLR-style loss (model.loss_variant: released).
 seed_everything: 0

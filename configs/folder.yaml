@@ -1,15 +1,22 @@
-# Your own recordings: one folder per class (or classes by file name), in any format read_events reads.
-# A working starting point on ../shared/data/dvs128_human_actions (8 DVS128 AEDAT 2.0 recordings, classes by
-# file name), cut into 2 s samples every 1 s; the split is made by recording, never by window.
-#   eventtransact cache --config configs/folder.yaml          # decode once into the event cache
-#   eventtransact fit --config configs/folder.yaml
-#   eventtransact test --config configs/folder.yaml --ckpt_path RUN/checkpoints/best.ckpt \
-#       --data.root NEW_FOLDER --data.test_all=true           # a trained model on a new folder
-# For root/<class_name>/<recording> folders set class_from: folder and drop class_patterns
-# (classes default to the sorted folder names).
+# Your own recordings: one folder per class (root/<class_name>/<recording>) or classes by file name, in any
+# format read_events reads. The root is required:
+#   eventtransact fit --config configs/folder.yaml --data.root PATH
+#   eventtransact test --config configs/folder.yaml --ckpt_path RUN/checkpoints/last.ckpt \
+#       --data.root NEW_FOLDER --data.test_all=true           # a trained model on new recordings
+#   python benchmarks/ablation.py --config configs/folder.yaml --folds K --checkpoint last \
+#       -- --data.init_args.root=PATH                          # k-fold cross-validation by recording
+# The defaults suit a handful of DVS128 recordings of people walking, standing up and a "right clamp" motion
+# whose class is in the file name (class_patterns below); for root/<class_name>/ folders set
+# class_from: folder and drop classes and class_patterns.
+#
+# With a few recordings per class no validation split can hold every class and leave enough to train on:
+# this config trains on every recording for a fixed number of epochs, skips validation and keeps the final
+# epoch (last.ckpt; best.ckpt is the same epoch). Choose the epochs and judge the recipe by cross-validation
+# (every recording tested once by a model that never saw it), not on a validation split.
 seed_everything: 0
 trainer:
-  max_epochs: 10
+  max_epochs: 20
+  limit_val_batches: 0
   accelerator: cpu
   devices: 1
   log_every_n_steps: 5
@@ -18,11 +25,14 @@ trainer:
     init_args:
       save_dir: runs
       name: folder
+checkpoint:
+  monitor: null
 model:
-  alpha: 1.0
+  alpha: 0.0
   tau: 0.1
   loss_variant: paper
-  warmup_epochs: 1
+  warmup_epochs: 2
+  label_smoothing: 0.1
   optimizer:
     class_path: torch.optim.AdamW
     init_args:
@@ -31,16 +41,14 @@ model:
   model:
     class_path: eventtransact.models.VTN
     init_args:
-      backbone: vit_tiny_patch16_224
-      temporal_depth: 3
-      temporal_heads: 8
-      attention_window: 8
-      backbone_kwargs:
-        patch_size: 8
+      backbone: event_cnn_s
+      temporal_depth: 2
+      temporal_heads: 4
+      attention_window: null
+      head_hidden: 256
 data:
   class_path: eventtransact.data.EventFolderDataModule
   init_args:
-    root: ../shared/data/dvs128_human_actions
     class_from: filename
     # label order; a trained model's test folder is mapped to these names
     classes: [walking, standing_up, clamp]
@@ -48,19 +56,27 @@ data:
       walking: walking
       standing_up: standing_up
       clamp: clamp
-    # split by recording, per class: with 2 walking, 4 standing-up and 2 clamp recordings the validation split
-    # holds one standing-up recording (val_fraction: 0 validates on the training recordings instead)
-    val_fraction: 0.25
-    test_fraction: 0.25
+    # train on every recording (see above); fractions > 0 split by recording, stratified by class
+    val_fraction: 0.0
+    test_fraction: 0.0
     split_seed: 0
+    # each recording cut into 2 s samples every 1 s; test figures are given per window and per recording
     sample_length_ms: 2000
     sample_stride_ms: 1000
     # "auto": the user cache folder ($XDG_CACHE_HOME/eventtransact or ~/.cache/eventtransact), never inside root;
     # a path: that folder; null: no cache
     cache_dir: auto
-    batch_size: 8
+    # each class equally often per epoch (long recordings of one class would otherwise dominate)
+    balanced: true
+    batch_size: 16
     num_workers: 1
     test_clips: 3
+    # zoom, shift and rotation moved onto the events before binning (no flip: it can change a class)
+    spatial:
+      scale: [0.5, 1.0]
+      translate: 0.15
+      rotate: 10
+      domain: events
     frames:
       n_frames: 8
       spacing_us: 200000

@@ -1,10 +1,13 @@
-# N-MNIST (ATIS 34x34, 10 digits) on this CPU: a small VTN with a timm resnet10t spatial encoder.
-# Expects the official layout root/Train/<digit>/<id>.bin (and root/Test/...). The 1000-sample subset in
-# ../shared/data/nmnist_small can be laid out that way with
-#   python benchmarks/nmnist_ablation.py --make-tree data/N-MNIST
+# N-MNIST (ATIS 34x34, 10 digits) on a CPU: a VTN whose spatial encoder is a small VGG-style CNN at the
+# sensor's own 34x34 (timm's ImageNet stems shrink such frames to a few pixels), 4 frames of 100 ms every
+# 75 ms over the ~300 ms recording, random shifts of up to 3 pixels, label smoothing, 25 epochs.
+# Cross-entropy only: in this project's measurements L_EC did not help here (see the README); turn it on
+# with --model.alpha=1 (Eq. 2) or --model.alpha=1 --model.loss_variant=released (NT-Xent).
+# Expects the official layout root/Train/<digit>/<id>.bin (and root/Test/...):
+#   eventtransact fit --config configs/nmnist.yaml --data.root /data/N-MNIST
 seed_everything: 0
 trainer:
-  max_epochs: 12
+  max_epochs: 25
   accelerator: cpu
   devices: 1
   log_every_n_steps: 10
@@ -14,33 +17,38 @@ trainer:
       save_dir: runs
       name: nmnist
 model:
-  alpha: 1.0
+  alpha: 0.0
   tau: 0.1
   loss_variant: paper
-  warmup_epochs: 1
+  warmup_epochs: 2
+  label_smoothing: 0.1
   optimizer:
     class_path: torch.optim.AdamW
     init_args:
-      lr: 1.0e-3
+      lr: 2.0e-3
       weight_decay: 0.05
   model:
     class_path: eventtransact.models.VTN
     init_args:
-      backbone: resnet10t
-      temporal_depth: 3
-      temporal_heads: 8
-      attention_window: 8
+      backbone: event_cnn_s
+      temporal_depth: 2
+      temporal_heads: 4
+      attention_window: null
+      head_hidden: 256
 data:
   class_path: eventtransact.data.NMNISTDataModule
   init_args:
     root: data/N-MNIST
-    val_fraction: 0.2
-    batch_size: 16
+    # 10 % of each digit's Train recordings choose the checkpoint (best.ckpt on balanced accuracy)
+    val_fraction: 0.1
+    batch_size: 32
     num_workers: 1
+    spatial:
+      translate: 0.09  # up to 3 of 34 pixels; whole-pixel shifts, so frames stay exact counts
     frames:
-      n_frames: 8
-      spacing_us: 37500
-      rho_us: 37500
-      img_size: 32
+      n_frames: 4
+      spacing_us: 75000
+      rho_us: 100000
+      img_size: 34
       in_chans: 2
       normalize: log1p

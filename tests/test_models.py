@@ -326,3 +326,19 @@ def test_pretrained_missing_file(tmp_path) -> None:
     missing = tmp_path / "nowhere" / "weights.pth"
     with pytest.raises(FileNotFoundError, match=str(missing)):
         tiny_vtn(pretrained_path=str(missing))
+
+
+def test_event_cnn_encoders_are_timm_models() -> None:
+    import timm
+
+    from eventtransact.models import VTN
+
+    enc = timm.create_model("event_cnn_s", num_classes=0, in_chans=2)
+    assert enc(torch.zeros(3, 2, 34, 34)).shape == (3, 128)  # pooled features, full resolution first stage
+    assert enc.features[0].stride == (1, 1)
+    small = timm.create_model("event_cnn_s", num_classes=5, in_chans=2, widths=[8, 16], depth=2)
+    assert small(torch.zeros(1, 2, 16, 16)).shape == (1, 5) and small.num_features == 16
+    vtn = VTN(backbone="event_cnn_m", num_classes=4, img_size=32, num_frames=3, attention_window=None)
+    assert vtn(torch.zeros(2, 3, 2, 32, 32)).logits.shape == (2, 4)
+    with pytest.raises(ValueError, match="no published weights"):
+        timm.create_model("event_cnn_s", pretrained=True)

@@ -166,7 +166,8 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     report = json.loads(report_path.read_text())
     rec = report["recording"]
     return {"run_dir": str(run_dir), "checkpoint": ckpt, "tested_epoch": int(state["epoch"]), "best_epoch": int(best),
-            "val_score": float(cb["best_model_score"]), "monitor": cb.get("monitor"),
+            "val_score": None if cb.get("best_model_score") is None else float(cb["best_model_score"]),
+            "monitor": cb.get("monitor"),
             "test_acc": report["sample"]["acc"], "test_macro_acc": report["sample"]["macro_acc"],
             "test_samples": report["samples"], "test_recordings": report["recordings"],
             "windows": report["windows"], "rec_acc": rec["acc"], "rec_macro_acc": rec["macro_acc"],

@@ -58,7 +58,9 @@ class EventCNN(nn.Module):
         return self.forward_head(self.forward_features(x))
 
 
-def _build(widths: Sequence[int], depth: int, pretrained: bool, **kwargs: Any) -> EventCNN:
+def _build(preset: tuple[Sequence[int], int], pretrained: bool, **kwargs: Any) -> EventCNN:
+    """An :class:`EventCNN`; ``widths``/``depth`` in ``kwargs`` (``backbone_kwargs``) override the preset."""
+    widths, depth = kwargs.pop("widths", preset[0]), kwargs.pop("depth", preset[1])
     if pretrained:
         raise ValueError("EventCNN encoders have no published weights: set pretrained_path to a file of your own")
     for key in ("pretrained_cfg", "pretrained_cfg_overlay", "cache_dir"):  # timm's factory arguments
@@ -69,10 +71,10 @@ def _build(widths: Sequence[int], depth: int, pretrained: bool, **kwargs: Any) -
 @register_model
 def event_cnn_s(pretrained: bool = False, **kwargs: Any) -> EventCNN:
     """32-64-128 channels, one conv per stage (0.1 M parameters)."""
-    return _build((32, 64, 128), 1, pretrained, **kwargs)
+    return _build(((32, 64, 128), 1), pretrained, **kwargs)
 
 
 @register_model
 def event_cnn_m(pretrained: bool = False, **kwargs: Any) -> EventCNN:
     """64-128-256 channels, two convs per stage (1.1 M parameters)."""
-    return _build((64, 128, 256), 2, pretrained, **kwargs)
+    return _build(((64, 128, 256), 2), pretrained, **kwargs)

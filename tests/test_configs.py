@@ -1,0 +1,41 @@
+"""The configs work from a clone: no path into the developers' shared folder, every class path importable,
+and a config without a data folder says how to give one."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import pytest
+import yaml
+
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+
+
+def _class_paths(node) -> list[str]:
+    if isinstance(node, dict):
+        own = [node["class_path"]] if isinstance(node.get("class_path"), str) else []
+        return own + [c for v in node.values() for c in _class_paths(v)]
+    if isinstance(node, list):
+        return [c for v in node for c in _class_paths(v)]
+    return []
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_config_stands_alone(path: Path) -> None:
+    text = path.read_text()
+    assert "shared/" not in text and "DESIGN.md" not in text, f"{path.name} points outside the repository"
+    for cp in _class_paths(yaml.safe_load(text) or {}):
+        module, _, name = cp.rpartition(".")
+        assert hasattr(importlib.import_module(module), name), f"{path.name}: {cp} does not exist"
+
+
+def test_folder_config_without_root_says_how_to_give_one() -> None:
+    from eventtransact.data import EventFolderDataModule
+
+    cfg = yaml.safe_load((CONFIGS[0].parent / "folder.yaml").read_text())
+    init = dict(cfg["data"]["init_args"])
+    init.pop("frames"), init.pop("spatial")
+    assert "root" not in init
+    with pytest.raises(ValueError, match=r"no data folder given: set data\.init_args\.root .*--data\.root PATH"):
+        EventFolderDataModule(**init).prepare_data()
