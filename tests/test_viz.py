@@ -10,16 +10,22 @@ import pytest
 from PIL import Image
 
 from eventtransact.events import make_events, simulate_gesture
+from eventtransact.commands import main as cli_main
+from eventtransact.config import load_data_module, split_data_args
 from eventtransact.viz import render
-from eventtransact.viz.cli import (
-    data_overrides,
-    frame_windows,
-    show_clip_main,
-    show_errors_main,
-    show_main,
-    span_labels,
-    split_data_args,
-)
+from eventtransact.viz.windows import frame_windows, span_labels
+
+
+def show_main(argv: list[str]) -> int:
+    return cli_main(["show", *argv])
+
+
+def show_clip_main(argv: list[str]) -> int:
+    return cli_main(["show-clip", *argv])
+
+
+def show_errors_main(argv: list[str]) -> int:
+    return cli_main(["show-errors", *argv])
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "synthetic.yaml"
@@ -116,12 +122,17 @@ def test_frame_windows_and_labels():
         frame_windows(0, 10, 0)
 
 
-def test_data_arguments():
+def test_data_arguments(tmp_path):
     own, data = split_data_args(["--index", "3", "--data.root", "/x", "--data.frames.n_frames=4", "--out", "a.png"])
     assert own == ["--index", "3", "--out", "a.png"] and data == ["--data.root", "/x", "--data.frames.n_frames=4"]
-    assert data_overrides(data + ["--data.init_args.sensor_size=[32, 32]"]) == [
-        (["init_args", "root"], "/x"), (["init_args", "frames", "n_frames"], 4), (["init_args", "sensor_size"], [32, 32]),
-    ]
+    # parsed by jsonargparse, as `fit` parses them: with or without init_args, values typed by the signature
+    dm = load_data_module(CONFIG, [f"--data.root={tmp_path}", "--data.frames.n_frames=4",
+                                   "--data.init_args.sensor_size=[32, 32]", "--data.init_args.batch_size", "3"])
+    assert dm.root == tmp_path and dm.frames.n_frames == 4 and dm.sensor_size == (32, 32) and dm.batch_size == 3
+    with pytest.raises(ValueError, match="num_classes' is not accepted"):
+        load_data_module(CONFIG, ["--data.init_args.num_classes=12"])
+    with pytest.raises(ValueError, match="rho_us must be > 0"):
+        load_data_module(CONFIG, ["--data.frames.rho_us=0"])
 
 
 def test_grid_figure_labels_every_frame_and_has_the_planned_size():
@@ -181,10 +192,25 @@ def test_show_real_recording(shared_data, tmp_path):
 
 
 def test_show_reports_bad_input(tmp_path, capsys):
-    assert show_main([str(tmp_path / "missing.aedat")]) == 1
+    assert show_main([str(tmp_path / "missing.aedat")]) == 2
     assert "missing.aedat" in capsys.readouterr().err
-    assert show_main(["--config", str(CONFIG)]) == 1
+    assert show_main(["--config", str(CONFIG)]) == 2
     assert "--index" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--frames", "0", "--frames must be >= 1 and <= 500, got 0"),
+    ("--frames", "100000", "--frames must be >= 1 and <= 500, got 100000"),
+    ("--dpi", "0", "--dpi must be >= 10 and <= 1200, got 0"),
+    ("--ncols", "0", "--ncols must be >= 1 and <= 500, got 0"),
+])
+def test_show_checks_picture_options(synthetic_file, tmp_path, capsys, option, value, expected):
+    """Zero used to become the default silently, and 100000 frames was a 12 GiB MemoryError."""
+    out = tmp_path / "x.png"
+    assert show_main([str(synthetic_file), "--out", str(out), option, value]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.splitlines()) <= 3
+    assert not out.exists()
 
 
 # -- data modules: show --config, show-clip, show-errors -------------------------------------------

@@ -1,9 +1,18 @@
-"""Build a data module from a training YAML without the full Lightning CLI (for the light commands
-and the benchmarks): the config's ``data:`` section, with ``--data.KEY=VALUE`` overrides."""
+"""The data module of a training YAML, for the commands and benchmarks that need only its data (show,
+show-clip, show-errors, cache): a thin adapter over jsonargparse, the parser LightningCLI uses.
+
+The config files are merged and their ``${...}`` interpolations resolved as LightningCLI's omegaconf mode
+does; their ``data:`` section and the ``--data.KEY=VALUE`` / ``--data.init_args.KEY VALUE`` overrides are
+then parsed, checked and instantiated by jsonargparse (``add_subclass_arguments(EventDataModule, "data")``),
+so a value is read, validated and reported exactly as ``eventtransact fit`` would.
+"""
 
 from __future__ import annotations
 
+import json
+import re
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -11,56 +20,14 @@ class ConfigError(ValueError):
     """A config file or a ``--data.*`` override is wrong; the message names it."""
 
 
-def _set_nested(d: dict, keys: list[str], value) -> None:
-    for k in keys[:-1]:
-        nxt = d.get(k)
-        if not isinstance(nxt, dict):
-            nxt = d[k] = {}
-        d = nxt
-    d[keys[-1]] = value
-
-
-def data_overrides(tokens: list[str]) -> list[tuple[list[str], object]]:
-    """``--data.KEY=VALUE`` / ``--data.KEY VALUE`` tokens -> (key path under ``init_args``, value).
-
-    ``--data.root X`` and ``--data.init_args.root X`` both set ``init_args.root``; ``--data.class_path``
-    sets the class. Values are read as YAML (``[32, 32]``, ``true``, ``4``). Other tokens are an error.
-    """
-    import yaml
-
-    out = []
-    i = 0
-    while i < len(tokens):
-        tok = tokens[i]
-        if not tok.startswith("--data."):
-            raise ConfigError(f"unrecognised argument {tok!r} (data settings are given as --data.KEY=VALUE)")
-        if "=" in tok:
-            key, raw = tok[len("--data."):].split("=", 1)
-        else:
-            if i + 1 >= len(tokens):
-                raise ConfigError(f"{tok} needs a value")
-            key, raw = tok[len("--data."):], tokens[i + 1]
-            i += 1
-        i += 1
-        parts = [p for p in key.split(".") if p]
-        if parts and parts[0] == "init_args":
-            parts = parts[1:]
-        if not parts:
-            raise ConfigError(f"{tok}: no setting named")
-        if parts == ["class_path"]:
-            out.append((["class_path"], raw))
-        else:
-            out.append((["init_args", *parts], yaml.safe_load(raw)))
-    return out
-
-
-def split_data_args(argv: list[str]) -> tuple[list[str], list[str]]:
+def split_data_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     """Separate ``--data.KEY=VALUE`` / ``--data.KEY VALUE`` tokens from the command's own arguments."""
     own, data = [], []
     i = 0
+    argv = list(argv)
     while i < len(argv):
         tok = argv[i]
-        if tok.startswith("--data."):
+        if tok.startswith("--data.") or tok == "--data":
             take = 1 if "=" in tok else 2
             data += argv[i : i + take]
             i += take
@@ -70,42 +37,90 @@ def split_data_args(argv: list[str]) -> tuple[list[str], list[str]]:
     return own, data
 
 
-def load_data_module(config: str | Path | list, overrides: list[str] = ()):
-    """Build the data module of a YAML config's ``data`` section (the other sections are ignored),
-    with ``--data.*`` overrides. A file holding only a data section (``class_path`` at the top) works too."""
+def data_section(config: str | Path | Sequence[str | Path]) -> dict:
+    """The ``data`` section of one or more YAML configs (later files win; interpolations resolved). A file
+    holding only a data section (``class_path`` at the top) works too."""
     from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
 
     paths = [Path(c) for c in (config if isinstance(config, (list, tuple)) else [config])]
     merged = OmegaConf.create({})
     for p in paths:
         if not p.is_file():
             raise FileNotFoundError(f"config not found: {p}")
-        merged = OmegaConf.merge(merged, OmegaConf.load(p))  # later files win
-    path = paths[-1] if len(paths) == 1 else ", ".join(map(str, paths))
-    cfg = OmegaConf.to_container(merged, resolve=True)
+        try:
+            merged = OmegaConf.merge(merged, OmegaConf.load(p))
+        except (OmegaConfBaseException, ValueError) as err:
+            raise ConfigError(f"{p}: not a readable YAML config ({str(err).splitlines()[0]})") from None
+    where = ", ".join(map(str, paths))
+    try:
+        cfg = OmegaConf.to_container(merged, resolve=True)
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"{where}: {str(err).splitlines()[0]}") from None
     if not isinstance(cfg, dict):
-        raise ConfigError(f"{path}: expected a YAML mapping")
+        raise ConfigError(f"{where}: expected a YAML mapping")
     section = cfg.get("data", cfg if "class_path" in cfg else None)
     if not isinstance(section, dict) or "class_path" not in section:
-        raise ConfigError(f"{path}: no data section with a class_path (expected `data: {{class_path: ..., init_args: ...}}`)")
-    section = dict(section)
-    section.setdefault("init_args", {})
-    for keys, value in data_overrides(list(overrides)):
-        _set_nested(section, keys, value)
+        raise ConfigError(f"{where}: no data section with a class_path (expected `data: {{class_path: ..., init_args: ...}}`)")
+    return section
 
+
+def summarize_parse_error(message: str) -> str:
+    """The useful line of a jsonargparse error (which nests every Union subtype it tried): the dotted key
+    and the innermost reason, e.g. ``data.batch_size: Expected a <class 'int'>. Got value: abc``."""
+    lines = [ln.strip() for ln in str(message).splitlines() if ln.strip()]
+    keys, reason, cls = [], None, None
+    for ln in lines:
+        key = re.fullmatch(r'(?:- )?Parser key "([^"]+)":?(.*)', ln)
+        if key:
+            keys.append(key.group(1))
+            if key.group(2).strip():
+                reason = key.group(2).strip()
+                break
+            continue
+        if ln.startswith("- Problem with given class_path"):
+            m = re.search(r"'([\w.]+)'", ln)
+            cls = m.group(1).rsplit(".", 1)[-1] if m else None
+            continue
+        if ln.startswith(("Does not validate against", "Subtypes:", "Errors:", "Given value")):
+            continue
+        if "Expected a <class 'NoneType'>" in ln:
+            continue
+        reason = ln.removeprefix("- ")
+        break
+    if reason is None:
+        return lines[0] if lines else "invalid arguments"
+    where = ".".join(k for k in keys if k) + ": " if keys else ""
+    return f"{where}{reason}" + (f" ({cls})" if cls and cls not in reason else "")
+
+
+def data_parser():
+    """The jsonargparse parser of a data section (raises instead of exiting on a bad value)."""
     import jsonargparse
 
     from eventtransact.data.base import EventDataModule
 
-    parser = jsonargparse.ArgumentParser(exit_on_error=False)
-    parser.add_subclass_arguments(EventDataModule, "data")
-    with warnings.catch_warnings():
+    parser = jsonargparse.ArgumentParser(exit_on_error=False, prog="--data")
+    parser.add_subclass_arguments(EventDataModule, "data", required=True)
+    return parser
+
+
+def load_data_module(config: str | Path | Sequence[str | Path], overrides: Sequence[str] = ()):
+    """Build the data module of a YAML config's ``data`` section (the other sections are ignored) with
+    ``--data.*`` overrides, parsed and instantiated by jsonargparse."""
+    overrides = list(overrides)
+    stray = [t for t in overrides if t.startswith("--") and not (t == "--data" or t.startswith("--data."))]
+    if stray:
+        raise ConfigError(f"unrecognised argument {stray[0]!r} (data settings are given as --data.KEY=VALUE)")
+    section = data_section(config)
+    parser = data_parser()
+    from argparse import ArgumentError
+
+    with warnings.catch_warnings():  # jsonargparse notes the switch from the base class's defaults
         warnings.simplefilter("ignore")
         try:
-            ns = parser.parse_object({"data": section})
-            init = parser.instantiate(ns) if hasattr(parser, "instantiate") else parser.instantiate_classes(ns)
-        except jsonargparse.ArgumentError as err:
-            raise ConfigError(f"{path}: bad data section: {err}") from err
+            ns = parser.parse_args(["--data", json.dumps(section), *overrides])
+        except ArgumentError as err:
+            raise ConfigError(summarize_parse_error(str(err))) from err
+        init = parser.instantiate(ns) if hasattr(parser, "instantiate") else parser.instantiate_classes(ns)
     return init.data
-
-

@@ -13,10 +13,8 @@ TorchScript export traces the model (``torch.jit.trace``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import sys
 import time
 import warnings
 from dataclasses import asdict, dataclass
@@ -31,11 +29,17 @@ if TYPE_CHECKING:  # pragma: no cover
     from eventtransact.checkpoint import TrainedModel
     from eventtransact.data.transforms import FrameSpec
 
-__all__ = ["EXPORT_FORMATS", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "main", "metadata_path"]
+__all__ = ["EXPORT_FORMATS", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "format_of",
+           "metadata_path"]
 
 EXPORT_FORMATS = ("onnx", "torchscript")
 _SUFFIX_FORMAT = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript", ".torchscript": "torchscript"}
 _ORT_HINT = "ONNX Runtime is not installed: pip install onnxruntime (or the package's 'export' extra)"
+
+
+def format_of(path: str | os.PathLike) -> str | None:
+    """The export format a file name's suffix names (``.onnx``; ``.pt``, ``.ts``, ``.torchscript``), else None."""
+    return _SUFFIX_FORMAT.get(Path(path).suffix.lower())
 
 
 def metadata_path(path: str | os.PathLike) -> Path:
@@ -110,13 +114,27 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[str, Any]:
+    """Everything a deployment without torch needs to rebuild the input (see :mod:`eventtransact.numpy_input`)."""
+    spec = trained.frames
+    width, height = trained.sensor_size
     return {
         "format": fmt,
         "classes": list(trained.classes),
-        "frames": asdict(trained.frames),
-        "sensor_size": list(trained.sensor_size),
-        "input": {"name": "clip", "shape": ["batch", *shape[1:]], "dtype": "float32"},
-        "output": {"name": "logits", "shape": ["batch", len(trained.classes)]},
+        "frames": asdict(spec),
+        "sensor_size": [width, height],
+        "input": {"name": "clip", "shape": ["batch", *shape[1:]], "dtype": "float32",
+                  "layout": "(batch, n_frames, channels, height, width)", "channels": spec.in_chans,
+                  "channel_order": ["OFF (p=0)", "ON (p=1)"] + (["zeros"] if spec.in_chans == 3 else [])},
+        "output": {"name": "logits", "shape": ["batch", len(trained.classes)],
+                   "probabilities": "softmax over classes, averaged over the test clips"},
+        "binning": {"n_frames": spec.n_frames, "spacing_us": spec.spacing_us, "rho_us": spec.rho_us,
+                    "window": "[center - rho_us/2, center + rho_us/2), half-open, microseconds",
+                    "counts": "events per pixel and polarity, float32", "test_clips": 5,
+                    "clip_centers": "n_frames centres spacing_us apart; test_clips clips uniformly spaced from "
+                                    "first event + rho_us/2 to last event + 1 - rho_us/2 - (n_frames-1)*spacing_us"},
+        "normalization": {"method": spec.normalize, "clip_max": spec.clip_max},
+        "resize": {"method": "bilinear", "antialias": True, "align_corners": False,
+                   "from": [height, width], "size": spec.img_size},
         "checkpoint": trained.path,
     }
 
@@ -276,51 +294,15 @@ class ExportedModel:
 
     def clips_from_events(self, events: np.ndarray, sensor_size: tuple[int, int], n_clips: int = 5) -> np.ndarray:
         """``n_clips`` uniformly spaced clips ``(n_clips, n, C, H, W)`` of a recording, as at test time."""
-        from eventtransact.data.clips import uniform_clip_centers
-        from eventtransact.data.transforms import make_clip
+        from eventtransact.inference import recording_clips
 
-        spec = self.frames
-        t_start = float(events["t"][0]) if events.shape[0] else 0.0
-        t_end = float(events["t"][-1]) + 1.0 if events.shape[0] else 1.0
-        centers = uniform_clip_centers(t_start, t_end, spec.n_frames, spec.spacing_us, spec.rho_us, n_clips)
-        clip = make_clip(events, sensor_size, centers.reshape(-1), spec)
-        return clip.reshape(n_clips, spec.n_frames, *clip.shape[1:]).numpy()
+        return recording_clips(events, sensor_size, self.frames, n_clips).numpy()
 
     def predict_file(self, path: str | os.PathLike, n_clips: int = 5) -> tuple[str, np.ndarray]:
         """The label and class probabilities of the recording at ``path`` (``n_clips`` clips averaged)."""
         from eventtransact.events import read_events
+        from eventtransact.inference import predict_recording
 
         stream = read_events(path)
-        logits = self(self.clips_from_events(stream.events, stream.sensor_size, n_clips))
-        z = logits - logits.max(-1, keepdims=True)
-        probs = np.exp(z) / np.exp(z).sum(-1, keepdims=True)
-        mean = probs.mean(0)
-        return self.classes[int(mean.argmax())], mean
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``eventtransact export --ckpt_path CKPT --format onnx|torchscript --output FILE``."""
-    parser = argparse.ArgumentParser(
-        prog="eventtransact export",
-        description="Export a trained model (clip in, logits out, any batch size) and check it against PyTorch.",
-    )
-    parser.add_argument("--ckpt_path", "--ckpt-path", required=True, help="checkpoint written by `eventtransact fit`")
-    parser.add_argument("--format", choices=EXPORT_FORMATS, help="default: from the output suffix (.onnx, .pt)")
-    parser.add_argument("--output", required=True, help="the exported model file (metadata goes to FILE.json)")
-    parser.add_argument("--no-verify", action="store_true", help="skip running the exported model")
-    parser.add_argument("--atol", type=float, default=1e-3, help="largest accepted logit difference")
-    parser.add_argument("--opset", type=int, default=17, help="ONNX opset version")
-    args = parser.parse_args(argv)
-    fmt = args.format or _SUFFIX_FORMAT.get(Path(args.output).suffix.lower())
-    if fmt is None:
-        parser.error(f"cannot tell the format from {args.output!r}: pass --format onnx or --format torchscript")
-    from eventtransact.checkpoint import load_trained
-
-    try:
-        trained = load_trained(args.ckpt_path)
-        report = export_model(trained, fmt, args.output, verify=not args.no_verify, atol=args.atol, opset=args.opset)
-    except (FileNotFoundError, ValueError, ImportError, RuntimeError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    print(report)
-    return 0
+        probs = predict_recording(self, stream.events, stream.sensor_size, self.frames, n_clips)
+        return self.classes[int(probs.argmax())], probs

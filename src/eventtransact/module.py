@@ -137,9 +137,10 @@ class EventTransAct(L.LightningModule):
 
     def clip_probabilities(self, clips: torch.Tensor) -> torch.Tensor:
         """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``."""
+        from eventtransact.inference import average_clip_probabilities
+
         B, k = clips.shape[:2]
-        logits = self(clips.flatten(0, 1))
-        return logits.softmax(-1).view(B, k, -1).mean(1)
+        return average_clip_probabilities(self(clips.flatten(0, 1)).view(B, k, -1))
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         probs = self.clip_probabilities(batch["clip"])

@@ -42,7 +42,7 @@ import os
 import statistics
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
 
@@ -60,9 +60,11 @@ __all__ = [
     "CHUNKED_FORMATS",
     "Decision",
     "EventPacket",
+    "Pacer",
     "RecordingSource",
     "RunSummary",
     "StreamingRecognizer",
+    "default_hop_us",
     "iter_packets",
     "open_recording",
     "paced",
@@ -71,6 +73,13 @@ __all__ = [
 GAP_POLICIES = ("error", "reset")
 #: How many decision latencies are kept for the summary's percentiles (the most recent ones).
 LATENCY_WINDOW = 100_000
+#: The time between decisions aimed at when none is given: the multiple of the frame spacing nearest to it.
+DEFAULT_HOP_US = 100_000.0
+
+
+def default_hop_us(spacing_us: float, target_us: float = DEFAULT_HOP_US) -> float:
+    """The multiple of ``spacing_us`` nearest to ``target_us`` (at least one spacing): the default hop."""
+    return max(1, round(target_us / spacing_us)) * float(spacing_us)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -94,7 +103,9 @@ class Decision:
     own); ``label``/``index``: their argmax. ``latency_ms``: processing time of this decision (binning of
     the new frames, spatial encoder on them, temporal encoder, head). ``new_frames``: frames embedded for
     it (``n`` without the cache). ``events``: events counted into the clip's frames (one in two overlapping
-    windows counts twice). ``segment``: 0, then +1 at each reset.
+    windows counts twice). ``segment``: 0, then +1 at each reset. ``wall_time``: when it was made (Unix
+    seconds). ``skipped``: decisions left out just before this one to catch up with a live stream
+    (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
     """
 
     t_us: float
@@ -106,21 +117,35 @@ class Decision:
     new_frames: int
     events: int
     segment: int
+    wall_time: float = 0.0
+    skipped: int = 0
+    classes: tuple[str, ...] = ()
 
-    def as_dict(self, digits: int = 6) -> dict:
-        """A JSON-ready dict (``probs`` rounded to ``digits``; ``raw_probs`` only where they differ)."""
+    @property
+    def confidence(self) -> float:
+        return float(self.probs[self.index])
+
+    def as_dict(self, digits: int = 6, *, min_confidence: float = 0.0, lag_ms: float | None = None) -> dict:
+        """A JSON-ready dict: ``probs`` (and ``raw_probs``, only where they differ) by class name, rounded to
+        ``digits``; ``label`` is ``"none"`` when the confidence is below ``min_confidence``."""
+        names = self.classes if len(self.classes) == len(self.probs) else tuple(map(str, range(len(self.probs))))
+        confident = self.confidence >= min_confidence
         d = {
             "t_us": int(self.t_us) if float(self.t_us).is_integer() else self.t_us,
-            "label": self.label,
-            "index": self.index,
-            "probs": [round(p, digits) for p in self.probs],
+            "wall_time": round(self.wall_time, 6),
+            "lag_ms": None if lag_ms is None else round(lag_ms, 3),
+            "label": self.label if confident else "none",
+            "index": self.index if confident else None,
+            "confidence": round(self.confidence, digits),
+            "probs": {c: round(p, digits) for c, p in zip(names, self.probs, strict=True)},
             "latency_ms": round(self.latency_ms, 3),
             "new_frames": self.new_frames,
             "events": self.events,
             "segment": self.segment,
+            "skipped": self.skipped,
         }
         if self.raw_probs != self.probs:
-            d["raw_probs"] = [round(p, digits) for p in self.raw_probs]
+            d["raw_probs"] = {c: round(p, digits) for c, p in zip(names, self.raw_probs, strict=True)}
         return d
 
 
@@ -143,13 +168,19 @@ class RunSummary:
     frames_embedded: int
     cache_embeddings: bool
     hop_ms: float
+    skipped: int = 0
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
     def __str__(self) -> str:
+        skipped = f", {self.skipped} skipped to keep up" if self.skipped else ""
+        if not self.decisions:
+            return (f"no decision over {self.stream_s:.2f} s of stream ({self.events:,} events, "
+                    f"{self.segments} segment(s)){skipped}")
         return (
-            f"{self.decisions} decisions over {self.stream_s:.2f} s of stream ({self.events:,} events, "
+            f"{self.decisions} decisions{skipped} over {self.stream_s:.2f} s of stream ({self.events:,} events, "
             f"{self.segments} segment(s)) in {self.processing_s:.2f} s: {self.decisions_per_s:.1f} decisions/s, "
             f"latency median {self.latency_median_ms:.1f} ms, p95 {self.latency_p95_ms:.1f} ms, "
             f"real-time factor {self.real_time_factor:.2f} (cache {'on' if self.cache_embeddings else 'off'}, "
@@ -185,7 +216,8 @@ class StreamingRecognizer:
 
     Args:
         trained: the model and how its clips were made (:func:`~eventtransact.checkpoint.load_trained`).
-        hop_us: time between decisions; a positive multiple of ``trained.frames.spacing_us``.
+        hop_us: time between decisions; a positive multiple of ``trained.frames.spacing_us`` (default: the
+            multiple nearest to 100 ms, :func:`default_hop_us`).
         smooth: report the mean of the last ``smooth`` decisions' probabilities (1: no smoothing).
         cache_embeddings: reuse each frame's spatial embedding (False: recompute the whole clip).
         sensor_size: (width, height) of the events (default: the model's training sensor); frames are
@@ -199,7 +231,7 @@ class StreamingRecognizer:
         self,
         trained: TrainedModel,
         *,
-        hop_us: float = 100_000.0,
+        hop_us: float | None = None,
         smooth: int = 1,
         cache_embeddings: bool = True,
         sensor_size: tuple[int, int] | None = None,
@@ -215,6 +247,8 @@ class StreamingRecognizer:
         self.n = int(spec.n_frames)
         self.spacing = float(spec.spacing_us)
         self.rho = float(spec.rho_us)
+        if hop_us is None:
+            hop_us = default_hop_us(self.spacing)
         if isinstance(hop_us, bool) or not isinstance(hop_us, numbers.Real) or not (math.isfinite(hop_us) and hop_us > 0):
             raise ValueError(f"hop_us must be a positive number of microseconds, got {hop_us!r}")
         ratio = float(hop_us) / self.spacing
@@ -251,6 +285,8 @@ class StreamingRecognizer:
         self._tail = 0
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._decisions = 0
+        self._skipped = 0
+        self._pending_skip = 0
         self._events = 0
         self._frames_embedded = 0
         self._processing_s = 0.0
@@ -319,8 +355,16 @@ class StreamingRecognizer:
         return (self.n - 1) * self.spacing + self.rho
 
     # -- feeding -----------------------------------------------------------------------------------
-    def feed(self, packet: EventPacket | np.ndarray, t_end_us: float | None = None) -> list[Decision]:
-        """Take one packet of events (sorted by ``t``) and return the decisions it made possible."""
+    def feed(self, packet: EventPacket | np.ndarray, t_end_us: float | None = None, *,
+             decide: str = "all") -> list[Decision]:
+        """Take one packet of events (sorted by ``t``) and return the decisions it made possible.
+
+        ``decide``: ``"all"`` of them; ``"latest"``: only the newest, the older ones skipped (counted in the
+        summary and the decision's ``skipped``); ``"none"``: none yet (they wait for the next ``feed``).
+        """
+        if decide not in ("all", "latest", "none"):
+            raise ValueError(f"decide must be 'all', 'latest' or 'none', got {decide!r}")
+        self._decide_mode = decide
         t0 = time.perf_counter()
         if isinstance(packet, EventPacket):
             events, t_end = packet.events, packet.t_end_us if t_end_us is None else t_end_us
@@ -334,6 +378,15 @@ class StreamingRecognizer:
                 self._new_segment()
             self._take(piece, piece_end, out)
         self._processing_s += time.perf_counter() - t0
+        return out
+
+    def feed_latest(self, packets: Sequence[EventPacket | np.ndarray]) -> list[Decision]:
+        """Take every packet of ``packets`` (all the events, in order) but make only the newest decision they
+        complete: what a live stream does when it falls behind (drop to newest; see :class:`Pacer`)."""
+        packets = list(packets)
+        out: list[Decision] = []
+        for i, packet in enumerate(packets):
+            out += self.feed(packet, decide="latest" if i == len(packets) - 1 else "none")
         return out
 
     def finish(self, t_end_us: float | None = None) -> list[Decision]:
@@ -454,8 +507,14 @@ class StreamingRecognizer:
             self._floor = max(self._floor, t_end)
             if self._origin is not None:
                 self._watermark = max(self._watermark, t_end)
-        if self._next_k is None:
+        if self._next_k is None or getattr(self, "_decide_mode", "all") == "none":
             return
+        if getattr(self, "_decide_mode", "all") == "latest" and self._next_k * self.spacing <= self._watermark:
+            behind = int((self._watermark / self.spacing - self._next_k) // self.hop_frames)
+            if behind > 0:
+                self._next_k += behind * self.hop_frames
+                self._skipped += behind
+                self._pending_skip += behind
         while self._next_k * self.spacing <= self._watermark:
             out.append(self._decide(self._next_k))
             self._next_k += self.hop_frames
@@ -529,6 +588,11 @@ class StreamingRecognizer:
                 logits = self.model(x[None]).logits  # the training forward on the whole clip
                 n_events, new = sum(counts), self.n
             raw = logits.float().softmax(-1)[0].cpu().numpy().astype(np.float64)
+        if not np.isfinite(raw).all():
+            raise ValueError(
+                f"the model gave non-finite outputs (NaN/Inf) at t={k_last * self.spacing:g} us on the stream "
+                f"({n_events} events in the clip); the checkpoint {self.trained.path} is not usable"
+            )
         self._frames_embedded += new
         self._history.append(raw)
         probs = raw if len(self._history) == 1 else np.mean(np.stack(self._history), axis=0)
@@ -546,7 +610,14 @@ class StreamingRecognizer:
             new_frames=new,
             events=n_events,
             segment=self._segment,
+            wall_time=time.time(),
+            skipped=self._take_pending_skip(),
+            classes=self.classes,
         )
+
+    def _take_pending_skip(self) -> int:
+        n, self._pending_skip = self._pending_skip, 0
+        return n
 
     # -- summary -----------------------------------------------------------------------------------
     def summary(self) -> RunSummary:
@@ -570,6 +641,7 @@ class StreamingRecognizer:
             frames_embedded=self._frames_embedded,
             cache_embeddings=self.cache_embeddings,
             hop_ms=self.hop_us / 1e3,
+            skipped=self._skipped,
         )
 
 
@@ -691,3 +763,47 @@ def paced(
             if wait > 0:
                 sleep(wait)
         yield packet
+
+
+class Pacer:
+    """Real-time replay that never queues: packets are released when the wall clock reaches them (times
+    ``speed``), and those that came due while the caller was busy are released together, for
+    :meth:`StreamingRecognizer.feed_latest` to decide on the newest only (drop to newest). ``lag_ms`` says
+    how far the wall clock is past the moment a stream time was due."""
+
+    def __init__(self, speed: float = 1.0, *, clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be a positive factor, got {speed!r}")
+        self.speed, self.clock, self.sleep = float(speed), clock, sleep
+        self._wall0: float | None = None
+        self._t0: float | None = None
+
+    def due(self, t_us: float) -> float:
+        """The wall-clock time at which stream time ``t_us`` is due (the first packet's is its arrival)."""
+        if self._wall0 is None:
+            self._wall0, self._t0 = self.clock(), float(t_us)
+        return self._wall0 + (float(t_us) - self._t0) / 1e6 / self.speed
+
+    def lag_ms(self, t_us: float) -> float | None:
+        """How long after stream time ``t_us`` was due the wall clock is now (None before the first packet)."""
+        return None if self._wall0 is None else (self.clock() - self.due(t_us)) * 1e3
+
+    def batches(self, packets: Iterable[EventPacket]) -> Iterator[list[EventPacket]]:
+        """Lists of packets: each packet once it is due; every packet already due is added to the list."""
+        batch: list[EventPacket] = []
+        for packet in packets:
+            ref = packet.t_end_us
+            if ref is None and packet.events.shape[0]:
+                ref = float(packet.events["t"][-1])
+            if ref is not None:
+                due = self.due(ref)
+                if batch and due > self.clock():
+                    yield batch
+                    batch = []
+                wait = due - self.clock()
+                if wait > 0:
+                    self.sleep(wait)
+            batch.append(packet)
+        if batch:
+            yield batch

@@ -1,6 +1,6 @@
 """Pictures of event data: recordings as frame grids and GIFs, a clip beside its twin view, a trained
 model's errors. Pure rendering in :mod:`eventtransact.viz.render`; the commands ``show``,
-``show-clip`` and ``show-errors`` in :mod:`eventtransact.viz.cli`."""
+``show-clip`` and ``show-errors`` in :mod:`eventtransact.commands.show`."""
 
 from eventtransact.viz.render import (
     BACKGROUND,

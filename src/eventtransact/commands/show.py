@@ -1,92 +1,44 @@
-"""The commands ``show``, ``show-clip`` and ``show-errors``: pictures of recordings, clips and errors.
+"""``eventtransact show``, ``show-clip`` and ``show-errors``: pictures of recordings, clips and errors.
 
-Each takes an argv list and returns an exit status. Heavy imports (Lightning, the model) happen only
-in the commands that need them, so ``show FILE`` starts fast. Pictures are PNG (or any format
-matplotlib writes, from the suffix of ``--out``) or, for ``.gif``, an animation.
+Heavy imports (Lightning, the model) happen only in the commands that need them, so ``show FILE`` starts
+fast. Pictures are PNG (or any format matplotlib writes, from the suffix of ``--out``) or, for ``.gif``, an
+animation. Counts are checked before any work: ``--frames`` 1..500, ``--dpi`` 10..1200, ``--ncols`` >= 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from eventtransact.config import data_overrides, load_data_module, split_data_args  # noqa: F401
+from eventtransact.commands import checks
+from eventtransact.commands.errors import UserError
+from eventtransact.config import load_data_module, split_data_args
+from eventtransact.viz.windows import DEFAULT_FRAMES, DEFAULT_GIF_FRAMES, render_events
 
-DEFAULT_FRAMES = 12
-DEFAULT_GIF_FRAMES = 40
-
-
-# -- shared helpers --------------------------------------------------------------------------------
-
-
-class CommandError(Exception):
-    """A user error: printed as ``error: ...`` and exit status 1."""
-
-
-def _run(func, argv: list[str]) -> int:
-    from eventtransact.events import EventFormatError
-
-    try:
-        return func(argv)
-    except (CommandError, EventFormatError, FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+#: The most frames a picture may have (each is a panel of the grid or a GIF frame).
+MAX_FRAMES = 500
 
 
 def _out_path(out: str | None, default: str) -> Path:
     path = Path(out if out else default)
     if not path.suffix:
-        raise CommandError(f"--out {path}: give a file name ending in .png or .gif (or .pdf, .svg)")
-    return path
+        raise UserError(f"--out {path}: give a file name ending in .png or .gif (or .pdf, .svg)")
+    return checks.output_path(path, "--out")
 
 
 def _written(path: Path, what: str) -> None:
     print(f"wrote {what}: {path}")
 
 
-# -- show ------------------------------------------------------------------------------------------
-def frame_windows(
-    t_start: int,
-    t_end: int,
-    n_frames: int,
-    *,
-    window_ms: float | None = None,
-    spacing_ms: float | None = None,
-    start_ms: float = 0.0,
-) -> tuple[np.ndarray, float]:
-    """Frame centres (us) and window (us) for ``show``: ``n_frames`` windows from ``start_ms`` after
-    ``t_start``. Without ``window_ms`` they tile the rest of ``[t_start, t_end)``; windows are
-    ``spacing_ms`` apart (default: adjacent). Windows past the end are allowed (they are empty)."""
-    if n_frames < 1:
-        raise ValueError(f"--frames must be >= 1, got {n_frames}")
-    if start_ms < 0:
-        raise ValueError(f"--start-ms must be >= 0, got {start_ms}")
-    for name, v in (("--window-ms", window_ms), ("--spacing-ms", spacing_ms)):
-        if v is not None and not v > 0:
-            raise ValueError(f"{name} must be > 0 milliseconds, got {v}")
-    lo = t_start + start_ms * 1000.0
-    if window_ms is None:
-        if spacing_ms is not None:
-            window_us = spacing_ms * 1000.0
-        else:
-            rest = t_end - lo
-            window_us = rest / n_frames if rest > 0 else 1000.0  # past the end or empty: 1 ms windows
-    else:
-        window_us = window_ms * 1000.0
-    spacing_us = window_us if spacing_ms is None else spacing_ms * 1000.0
-    centers = lo + window_us / 2.0 + spacing_us * np.arange(n_frames, dtype=np.float64)
-    return centers, float(window_us)
-
-
-def span_labels(centers: np.ndarray, window_us: float, t0: float) -> list[str]:
-    """``"a–b ms"`` under each frame: its window relative to ``t0`` (the recording's start)."""
-    from eventtransact.viz.render import format_ms
-
-    return [f"{format_ms(c - window_us / 2 - t0)}–{format_ms(c + window_us / 2 - t0)} ms" for c in centers]
+def _check_picture(args: argparse.Namespace) -> None:
+    """The picture options shared by the commands (None: the default)."""
+    checks.in_range("--frames", getattr(args, "frames", None), 1, MAX_FRAMES)
+    checks.in_range("--dpi", getattr(args, "dpi", None), 10, 1200)
+    checks.in_range("--ncols", getattr(args, "ncols", None), 1, MAX_FRAMES)
+    checks.in_range("--fps", getattr(args, "fps", None), 0, 100, exclusive_low=True)
 
 
 def _show_parser() -> argparse.ArgumentParser:
@@ -115,57 +67,26 @@ def _show_parser() -> argparse.ArgumentParser:
     return p
 
 
-def render_events(
-    events: np.ndarray,
-    sensor_size: tuple[int, int],
-    t_range: tuple[int, int],
-    out: Path,
-    *,
-    title: str,
-    frames: int | None = None,
-    window_ms: float | None = None,
-    spacing_ms: float | None = None,
-    start_ms: float = 0.0,
-    ncols: int | None = None,
-    fps: float = 10.0,
-    dpi: int | None = None,
-) -> Path:
-    """Render ``events`` over ``t_range`` to ``out`` (a frame grid, or a GIF for ``.gif``)."""
-    from eventtransact.events import to_frames
-    from eventtransact.viz import render
-
-    gif = out.suffix.lower() == ".gif"
-    n = frames or (DEFAULT_GIF_FRAMES if gif else DEFAULT_FRAMES)
-    t0, t1 = t_range
-    centers, window_us = frame_windows(t0, t1, n, window_ms=window_ms, spacing_ms=spacing_ms, start_ms=start_ms)
-    counts = to_frames(events, sensor_size, centers, window_us)  # (n, 2, H, W)
-    labels = span_labels(centers, window_us, t0)
-    if gif:
-        vmax = render.auto_vmax(counts)
-        images = render.gif_frames(list(render.frames_to_rgb(counts, vmax)), labels)
-        return render.write_gif(images, out, fps=fps)
-    spacing = window_us if spacing_ms is None else spacing_ms * 1000.0
-    every = "" if spacing == window_us else f", every {render.format_ms(spacing)} ms"
-    sub = f"{n} frames of {render.format_ms(window_us)} ms{every}; times from the first event"
-    fig = render.grid_figure(counts, labels, title=f"{title}\n{sub}", ncols=ncols, dpi=dpi or render.DPI)
-    return render.save_figure(fig, out)
-
-
-def _show(argv: list[str]) -> int:
+def show(argv: list[str]) -> int:
+    """``eventtransact show FILE | --config CFG --index I``."""
     own, rest = split_data_args(argv)
     args = _show_parser().parse_args(own)
+    _check_picture(args)
+    checks.in_range("--window-ms", args.window_ms, 0, exclusive_low=True)
+    checks.in_range("--spacing-ms", args.spacing_ms, 0, exclusive_low=True)
+    checks.in_range("--start-ms", args.start_ms, 0)
     common = dict(frames=args.frames, window_ms=args.window_ms, spacing_ms=args.spacing_ms, start_ms=args.start_ms,
                   ncols=args.ncols, fps=args.fps, dpi=args.dpi)
     if args.config:
         if args.file:
-            raise CommandError("give either FILE or --config CFG --index I, not both")
+            raise UserError("give either FILE or --config CFG --index I, not both")
         if args.index is None:
-            raise CommandError("--config needs --index I (the sample to show)")
+            raise UserError("--config needs --index I (the sample to show)")
         dm = load_data_module(args.config, rest)
         dm.prepare_data()
         recs = dm.recordings(args.split)
         if not 0 <= args.index < len(recs):
-            raise CommandError(f"--index {args.index} is outside the {args.split} split (0..{len(recs) - 1})")
+            raise UserError(f"--index {args.index} is outside the {args.split} split (0..{len(recs) - 1})")
         rec = recs[args.index]
         stream = rec.load()
         t_range = rec.t_range or (stream.t_start, stream.t_end)
@@ -177,9 +98,9 @@ def _show(argv: list[str]) -> int:
         _written(path, "sample")
         return 0
     if rest:
-        raise CommandError(f"{' '.join(rest)}: --data.* settings need --config")
+        raise UserError(f"{' '.join(rest)}: --data.* settings need --config")
     if not args.file:
-        raise CommandError("give a recording FILE, or --config CFG --index I")
+        raise UserError("give a recording FILE, or --config CFG --index I")
     from eventtransact.events import read_events
 
     stream = read_events(args.file, format=args.fmt, sensor_size=tuple(args.sensor_size) if args.sensor_size else None,
@@ -192,12 +113,6 @@ def _show(argv: list[str]) -> int:
     return 0
 
 
-def show_main(argv: list[str]) -> int:
-    """``eventtransact show FILE | --config CFG --index I``."""
-    return _run(_show, argv)
-
-
-# -- show-clip -------------------------------------------------------------------------------------
 def _view_label(name: str, rho_us: float, base_rho_us: float, dropped: float) -> str:
     from eventtransact.viz.render import format_ms
 
@@ -206,7 +121,8 @@ def _view_label(name: str, rho_us: float, base_rho_us: float, dropped: float) ->
     return f"{name}\nρ = {format_ms(rho_us)} ms{rel}\n{100 * dropped:.0f} % events dropped"
 
 
-def _show_clip(argv: list[str]) -> int:
+def show_clip(argv: list[str]) -> int:
+    """``eventtransact show-clip --config CFG --index I [--epoch E] [--out OUT]``."""
     p = argparse.ArgumentParser(
         prog="eventtransact show-clip",
         description="The training clip the model sees for sample I and its twin view (the L_EC view), frame by "
@@ -222,12 +138,14 @@ def _show_clip(argv: list[str]) -> int:
     p.add_argument("--dpi", type=int, help="resolution of a PNG (default 150)")
     own, rest = split_data_args(argv)
     args = p.parse_args(own)
+    _check_picture(args)
+    checks.in_range("--epoch", args.epoch, 0)
     out = _out_path(args.out, f"clip_{args.index}_epoch{args.epoch}.png")
     dm = load_data_module(args.config, rest)
     dm.prepare_data()
     ds = dm.make_dataset("train")
     if not 0 <= args.index < len(ds):
-        raise CommandError(f"--index {args.index} is outside the train split (0..{len(ds) - 1})")
+        raise UserError(f"--index {args.index} is outside the train split (0..{len(ds) - 1})")
     item = ds[(args.epoch, args.index)]
     rec = ds.recordings[args.index]
     t0 = rec.t_range[0] if rec.t_range else rec.load().t_start
@@ -270,13 +188,8 @@ def _show_clip(argv: list[str]) -> int:
     return 0
 
 
-def show_clip_main(argv: list[str]) -> int:
-    """``eventtransact show-clip --config CFG --index I [--epoch E] [--out OUT]``."""
-    return _run(_show_clip, argv)
-
-
-# -- show-errors -----------------------------------------------------------------------------------
-def _show_errors(argv: list[str]) -> int:
+def show_errors(argv: list[str]) -> int:
+    """``eventtransact show-errors --ckpt_path CKPT --config CFG [--max-clips 8] [--out OUT]``."""
     p = argparse.ArgumentParser(
         prog="eventtransact show-errors",
         description="Run a trained model on the test split: the confusion matrix beside the misclassified clips "
@@ -295,27 +208,30 @@ def _show_errors(argv: list[str]) -> int:
     p.add_argument("--dpi", type=int, help="resolution (default 150)")
     own, rest = split_data_args(argv)
     args = p.parse_args(own)
-    if args.max_clips < 0 or args.frames_per_clip < 1 or args.batch_size < 1:
-        raise CommandError("--max-clips must be >= 0, --frames-per-clip and --batch-size >= 1")
+    _check_picture(args)
+    checks.in_range("--max-clips", args.max_clips, 0, MAX_FRAMES)
+    checks.in_range("--frames-per-clip", args.frames_per_clip, 1, MAX_FRAMES)
+    checks.in_range("--batch-size", args.batch_size, 1, 4096)
+    checks.in_range("--limit", args.limit, 1)
     out = _out_path(args.out, "errors.png")
     if out.suffix.lower() == ".gif":
-        raise CommandError("show-errors writes a still picture: use .png (or .pdf, .svg)")
+        raise UserError("show-errors writes a still picture: use .png (or .pdf, .svg)")
 
     import torch
     from torch.utils.data import DataLoader, Subset
 
-    from eventtransact.checkpoint import load_trained
     from eventtransact.data.dataset import collate
+    from eventtransact.inference import average_clip_probabilities
     from eventtransact.viz import render
 
-    trained = load_trained(args.ckpt)
+    trained = checks.load_checkpoint(args.ckpt)
     dm = load_data_module(args.config, rest)
     if dm.frames != trained.frames:
         print(f"note: making clips with the checkpoint's frame settings {trained.frames}, not the config's {dm.frames}")
         dm.frames = trained.frames
     classes = list(trained.classes)
     if len(dm.classes) != len(classes):
-        raise CommandError(f"the checkpoint knows {len(classes)} classes, the data module {len(dm.classes)}")
+        raise UserError(f"the checkpoint knows {len(classes)} classes, the data module {len(dm.classes)}")
     if tuple(dm.classes) != tuple(classes):
         print(f"note: class names differ; using the checkpoint's {classes}")
     dm.prepare_data()
@@ -330,8 +246,9 @@ def _show_errors(argv: list[str]) -> int:
         for batch in loader:
             clips = batch["clip"].to(args.device)  # (B, k, n, C, H, W)
             B, k = clips.shape[:2]
-            per_clip = model(clips.flatten(0, 1)).logits.float().softmax(-1).view(B, k, nc)  # (B, k, classes)
-            probs = per_clip.mean(1)
+            logits = model(clips.flatten(0, 1)).logits.float().view(B, k, nc)  # (B, k, classes)
+            per_clip = logits.softmax(-1)  # which clip argued most for a class
+            probs = average_clip_probabilities(logits)
             pred = probs.argmax(-1).cpu()
             for b in range(B):
                 y, yh = int(batch["label"][b]), int(pred[b])
@@ -362,8 +279,3 @@ def _show_errors(argv: list[str]) -> int:
     _written(path, "errors figure")
     _written(csv_path, "errors list")
     return 0
-
-
-def show_errors_main(argv: list[str]) -> int:
-    """``eventtransact show-errors --ckpt_path CKPT --config CFG [--max-clips 8] [--out OUT]``."""
-    return _run(_show_errors, argv)

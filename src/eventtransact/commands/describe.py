@@ -1,0 +1,36 @@
+"""``eventtransact describe FILE [FILE ...]``: a summary of each recording."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from eventtransact.commands.errors import EXIT_USAGE, describe_error
+
+
+def main(argv: list[str]) -> int:
+    """Every file is described; a file that cannot be read is reported (one line) and the status is 2."""
+    from eventtransact.events import describe, read_events
+
+    parser = argparse.ArgumentParser(prog="eventtransact describe", description="Summarise event recordings.")
+    parser.add_argument("files", nargs="+", help="recordings in any supported format")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per file")
+    parser.add_argument("--sort", action="store_true", help="sort unsorted timestamps instead of failing")
+    args = parser.parse_args(argv)
+    status = 0
+    for i, path in enumerate(args.files):
+        try:
+            summary = describe(read_events(path, sort=args.sort, allow_empty=True))
+        except Exception as err:  # noqa: BLE001 - a user error is reported per file; others go to the boundary
+            message = describe_error(err)
+            if message is None:
+                raise
+            print(f"eventtransact describe: error: {message}", file=sys.stderr)
+            status = EXIT_USAGE
+            continue
+        if args.json:
+            print(json.dumps(summary.as_dict()))
+        else:
+            print(("\n" if i else "") + str(summary))
+    return status

@@ -1,0 +1,277 @@
+"""``eventtransact fit|validate|test`` and ``predict --config``: the Lightning CLI.
+
+The data module's facts (class count, clip length, frame size, channels) are linked into the model,
+and ``model.alpha`` into the data module (no twin view is made when ``alpha = 0``). ``fit`` keeps
+``best.ckpt`` (by ``val/macro_acc``, balanced accuracy: a constant prediction cannot win it;
+``--checkpoint.monitor=val/loss --checkpoint.mode=min`` selects on the loss) and ``last.ckpt`` (the state
+at the end of the latest epoch, or where the fit was interrupted) in the run folder's ``checkpoints/``.
+
+``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the run folder ``RUN`` and keeps the rows of
+its ``metrics.csv`` up to the checkpoint. A fit stopped by ``SIGTERM`` or Ctrl-C saves ``last.ckpt``,
+prints the command that resumes it and exits with 143 (SIGTERM) or 130 (Ctrl-C).
+
+``predict --config CFG --ckpt_path CKPT`` runs the model on the data module's test split and writes
+``predictions.csv`` (one row per recording: predicted class, probabilities by class name) in its run folder.
+Parse and instantiation errors are raised (``exit_on_error=False``), for the command boundary
+(:mod:`eventtransact.commands.errors`) to report in one line.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import os
+import shlex
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lightning.pytorch import Callback, LightningModule, Trainer
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.utilities.exceptions import SIGTERMException
+from lightning.pytorch.utilities.rank_zero import rank_zero_only
+
+from eventtransact.callbacks import RunCheckpoint, RunFolder
+from eventtransact.checkpoint import CHECKPOINT_TYPES, read_checkpoint
+from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, EXIT_USAGE
+from eventtransact.data.base import EventDataModule
+from eventtransact.module import EventTransAct
+from eventtransact.predictions import Prediction, PredictionWriter
+
+__all__ = ["EXIT_SIGINT", "EXIT_SIGTERM", "EventTransActCLI", "FitInterrupted", "PredictionsCSV", "main",
+           "run_lightning_cli"]
+
+
+class FitInterrupted(SystemExit):
+    """A fit stopped by a signal after saving ``last.ckpt``; its ``code`` is the exit status."""
+
+
+class EventTransActCLI(LightningCLI):
+    """LightningCLI with the project's links and checkpointing defaults."""
+
+    def __init__(self, *args: Any, args_list: list[str] | None = None, **kwargs: Any) -> None:
+        #: The command-line arguments of this run (for the resume command of an interrupted fit).
+        self.command_args = list(sys.argv[1:] if args_list is None else args_list)
+        super().__init__(*args, **kwargs)
+
+    def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_lightning_class_args(RunCheckpoint, "checkpoint")
+        parser.set_defaults(
+            {
+                "checkpoint.filename": "best",
+                "checkpoint.monitor": "val/macro_acc",
+                "checkpoint.mode": "max",
+                "checkpoint.save_last": True,
+                "checkpoint.auto_insert_metric_name": False,
+            }
+        )
+        parser.add_lightning_class_args(RunFolder, "run_folder")
+        for source, target in (
+            ("data.num_classes", "model.model.init_args.num_classes"),
+            ("data.num_frames", "model.model.init_args.num_frames"),
+            ("data.img_size", "model.model.init_args.img_size"),
+            ("data.in_chans", "model.model.init_args.in_chans"),
+        ):
+            parser.link_arguments(source, target, apply_on="instantiate")
+        parser.link_arguments("model.alpha", "data.init_args.make_twin", compute_fn=_alpha_needs_twin, apply_on="parse")
+
+    def after_instantiate_classes(self) -> None:
+        super().after_instantiate_classes()
+        if self.subcommand == "predict":
+            self.trainer.callbacks.append(PredictionsCSV())
+
+    def before_instantiate_classes(self) -> None:
+        """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``."""
+        if self.subcommand != "fit":
+            return
+        config = self.config[self.subcommand]
+        ckpt = config.get("ckpt_path")
+        logger = config.trainer.get("logger")
+        if not ckpt or not hasattr(logger, "get") or logger.get("init_args") is None:
+            return
+        run = Path(ckpt).resolve().parent.parent
+        init = logger["init_args"]
+        if Path(ckpt).resolve().parent.name != "checkpoints" or init.get("version") is not None:
+            return
+        save_dir, name = init.get("save_dir"), init.get("name")
+        if save_dir and name and run.parent == (Path(save_dir) / str(name)).resolve():
+            tail = run.name.removeprefix("version_")
+            init["version"] = int(tail) if run.name.startswith("version_") and tail.isdigit() else run.name
+
+    def fit(self, **kwargs: Any) -> None:
+        """``trainer.fit``, continuing a resumed run's ``metrics.csv`` and reporting an interruption."""
+        trainer = self.trainer
+        if kwargs.get("ckpt_path") and not trainer.fast_dev_run:
+            keep_csv_rows(trainer.logger, kwargs["ckpt_path"])
+        try:
+            with torch.serialization.safe_globals(list(CHECKPOINT_TYPES)):  # Lightning loads weights_only too
+                trainer.fit(**kwargs)
+        except SystemExit as stop:  # Lightning turns SIGTERM and Ctrl-C into SystemExit
+            if not trainer.interrupted:
+                raise
+            code = EXIT_SIGTERM if isinstance(stop, SIGTERMException) else EXIT_SIGINT
+            if trainer.is_global_zero:
+                print(interruption_message(trainer, self.command_args, code), flush=True)
+            raise FitInterrupted(code) from None
+
+
+class PredictionsCSV(Callback):
+    """``predict`` with a data module: ``predictions.csv`` in the run folder, one row per recording of the
+    predicted split (its name, true and predicted class, probabilities by class name)."""
+
+    filename = "predictions.csv"
+
+    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        self._rows: list[tuple[int, int, np.ndarray]] = []
+
+    def on_predict_batch_end(self, trainer, pl_module, outputs, batch, batch_idx: int, dataloader_idx: int = 0) -> None:
+        probs = outputs["probs"].detach().float().cpu().numpy()
+        for i, y, p in zip(outputs["index"].tolist(), outputs["label"].tolist(), probs, strict=True):
+            self._rows.append((int(i), int(y), p))
+
+    def on_predict_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        folder = Path(trainer.log_dir or trainer.default_root_dir)
+        if not trainer.is_global_zero:
+            return
+        dm = trainer.datamodule
+        classes = list(getattr(dm, "classes", ()) or ())
+        n = self._rows[0][2].shape[0] if self._rows else 0
+        if len(classes) != n:
+            classes = [str(i) for i in range(n)]
+        ds = getattr(dm, "datasets", {}).get("test")
+        names = [r.name for r in ds.recordings] if ds is not None else None
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / self.filename
+        with path.open("w", newline="") as f:
+            writer = PredictionWriter(f, classes, "csv")
+            for i, y, p in sorted(self._rows, key=lambda r: r[0]):
+                true = classes[y] if 0 <= y < len(classes) else None
+                writer.write(Prediction(names[i] if names else str(i), p, None, true))
+        print(f"predictions: {path} ({len(self._rows)} recordings)")
+
+
+def interruption_message(trainer, command_args: list[str], code: int) -> str:
+    """What an interrupted fit prints: where it stopped, ``last.ckpt`` and the command that resumes it."""
+    why = "SIGTERM" if code == EXIT_SIGTERM else "Ctrl-C"
+    lines = [f"fit interrupted by {why} at epoch {trainer.current_epoch} (global step {trainer.global_step})"]
+    cb = trainer.checkpoint_callback
+    last = getattr(cb, "last_model_path", "") if cb is not None else ""
+    if not last or not Path(last).is_file():
+        lines.append("no checkpoint was saved: nothing to resume")
+        return "\n".join(lines)
+    lines.append(f"last checkpoint: {last}")
+    lines.append(f"resume with: {resume_command(command_args, last)}")
+    lines.append(f"  (from the folder {os.getcwd()})")
+    return "\n".join(lines)
+
+
+def resume_command(command_args: list[str], ckpt_path: str) -> str:
+    """``eventtransact fit ...`` with the same arguments, any ``--ckpt_path`` replaced by ``ckpt_path``."""
+    args, skip = [], False
+    for a in command_args:
+        if skip:
+            skip = False
+        elif a == "--ckpt_path":
+            skip = True
+        elif not a.startswith("--ckpt_path="):
+            args.append(a)
+    if args and args[0] == "fit":
+        args = args[1:]
+    return shlex.join(["eventtransact", "fit", *args, f"--ckpt_path={ckpt_path}"])
+
+
+def keep_csv_rows(logger, ckpt_path: str | os.PathLike) -> None:
+    """Keep the rows of a resumed run's ``metrics.csv`` logged before the checkpoint.
+
+    Lightning's CSV logger deletes an existing ``metrics.csv`` when it starts; here the logger's writer is
+    made first, then the earlier rows (``step`` below the checkpoint's ``global_step``) are put back and
+    the writer told their columns, so the resumed epochs are appended.
+    """
+    if not isinstance(logger, CSVLogger) or rank_zero_only.rank != 0:
+        return
+    metrics = Path(logger.log_dir) / "metrics.csv"
+    if not metrics.is_file():
+        return
+    with metrics.open(newline="") as f:
+        reader = csv.DictReader(f)
+        header, rows = list(reader.fieldnames or []), list(reader)
+    step = int(read_checkpoint(ckpt_path, mmap=True).get("global_step", 0))
+    rows = [r for r in rows if not (r.get("step") or "").isdigit() or int(r["step"]) < step]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*Previous log files in this directory will be deleted")
+        writer = logger.experiment  # the writer deletes metrics.csv here
+    header = sorted(header)
+    with metrics.open("w", newline="") as f:
+        out = csv.DictWriter(f, fieldnames=header)
+        out.writeheader()
+        out.writerows(rows)
+    writer.metrics_keys = list(header)
+
+
+def _alpha_needs_twin(alpha: float) -> bool:
+    return alpha > 0
+
+
+class _DropRecords(logging.Filter):
+    """Drops log records whose message starts with ``prefix``."""
+
+    def __init__(self, prefix: str) -> None:
+        super().__init__()
+        self.prefix = prefix
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.getMessage()).startswith(self.prefix)
+
+
+_LITLOGGER_TIP = "💡 Tip: For seamless cloud logging and experiment tracking"
+
+
+def _quiet_lightning() -> None:
+    """Drop Lightning's advertisement for litlogger (logged by every Trainer)."""
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
+        log = logging.getLogger(name)
+        if not any(isinstance(f, _DropRecords) and f.prefix == _LITLOGGER_TIP for f in log.filters):
+            log.addFilter(_DropRecords(_LITLOGGER_TIP))
+
+
+def run_lightning_cli(args: list[str]) -> EventTransActCLI:
+    """Run the CLI on ``args`` (e.g. ``["fit", "--config", "configs/synthetic.yaml"]``)."""
+    args = list(args)
+    _quiet_lightning()
+    with warnings.catch_warnings():
+        # Lightning's batch transfer still uses torch's deprecated LeafSpec (lightning/pytorch/utilities/_pytree.py)
+        warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
+                                category=FutureWarning)
+        return EventTransActCLI(
+            EventTransAct,
+            EventDataModule,
+            subclass_mode_data=True,
+            parser_kwargs={"parser_mode": "omegaconf", "exit_on_error": False, "prog": "eventtransact"},
+            # the console script's own arguments are read from sys.argv: Lightning warns when both are given
+            args=None if args == sys.argv[1:] else args,
+            args_list=args,
+            save_config_kwargs={"overwrite": True},
+        )
+
+
+FIT_USAGE = """usage: eventtransact {command} --config CFG [--config OVERRIDE.yaml] [--SECTION.KEY=VALUE ...]{ckpt}
+
+  eventtransact {command} --config configs/synthetic.yaml{example}
+
+`eventtransact {command} --help` lists every option of the trainer, the model and the data module."""
+
+
+def main(argv: list[str]) -> int:
+    """``eventtransact fit|validate|test|predict ARGS``; without ARGS, the command's usage (exit 2)."""
+    command, rest = argv[0], argv[1:]
+    if not rest:
+        ckpt = "" if command == "fit" else " --ckpt_path CKPT"
+        example = "" if command == "fit" else " --ckpt_path runs/synthetic/version_0/checkpoints/best.ckpt"
+        print(FIT_USAGE.format(command=command, ckpt=ckpt, example=example), file=sys.stderr)
+        return EXIT_USAGE
+    run_lightning_cli(argv)
+    return 0

@@ -1,0 +1,82 @@
+"""Clip averaging, the one way a recording is predicted: ``n_clips`` clips uniformly spaced over it (or over
+a time window of it), each binned as at test time, softmax probabilities averaged. Shared by the
+LightningModule's test/predict steps, ``eventtransact predict``, ``show-errors`` and exported models."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    import torch
+
+    from eventtransact.data.transforms import FrameSpec
+
+__all__ = ["average_clip_probabilities", "predict_recording", "recording_clips"]
+
+
+def average_clip_probabilities(logits: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
+    """Logits ``(..., k, classes)`` of ``k`` clips -> class probabilities averaged over the clips ``(..., classes)``.
+
+    A torch tensor gives a tensor (same dtype and device), anything else a float64 NumPy array.
+    """
+    if hasattr(logits, "softmax"):
+        return logits.softmax(-1).mean(-2)
+    z = np.asarray(logits, dtype=np.float64)
+    z = np.exp(z - z.max(-1, keepdims=True))
+    return (z / z.sum(-1, keepdims=True)).mean(-2)
+
+
+def recording_clips(
+    events: np.ndarray,
+    sensor_size: tuple[int, int],
+    frames: FrameSpec,
+    n_clips: int = 5,
+    t_range: tuple[float, float] | None = None,
+) -> torch.Tensor:
+    """The ``n_clips`` test-time clips ``(n_clips, n, C, H, W)`` of ``events`` over ``t_range`` (default:
+    first event to one microsecond past the last), as :class:`~eventtransact.data.dataset.ClipDataset` makes them."""
+    from eventtransact.data.clips import uniform_clip_centers
+    from eventtransact.data.transforms import make_clip
+
+    if n_clips < 1:
+        raise ValueError(f"n_clips must be >= 1, got {n_clips}")
+    if t_range is None:
+        t = events["t"]
+        t_range = (float(t[0]), float(t[-1]) + 1.0) if t.shape[0] else (0.0, 1.0)
+    centers = uniform_clip_centers(t_range[0], t_range[1], frames.n_frames, frames.spacing_us, frames.rho_us, n_clips)
+    lo, hi = centers.min() - frames.rho_us / 2, centers.max() + frames.rho_us / 2
+    t = events["t"]
+    ev = events[int(np.searchsorted(t, lo - 1, "left")) : int(np.searchsorted(t, hi + 1, "left"))]  # wider than the windows
+    clip = make_clip(ev, sensor_size, centers.reshape(-1), frames)  # (n_clips * n, C, H, W)
+    return clip.reshape(n_clips, frames.n_frames, *clip.shape[1:])
+
+
+def _logits(model: Callable[[Any], Any], clips: torch.Tensor) -> np.ndarray:
+    out = model(clips)
+    out = getattr(out, "logits", out)  # a VTN's output, or plain logits
+    if hasattr(out, "detach"):
+        out = out.detach().float().cpu().numpy()
+    return np.asarray(out, dtype=np.float64)
+
+
+def predict_recording(
+    model: Callable[[Any], Any],
+    events: np.ndarray,
+    sensor_size: tuple[int, int],
+    frames: FrameSpec,
+    n_clips: int = 5,
+    t_range: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """Class probabilities ``(classes,)`` of a recording (or its ``t_range``): :func:`recording_clips` through
+    ``model`` (a VTN, a LightningModule or an exported model: clips -> logits), averaged over the clips.
+    Non-finite logits are an error."""
+    import torch
+
+    with torch.inference_mode():
+        logits = _logits(model, recording_clips(events, sensor_size, frames, n_clips, t_range))
+    if not np.isfinite(logits).all():
+        raise FloatingPointError("the model gave non-finite logits (NaN/Inf) for this recording")
+    return average_clip_probabilities(logits)

@@ -1,0 +1,93 @@
+"""The model input of an exported model, rebuilt from its ``FILE.json`` with NumPy alone (no torch, no
+eventtransact needed: this file can be copied beside a deployment).
+
+``clips(events, meta)`` gives ``(n_clips, n, C, H, W)`` float32, equal to what
+:class:`~eventtransact.export.ExportedModel` (and ``eventtransact test``) feeds the model: test-time clip
+centres, half-open windows counted per pixel and polarity, the normalisation, an antialiased bilinear
+resize (PIL's and torch's ``interpolate(..., antialias=True)`` triangle filter) and the channel layout.
+``events`` is a structured array with fields ``x``, ``y``, ``t`` (microseconds, sorted) and ``p`` (0/1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def clip_centers(t_start: float, t_end: float, binning: dict, n_clips: int) -> np.ndarray:
+    """``(n_clips, n)`` frame centres uniformly spaced over ``[t_start, t_end)`` (the test protocol)."""
+    n, spacing, rho = int(binning["n_frames"]), float(binning["spacing_us"]), float(binning["rho_us"])
+    span = (n - 1) * spacing
+    lo, hi = t_start + rho / 2.0, t_end - rho / 2.0 - span
+    if hi < lo:  # shorter than a clip: one position, centred
+        lo = hi = (t_start + t_end) / 2.0 - span / 2.0
+    starts = np.array([(lo + hi) / 2.0]) if n_clips == 1 else np.linspace(lo, hi, n_clips)
+    return starts[:, None] + spacing * np.arange(n, dtype=np.float64)[None, :]
+
+
+def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float) -> np.ndarray:
+    """Events counted into ``(len(centers), 2, H, W)`` float32 frames: window ``[c - rho/2, c + rho/2)``,
+    channel = polarity (0 OFF, 1 ON)."""
+    width, height = int(sensor_size[0]), int(sensor_size[1])
+    out = np.zeros((len(centers), 2, height, width), np.float32)
+    t = events["t"]
+    lo = np.ceil(np.asarray(centers, np.float64) - rho_us / 2.0).astype(np.int64)
+    hi = np.ceil(np.asarray(centers, np.float64) + rho_us / 2.0).astype(np.int64)
+    for k in range(len(centers)):
+        a, b = np.searchsorted(t, lo[k], "left"), np.searchsorted(t, hi[k], "left")
+        e = events[a:b]
+        np.add.at(out[k], (e["p"].astype(np.intp), e["y"].astype(np.intp), e["x"].astype(np.intp)), 1.0)
+    return out
+
+
+def normalize(frames: np.ndarray, normalization: dict) -> np.ndarray:
+    """``log1p`` / ``clip`` (min(count, clip_max) / clip_max) / ``binary`` / ``none``."""
+    how, clip_max = normalization["method"], float(normalization["clip_max"])
+    if how == "log1p":
+        return np.log1p(frames)
+    if how == "clip":
+        return np.minimum(frames, clip_max) / clip_max
+    if how == "binary":
+        return np.minimum(frames, 1.0)
+    if how == "none":
+        return frames
+    raise ValueError(f"unknown normalisation {how!r}")
+
+
+def _aa_weights(n_in: int, n_out: int) -> np.ndarray:
+    """``(n_out, n_in)`` weights of an antialiased bilinear (triangle) resize, align_corners=False."""
+    scale = n_in / n_out
+    support = scale if scale > 1 else 1.0
+    inv = 1.0 / scale if scale > 1 else 1.0
+    w = np.zeros((n_out, n_in), np.float64)
+    for i in range(n_out):
+        center = scale * (i + 0.5)
+        lo, hi = max(int(center - support + 0.5), 0), min(int(center + support + 0.5), n_in)
+        j = np.arange(lo, hi)
+        f = np.clip(1.0 - np.abs((j - center + 0.5) * inv), 0.0, None)
+        w[i, lo:hi] = f / f.sum()
+    return w
+
+
+def resize(frames: np.ndarray, size: int) -> np.ndarray:
+    """``(..., H, W)`` -> ``(..., size, size)``, antialiased bilinear."""
+    h, w = frames.shape[-2:]
+    if (h, w) == (size, size):
+        return frames
+    wy, wx = _aa_weights(h, size), _aa_weights(w, size)
+    return np.einsum("yh,...hw,xw->...yx", wy, frames.astype(np.float64), wx)
+
+
+def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
+          t_range: tuple[float, float] | None = None) -> np.ndarray:
+    """The model input ``(n_clips, n, C, H, W)`` float32 of ``events`` as the exported model's ``meta``
+    (its ``FILE.json``) describes it."""
+    binning, layout = meta["binning"], meta["input"]
+    n_clips = int(binning["test_clips"] if n_clips is None else n_clips)
+    if t_range is None:
+        t_range = (float(events["t"][0]), float(events["t"][-1]) + 1.0) if len(events) else (0.0, 1.0)
+    centers = clip_centers(t_range[0], t_range[1], binning, n_clips)
+    x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]))
+    x = resize(normalize(x, meta["normalization"]), int(meta["resize"]["size"]))
+    if int(layout["channels"]) == 3:
+        x = np.concatenate([x, np.zeros_like(x[:, :1])], axis=1)
+    return x.reshape(n_clips, int(binning["n_frames"]), *x.shape[1:]).astype(np.float32)
