@@ -50,6 +50,24 @@ def paired_difference(a: list[float], b: list[float]) -> dict:
     return {"mean": m, "sd": sd, "ci95": [m - half, m + half], "n": len(d)}
 
 
+def grad_norms(run_dir: str | Path) -> dict | None:
+    """Medians over training of the logged gradient norms of ``L_C`` and ``alpha * L_EC`` at the spatial
+    encoder (``grad_norm_every``), from the run's ``metrics.csv``; ``None`` when they were not logged."""
+    import csv
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.is_file():
+        return None
+    with path.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("train/grad_norm_c") and r.get("train/grad_norm_ec")]
+    if not rows:
+        return None
+    c = [float(r["train/grad_norm_c"]) for r in rows]
+    ec = [float(r["train/grad_norm_ec"]) for r in rows]
+    return {"c": statistics.median(c), "ec": statistics.median(ec),
+            "ratio_ec_to_c": statistics.median(e / max(x, 1e-12) for x, e in zip(c, ec, strict=True)), "steps": len(c)}
+
+
 def parse_variant(text: str) -> tuple[str, list[str]]:
     """``NAME=--a=1 --b=2`` -> (``NAME``, [``--a=1``, ``--b=2``]); ``NAME=`` is the config as it is."""
     name, sep, rest = text.partition("=")
@@ -91,6 +109,19 @@ def summarize(rows: list[dict], variants: list[str], baseline: str, folds: int |
     return {"metrics": keys, "variants": table, "baseline": baseline}
 
 
+def verdict(p: dict) -> str:
+    """Words for a paired difference: which side its 95 % interval lies on."""
+    lo, hi = p["ci95"]
+    if math.isnan(lo):
+        return f"{100 * p['mean']:+.1f} points, one seed: no interval"
+    if lo > 0:
+        return f"better by {100 * p['mean']:.1f} points, the 95 % interval [{100 * lo:+.1f}, {100 * hi:+.1f}] above 0"
+    if hi < 0:
+        return f"worse by {-100 * p['mean']:.1f} points, the 95 % interval [{100 * lo:+.1f}, {100 * hi:+.1f}] below 0"
+    return (f"{100 * p['mean']:+.1f} points, the 95 % interval [{100 * lo:+.1f}, {100 * hi:+.1f}] contains 0: "
+            "no difference shown")
+
+
 def markdown(payload: dict) -> str:
     """The tables: one row per variant (mean ± sd over seeds, in %), then the paired differences."""
     s, keys = payload["summary"], payload["summary"]["metrics"]
@@ -109,6 +140,19 @@ def markdown(payload: dict) -> str:
             lines.append(f"| {v} | " + " | ".join(
                 f"{100 * p[k]['mean']:+.1f} [{100 * p[k]['ci95'][0]:+.1f}, {100 * p[k]['ci95'][1]:+.1f}]" for k in keys)
                 + " |")
+        lines.append("")
+        for v, p in diffs:
+            lines.append(f"- `{v}` against `{s['baseline']}`: {verdict(p[keys[0]])} ({METRICS[keys[0]]}, "
+                         f"{p[keys[0]]['n']} paired seeds).")
+    norms = [(r["variant"], r["grad_norms"]) for r in payload["rows"] if r.get("grad_norms")]
+    if norms:
+        lines += ["", "Gradient norms at the spatial encoder (median over the logged training steps, then over runs):", "",
+                  "| variant | runs | \\|dL_C/dF\\| | \\|d(alpha L_EC)/dF\\| | ratio |", "|---|---|---|---|---|"]
+        for v in dict(norms):
+            g = [n for name, n in norms if name == v]
+            lines.append(f"| {v} | {len(g)} | {statistics.median(n['c'] for n in g):.3g} | "
+                         f"{statistics.median(n['ec'] for n in g):.3g} | "
+                         f"{statistics.median(n['ratio_ec_to_c'] for n in g):.3g} |")
     lines += ["", "Per run:", "", "| variant | seed | fold | tested epoch | test acc % | recording acc % | fit s |",
               "|---|---|---|---|---|---|---|"]
     for r in payload["rows"]:
@@ -142,6 +186,7 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
                 if fold is not None:
                     args += [f"--data.init_args.folds={folds}", f"--data.init_args.fold={fold}"]
                 r = {"variant": variant, "seed": seed, "fold": fold, **fit_then_test(args, cwd=REPO, ckpt=ckpt)}
+                r["grad_norms"] = grad_norms(r["run_dir"])
                 rows.append(r)
                 print(f"{tag}: test {100 * r['test_acc']:.1f} % (balanced {100 * r['test_macro_acc']:.1f}, "
                       f"recordings {100 * r['rec_acc']:.1f}), fit {r['fit_seconds']:.0f} s", flush=True)
@@ -151,12 +196,24 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
                            "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
                 payload["summary"] = summarize(rows, list(variants), baseline or next(iter(variants)), folds)
                 write_json(out_json, payload)
-    if not payload:
-        payload = json.loads(out_json.read_text())
-    (results / f"{name}.md").write_text(
-        f"# {name}\n\nMeasured by `{command}` on {payload['machine']['cpu']} ({payload['machine']['cpu_count']} cores), "
-        f"torch {payload['machine'].get('torch')}, {payload['date']}; tested checkpoint: {ckpt}.\n\n" + markdown(payload))
-    return payload
+    render(results, name)
+    return payload if payload else json.loads(out_json.read_text())
+
+
+def render(results: Path, name: str) -> Path:
+    """Write ``<name>.md`` from ``<name>.json`` (the summary is recomputed from the rows)."""
+    payload = json.loads((results / f"{name}.json").read_text())
+    for r in payload["rows"]:  # runs written before the norms were collected
+        if "grad_norms" not in r:
+            r["grad_norms"] = grad_norms(r["run_dir"])
+    payload["summary"] = summarize(payload["rows"], list(payload["variants"]), payload["summary"]["baseline"],
+                                   payload.get("folds"))
+    write_json(results / f"{name}.json", payload)
+    m = payload["machine"]
+    out = results / f"{name}.md"
+    out.write_text(f"# {name}\n\nMeasured by `{payload['command']}` on {m['cpu']} ({m['cpu_count']} cores), torch "
+                   f"{m.get('torch')}, {payload['date']}; tested checkpoint: {payload['checkpoint']}.\n\n" + markdown(payload))
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -173,8 +230,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "ablation")
     parser.add_argument("--results", type=Path, default=RESULTS)
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
+    parser.add_argument("--render", action="store_true", help="only rewrite <name>.md from <name>.json")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
+    if args.render:
+        name = args.name or args.config.stem
+        print(render(args.results, name).read_text())
+        return
     variants = dict(args.variant or [("config", [])])
     if args.baseline is not None and args.baseline not in variants:
         parser.error(f"--baseline {args.baseline!r} is not one of the variants {list(variants)}")

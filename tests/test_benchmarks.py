@@ -376,3 +376,18 @@ def test_ablation_script_crossval_tiny(tmp_path):
     assert all(r["windows"] and 0.0 <= r["rec_acc"] <= 1.0 for r in payload["rows"])
     md = (tmp_path / "results" / "tiny.md").read_text()
     assert "| a | 1 |" in md and "Paired by seed against `a`" in md
+
+
+def test_ablation_verdicts_and_gradient_norms(tmp_path):
+    ab = _load("ablation")
+    assert ab.verdict({"mean": 0.02, "ci95": [0.01, 0.03]}).startswith("better by 2.0 points")
+    assert ab.verdict({"mean": -0.02, "ci95": [-0.03, -0.01]}).startswith("worse by 2.0 points")
+    assert "contains 0: no difference shown" in ab.verdict({"mean": 0.01, "ci95": [-0.01, 0.03]})
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.csv").write_text("epoch,step,train/loss,train/grad_norm_c,train/grad_norm_ec\n"
+                                     "0,9,1.0,2.0,8.0\n0,19,0.9,,\n0,29,0.8,1.0,6.0\n0,39,0.7,3.0,3.0\n")
+    g = ab.grad_norms(run)
+    assert g == {"c": 2.0, "ec": 6.0, "ratio_ec_to_c": 4.0, "steps": 3}
+    (run / "metrics.csv").write_text("epoch,step,train/loss\n0,9,1.0\n")
+    assert ab.grad_norms(run) is None and ab.grad_norms(tmp_path / "none") is None
