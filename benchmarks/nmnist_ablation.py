@@ -52,6 +52,29 @@ def make_tree(dest: Path) -> Path:
     return dest
 
 
+def selection_gap(rows: list[dict]) -> dict:
+    """Evidence on the validation/test gap, per run of the recipe: the validation score of the chosen
+    epoch (the maximum over epochs of an 80-recording estimate), the mean validation score of the last 5
+    epochs (no choice made), and the held-out test accuracy. Read from each run's metrics.csv."""
+    import csv
+    import statistics
+
+    out = []
+    for r in rows:
+        path = Path(r["run_dir"]) / "metrics.csv"
+        if r["variant"] != "recipe" or not path.is_file():
+            continue
+        with path.open(newline="") as f:
+            val = [float(x["val/macro_acc"]) for x in csv.DictReader(f) if x.get("val/macro_acc")]
+        if val:
+            out.append({"seed": r["seed"], "chosen_val": max(val), "last5_val": statistics.mean(val[-5:]),
+                        "test": r["test_macro_acc"], "epochs": len(val)})
+    if not out:
+        return {}
+    mean = {k: statistics.mean(o[k] for o in out) for k in ("chosen_val", "last5_val", "test")}
+    return {"runs": out, "mean": mean}
+
+
 def _ablation():
     spec = importlib.util.spec_from_file_location("_ablation", REPO / "benchmarks" / "ablation.py")
     module = importlib.util.module_from_spec(spec)
@@ -67,8 +90,14 @@ def main() -> None:
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
     parser.add_argument("--results", type=Path, default=RESULTS, help="folder for nmnist_ablation.md/.json")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
+    parser.add_argument("--render", action="store_true", help="only recompute the tables from the results file")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
+    if args.render:
+        _ablation().render(args.results, "nmnist_ablation")
+        add_gap(args.results / "nmnist_ablation.json")
+        print((args.results / "nmnist_ablation.md").read_text())
+        return
     if args.make_tree:
         print(f"N-MNIST tree: {make_tree(args.make_tree)}")
         return
@@ -80,7 +109,17 @@ def main() -> None:
     ab = _ablation()
     ab.run_all(CONFIG, {v: VARIANTS[v] for v in args.variants}, args.seeds, None, "nmnist_ablation", extra,
                args.workdir, args.results, "best", args.resume, command)
+    add_gap(args.results / "nmnist_ablation.json")
     print((args.results / "nmnist_ablation.md").read_text())
+
+
+def add_gap(path: Path) -> None:
+    """Store :func:`selection_gap` in the results file."""
+    import json
+
+    payload = json.loads(path.read_text())
+    payload["selection_gap"] = selection_gap(payload["rows"])
+    path.write_text(json.dumps(payload, indent=2) + "\n")
 
 
 if __name__ == "__main__":

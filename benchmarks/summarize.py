@@ -69,6 +69,20 @@ def ablation(name: str) -> str | None:
             f"{d.get('checkpoint', 'best')} (all runs: `benchmarks/results/{name}.md`):\n\n{table}")
 
 
+def nmnist_gap() -> str | None:
+    d = _load("nmnist_ablation.json")
+    g = (d or {}).get("selection_gap")
+    if not g:
+        return None
+    m = g["mean"]
+    rows = "\n".join(f"| {r['seed']} | {100 * r['chosen_val']:.1f} | {100 * r['last5_val']:.1f} | {100 * r['test']:.1f} |"
+                     for r in g["runs"])
+    return ("Where the validation/test gap comes from (balanced accuracy of the recipe's runs, from their "
+            "`metrics.csv`):\n\n| seed | validation, chosen epoch % | validation, mean of the last 5 epochs % | "
+            f"held-out test % |\n|---|---|---|---|\n{rows}\n| mean | {100 * m['chosen_val']:.1f} | "
+            f"{100 * m['last5_val']:.1f} | {100 * m['test']:.1f} |")
+
+
 def nmnist_baseline() -> str | None:
     d = _load("nmnist_baseline.json")
     if not d:
@@ -148,6 +162,7 @@ def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
+              ("NMNIST-GAP", nmnist_gap),
               ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
