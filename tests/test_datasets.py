@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 import torch
 
+from eventtransact.commands import main as cli_main
 from eventtransact.data import (
     DVSGestureDataModule,
     EventFolderDataModule,
@@ -474,10 +475,10 @@ def test_cache_dir_resolution_and_command(shared_data: Path, tmp_path: Path, mon
         f"    root: {tmp_path / 'elsewhere'}\n    class_from: filename\n    classes: [walking, standing_up, clamp]\n"
         "    cache_dir: auto\n"
     )
-    rc = cache_mod.main(["--config", str(cfg), "--data.root", str(ro), "--data.cache_dir", str(tmp_path / "c"),
-                         "--no-progress"])
+    rc = cli_main(["cache", "--config", str(cfg), "--data.root", str(ro), "--data.cache_dir", str(tmp_path / "c"),
+                   "--no-progress"])
     out = capsys.readouterr().out
     assert rc == 0 and f"cache folder: {tmp_path / 'c'}" in out and "8 files decoded now" in out
     assert "EventFolderDataModule train:" in out and "EventFolderDataModule test:" in out
-    assert cache_mod.main(["--config", str(cfg)]) == 1  # the configured root does not exist
+    assert cli_main(["cache", "--config", str(cfg)]) == 2  # the configured root does not exist: a user error
     assert "no data at" in capsys.readouterr().err

@@ -130,5 +130,5 @@ def test_cli_export(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "verification failed: removed" in err and str(failed) in err
     assert not failed.exists() and not metadata_path(failed).exists()
-    assert main(["export", "--ckpt_path", str(tmp_path / "missing.ckpt"), "--output", str(out)]) == 1
+    assert main(["export", "--ckpt_path", str(tmp_path / "missing.ckpt"), "--output", str(out)]) == 2
     assert "checkpoint not found" in capsys.readouterr().err

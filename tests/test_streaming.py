@@ -439,8 +439,10 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(lines) >= 10
     for d in lines:
-        assert {"t_us", "label", "probs", "latency_ms"} <= set(d)
-        assert d["label"] in trained.classes and abs(sum(d["probs"]) - 1) < 1e-4 and d["latency_ms"] > 0
+        assert {"t_us", "wall_time", "lag_ms", "label", "confidence", "probs", "latency_ms", "skipped"} <= set(d)
+        assert list(d["probs"]) == list(trained.classes)  # probabilities by class name
+        assert d["label"] in trained.classes and abs(sum(d["probs"].values()) - 1) < 1e-4 and d["latency_ms"] > 0
+        assert d["confidence"] == max(d["probs"].values()) and d["lag_ms"] is None  # no lag without --realtime
     assert [d["t_us"] for d in lines] == sorted(d["t_us"] for d in lines)
     err = capsys.readouterr().err
     assert "real-time factor" in err and "latency median" in err
@@ -449,4 +451,89 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
     # a bad hop is a clear error, not a traceback
     bad_hop = 1.5 * trained.frames.spacing_us / 1e3
     rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--hop-ms", str(bad_hop)])
-    assert rc == 1 and "multiple of the frame spacing" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert rc == 2 and "multiple of the frame spacing" in err and len(err.splitlines()) <= 3
+
+
+def test_hop_defaults_to_a_multiple_of_the_models_spacing(trained):
+    """A model with 200 ms frame spacing used to fail with the fixed 100 ms default hop."""
+    from eventtransact.streaming.recognizer import default_hop_us
+
+    slow = TrainedModel(trained.model, trained.classes, FrameSpec(n_frames=4, spacing_us=200_000, rho_us=50_000,
+                                                                  img_size=32), SENSOR, "<memory>")
+    assert StreamingRecognizer(slow).hop_us == 200_000
+    assert StreamingRecognizer(trained).hop_us == 100_000
+    assert default_hop_us(25_000) == 100_000 and default_hop_us(37_500) == 112_500 and default_hop_us(300_000) == 300_000
+
+
+def test_feed_latest_drops_to_the_newest_decision(trained, recording):
+    pk = packets_of(recording.events)
+    rec = StreamingRecognizer(trained, hop_us=100_000)
+    ds = rec.feed_latest(pk[:150])  # 1.5 s of packets at once: one decision, the others counted as skipped
+    one = list(StreamingRecognizer(trained, hop_us=100_000).run(pk[:150], finish=False))
+    assert len(ds) == 1 and len(one) > 3 and ds[0].t_us == one[-1].t_us and ds[0].skipped == len(one) - 1
+    np.testing.assert_allclose(ds[0].probs, one[-1].probs, atol=1e-6)  # the newest is made as it would be
+    assert rec.summary().skipped == len(one) - 1
+
+
+def test_realtime_replay_that_falls_behind_does_not_queue(trained, recording):
+    """Each decision takes 0.35 s of (simulated) wall time for 0.1 s of stream: decisions skip, lag stays bounded."""
+    from eventtransact.streaming.recognizer import Pacer
+
+    now = [0.0]
+    pacer = Pacer(1.0, clock=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s))
+    rec = StreamingRecognizer(trained, hop_us=100_000)
+    lags, made = [], []
+    for batch in pacer.batches(packets_of(recording.events)):
+        for d in rec.feed_latest(batch):
+            now[0] += 0.35  # the decision's processing time
+            lags.append(pacer.lag_ms(d.t_us))
+            made.append(d)
+    summary = rec.summary()
+    assert summary.skipped > 0 and summary.decisions == len(made)
+    assert summary.decisions + summary.skipped == len(list(StreamingRecognizer(trained, hop_us=100_000).run(
+        packets_of(recording.events), finish=False)))
+    assert max(lags) < 2 * 350 + 100  # never more than about one decision behind
+    assert made[-1].as_dict(lag_ms=lags[-1])["lag_ms"] == round(lags[-1], 3)
+
+
+def test_min_confidence_reports_none(trained, recording):
+    d = next(StreamingRecognizer(trained).run(packets_of(recording.events)))
+    assert d.as_dict(min_confidence=1.0)["label"] == "none" and d.as_dict(min_confidence=1.0)["index"] is None
+    assert d.as_dict(min_confidence=0.0)["label"] == d.label
+
+
+def test_non_finite_model_output_is_an_error(recording):
+    model = tiny_vtn()
+    with torch.no_grad():
+        next(model.parameters()).fill_(float("nan"))
+    bad = TrainedModel(model, ("a", "b", "c"), SPEC, SENSOR, "bad.ckpt")
+    with pytest.raises(ValueError, match=r"non-finite outputs .* at t=\d+ us .*bad.ckpt is not usable"):
+        list(StreamingRecognizer(bad).run(packets_of(recording.events)))
+
+
+def test_cli_stream_on_a_recording_shorter_than_one_clip(checkpoint, tmp_path, capsys):
+    from eventtransact.cli import main
+
+    st = simulate_gesture(0, 3, sensor_size=SENSOR, duration_us=200_000)  # a clip spans 350 ms
+    np.save(tmp_path / "short.npy", st.events)
+    assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "short.npy"),
+                 "--output", str(tmp_path / "o.jsonl"), "--summary-json", str(tmp_path / "s.json")]) == 0
+    err = capsys.readouterr().err
+    assert "shorter than one clip (350 ms" in err and "nan" not in err
+    assert json.loads((tmp_path / "s.json").read_text())["latency_median_ms"] is None
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--threads", "-1"], "--threads must be >= 1"),
+    (["--output", "/nonexistent_folder_x/o.jsonl"], "the folder /nonexistent_folder_x does not exist"),
+    (["--hop-ms", "0"], "--hop-ms must be > 0"),
+    (["--min-confidence", "2"], "--min-confidence must be >= 0 and <= 1"),
+])
+def test_cli_stream_checks_arguments_before_work(checkpoint, tmp_path, capsys, args, expected):
+    from eventtransact.cli import main
+
+    np.save(tmp_path / "rec.npy", simulate_gesture(0, 1, sensor_size=SENSOR, duration_us=600_000).events)
+    assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), *args]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.splitlines()) <= 3 and "Traceback" not in err

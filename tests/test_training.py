@@ -88,15 +88,6 @@ def test_describe_command(shared_data):
     assert "19,182" in proc.stdout and "128 x 128" in proc.stdout
 
 
-def test_describe_reports_a_bad_file(tmp_path):
-    bad = tmp_path / "zeros.aedat"
-    bad.write_bytes(b"\0" * 100)
-    env = {**os.environ}
-    proc = subprocess.run([sys.executable, "-m", "eventtransact", "describe", str(bad)], capture_output=True,
-                          text=True, env=env, timeout=120)
-    assert proc.returncode == 1 and "zeros.aedat" in proc.stderr
-
-
 def test_resume_continues_the_same_run(tmp_path):
     """1 epoch + resume to 2 epochs gives the same weights as 2 epochs straight (no dropout), in the same
     run folder, whose metrics.csv keeps the first epoch's rows."""

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from eventtransact.events import make_events, simulate_gesture
 from eventtransact.commands import main as cli_main
 from eventtransact.config import load_data_module, split_data_args
+from eventtransact.events import make_events, simulate_gesture
 from eventtransact.viz import render
 from eventtransact.viz.windows import frame_windows, span_labels
 

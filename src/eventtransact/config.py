@@ -78,7 +78,7 @@ def summarize_parse_error(message: str) -> str:
                 reason = key.group(2).strip()
                 break
             continue
-        if ln.startswith("- Problem with given class_path"):
+        if ln.removeprefix("- ").startswith("Problem with given class_path"):
             m = re.search(r"'([\w.]+)'", ln)
             cls = m.group(1).rsplit(".", 1)[-1] if m else None
             continue

@@ -86,7 +86,7 @@ def describe_error(err: BaseException) -> str | None:
     for e in reversed(chain):  # the innermost ValueError is the one our code raised with the value in it
         if isinstance(e, ValueError) and not _jsonargparse_error(e):
             text = str(e).strip()
-            return summarize_parse_error(text) if "Does not validate against" in text else text
+            return summarize_parse_error(text) if len(text.splitlines()) > 1 else text
     for e in chain:
         if _jsonargparse_error(e):
             return summarize_parse_error(str(e))

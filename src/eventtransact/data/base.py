@@ -7,9 +7,11 @@ multi-clip testing live here.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 from torch.utils.data import DataLoader
 
 from eventtransact.data.dataset import (
@@ -42,6 +44,9 @@ class EventDataModule(L.LightningDataModule):
         seed: seeds the per-sample generators and the shuffling order.
         balanced: draw training samples class-balanced (each class equally often per epoch, with
             replacement, seeded by ``(seed, epoch)``) instead of one pass over the samples.
+        event_transform: a callable applied to each sample's events before binning, taking and returning a
+            structured event array (e.g. ``tonic.transforms.Denoise(filter_time=10000)``); not stored in
+            checkpoints.
 
     A validation or test split without a sample of every class is a
     :class:`~eventtransact.data.splits.SplitWarning` at setup (the default checkpoint monitor,
@@ -67,9 +72,12 @@ class EventDataModule(L.LightningDataModule):
         seed: int = 0,
         pin_memory: bool = False,
         balanced: bool = False,
+        event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         super().__init__()
-        self.save_hyperparameters()  # stored in checkpoints: how clips were made
+        # stored in checkpoints: how clips were made (a transform object is not: checkpoints hold plain data)
+        self.save_hyperparameters(ignore=["event_transform"])
+        self.event_transform = event_transform
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if num_workers < 0:
@@ -138,6 +146,7 @@ class EventDataModule(L.LightningDataModule):
             view_aug=self.view_aug,
             spatial=self.spatial,
             n_clips=self.test_clips if split == "test" else self.val_clips,
+            event_transform=self.event_transform,
         )
 
     def _world(self) -> tuple[int, int]:

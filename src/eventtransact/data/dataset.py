@@ -19,7 +19,7 @@ from torch.utils.data import Dataset, DistributedSampler
 from eventtransact.data.augment import warp_events
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.transforms import NO_AUGMENT, EventAugment, FrameSpec, SpatialAugment, make_clip
-from eventtransact.events import EventStream
+from eventtransact.events import EventStream, validate_events
 
 
 @dataclass(frozen=True)
@@ -102,9 +102,11 @@ class ClipDataset(ClipSampling):
         recordings: Sequence[Recording],
         sensor_size: tuple[int, int],
         spec: FrameSpec,
+        event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
         **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
+        self.event_transform = event_transform  # e.g. tonic.transforms.Denoise: events -> events, before binning
         self.recordings = list(recordings)
         self.sensor_size = (int(sensor_size[0]), int(sensor_size[1]))
 
@@ -115,12 +117,14 @@ class ClipDataset(ClipSampling):
         epoch, index = item if isinstance(item, tuple) else (0, item)
         rec = self.recordings[index]
         stream = rec.load()
+        events = stream.events if self.event_transform is None else validate_events(
+            self.event_transform(stream.events), self.sensor_size, f"{rec.name} after event_transform")
         t0, t1 = rec.t_range if rec.t_range is not None else (stream.t_start, stream.t_end)
         spec = self.spec
         out = {"label": rec.label, "index": index}
         if not self.train:
             centers = uniform_clip_centers(t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us, self.n_clips)
-            ev = _slice_time(stream.events, centers.min() - spec.rho_us / 2, centers.max() + spec.rho_us / 2)
+            ev = _slice_time(events, centers.min() - spec.rho_us / 2, centers.max() + spec.rho_us / 2)
             frames = make_clip(ev, self.sensor_size, centers.reshape(-1), spec)
             out["clip"] = frames.reshape(self.n_clips, spec.n_frames, *frames.shape[1:])
             out["centers_us"] = torch.from_numpy(centers)  # (n_clips, n)
@@ -132,7 +136,7 @@ class ClipDataset(ClipSampling):
         for key, aug, params in self.views(rng):
             rho = spec.rho_us * params["rho_scale"]
             lo, hi = centers[0] - rho / 2, centers[-1] + rho / 2
-            ev = _slice_time(stream.events, lo, hi)
+            ev = _slice_time(events, lo, hi)
             n_before = ev.shape[0]
             if aug is not None:
                 ev = EventAugment.apply(ev, params, self.sensor_size, (lo, hi), rng)

@@ -254,6 +254,14 @@ class EventFolderDataModule(EventDataModule):
                 )
         if not items:
             raise ValueError(f"{self.root}: no recordings found (suffixes {', '.join(EVENT_SUFFIXES)})")
+        if len(self.classes) < 2:
+            raise ValueError(f"{self.root}: only one class {list(self.classes)}; a classifier needs recordings of at "
+                             "least 2 classes (one folder per class)")
+        found = {it.class_name for it in items}
+        empty = [c for c in self.classes if c not in found]
+        if empty and not self.test_all:
+            raise ValueError(f"{self.root}: class(es) {empty} have no recordings (suffixes {', '.join(EVENT_SUFFIXES)}); "
+                             "add recordings or remove the class")
         return items
 
     def _make_splits(self, items: list[_Item]) -> dict[str, list[_Item]]:

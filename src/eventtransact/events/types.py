@@ -106,6 +106,16 @@ class EventStream:
     source: str = "<array>"
     meta: dict = field(default_factory=dict, compare=False)
 
+    def __post_init__(self) -> None:
+        """Events of another layout (tonic's: any field order, integer widths, a bool ``p``) are converted
+        once, here, to :data:`EVENT_DTYPE`."""
+        ev = self.events
+        if isinstance(ev, np.ndarray) and ev.dtype.names is not None and ev.dtype != EVENT_DTYPE:
+            missing = {"x", "y", "t", "p"} - set(ev.dtype.names)
+            if missing:
+                raise EventFormatError(f"{self.source}: event array lacks field(s) {sorted(missing)}; has {ev.dtype.names}")
+            object.__setattr__(self, "events", make_events(ev["x"], ev["y"], ev["t"], ev["p"]))
+
     def __len__(self) -> int:
         return int(self.events.shape[0])
 
