@@ -1,12 +1,14 @@
-"""Shared test fixtures: where the real recordings live."""
+"""Shared test fixtures: where the real recordings live, and the tiny synthetic fit used by CLI tests."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
 
 
 @pytest.fixture(scope="session")
@@ -21,3 +23,34 @@ def shared_data() -> Path:
 def _isolated_user_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
     """``cache_dir: auto`` is the user cache folder: point it at a temporary one in every test."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.getbasetemp() / "xdg_cache"))
+
+
+def _tiny_overrides(tmp: Path) -> list[str]:
+    """Shrink configs/synthetic.yaml so a run takes seconds (recordings and runs under ``tmp``)."""
+    return [
+        f"--data.init_args.root={tmp / 'cache'}",
+        "--data.init_args.sensor_size=[32, 32]",
+        "--data.init_args.train_per_class=1",
+        "--data.init_args.val_per_class=1",
+        "--data.init_args.test_per_class=1",
+        "--data.init_args.batch_size=4",
+        "--data.init_args.num_workers=0",
+        "--data.init_args.frames.img_size=32",
+        "--data.init_args.frames.n_frames=4",
+        f"--trainer.logger.init_args.save_dir={tmp / 'runs'}",
+        "--trainer.enable_progress_bar=false",
+        "--trainer.enable_model_summary=false",
+    ]
+
+
+@pytest.fixture(scope="session")
+def synthetic_config() -> Path:
+    """configs/synthetic.yaml, the config the CLI tests fit (shrunk by :func:`tiny_overrides`)."""
+    return REPO / "configs" / "synthetic.yaml"
+
+
+@pytest.fixture(scope="session")
+def tiny_overrides() -> Callable[[Path], list[str]]:
+    """``tiny_overrides(tmp)``: the command-line overrides that shrink configs/synthetic.yaml to a run of
+    seconds, with its recordings and run folders under ``tmp``."""
+    return _tiny_overrides

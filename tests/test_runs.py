@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 from eventtransact.checkpoint import read_checkpoint
-from test_training import CONFIG, tiny_overrides
 
 
 def _epochs_logged(metrics_csv: Path) -> list[int]:
@@ -22,10 +21,10 @@ def _epochs_logged(metrics_csv: Path) -> list[int]:
     return sorted({int(r["epoch"]) for r in csv.DictReader(metrics_csv.open()) if r.get("epoch")})
 
 
-def test_last_ckpt_is_the_latest_epoch_when_val_does_not_improve(tmp_path):
+def test_last_ckpt_is_the_latest_epoch_when_val_does_not_improve(tmp_path, synthetic_config, tiny_overrides):
     from eventtransact.lightning_cli import run_lightning_cli
 
-    cli = run_lightning_cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=3",
+    cli = run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=3",
                              "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=1"])
     cb = cli.trainer.checkpoint_callback
     run = Path(cli.trainer.log_dir)
@@ -53,8 +52,8 @@ def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen, limit_s: float
     raise AssertionError(f"{path_glob} did not appear under {root}")
 
 
-def test_sigterm_saves_last_ckpt_prints_the_resume_command_and_fails(tmp_path):
-    args = ["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=1000",
+def test_sigterm_saves_last_ckpt_prints_the_resume_command_and_fails(tmp_path, synthetic_config, tiny_overrides):
+    args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1000",
             "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1"]
     proc = subprocess.Popen([sys.executable, "-m", "eventtransact", *args], cwd=tmp_path, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -74,11 +73,11 @@ def test_sigterm_saves_last_ckpt_prints_the_resume_command_and_fails(tmp_path):
     assert f"(from the folder {tmp_path})" in out
 
 
-def test_a_dry_run_writes_nothing_and_the_cli_prints_no_noise(tmp_path):
+def test_a_dry_run_writes_nothing_and_the_cli_prints_no_noise(tmp_path, synthetic_config, tiny_overrides):
     outer = tmp_path / "outer"
     cwd = outer / "cwd"
     cwd.mkdir(parents=True)
-    args = ["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.fast_dev_run=true"]
+    args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.fast_dev_run=true"]
     proc = subprocess.run([sys.executable, "-m", "eventtransact", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=600, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

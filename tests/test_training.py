@@ -15,25 +15,6 @@ from eventtransact.models import VTN
 from eventtransact.module import EventTransAct
 
 REPO = Path(__file__).resolve().parents[1]
-CONFIG = REPO / "configs" / "synthetic.yaml"
-
-
-def tiny_overrides(tmp: Path) -> list[str]:
-    """Shrink configs/synthetic.yaml so a run takes seconds."""
-    return [
-        f"--data.init_args.root={tmp / 'cache'}",
-        "--data.init_args.sensor_size=[32, 32]",
-        "--data.init_args.train_per_class=1",
-        "--data.init_args.val_per_class=1",
-        "--data.init_args.test_per_class=1",
-        "--data.init_args.batch_size=4",
-        "--data.init_args.num_workers=0",
-        "--data.init_args.frames.img_size=32",
-        "--data.init_args.frames.n_frames=4",
-        f"--trainer.logger.init_args.save_dir={tmp / 'runs'}",
-        "--trainer.enable_progress_bar=false",
-        "--trainer.enable_model_summary=false",
-    ]
 
 
 def test_overfits_a_batch(tmp_path):
@@ -71,14 +52,14 @@ def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return proc
 
 
-def test_cli_fit_then_test(tmp_path):
+def test_cli_fit_then_test(tmp_path, synthetic_config, tiny_overrides):
     """A one-batch fit, then `test` on its checkpoint (a fast_dev_run writes none: see test_runs.py)."""
-    proc = _cli(["fit", "--config", str(CONFIG), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",
+    proc = _cli(["fit", "--config", str(synthetic_config), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",
                  "--trainer.limit_val_batches=1", *tiny_overrides(tmp_path)], tmp_path)
     assert "run folder:" in proc.stdout
     ckpts = list(tmp_path.rglob("last.ckpt"))
     assert ckpts, proc.stdout[-2000:]
-    proc = _cli(["test", "--config", str(CONFIG), f"--ckpt_path={ckpts[0]}", *tiny_overrides(tmp_path)], tmp_path)
+    proc = _cli(["test", "--config", str(synthetic_config), f"--ckpt_path={ckpts[0]}", *tiny_overrides(tmp_path)], tmp_path)
     assert "test/acc" in proc.stdout
     assert list(tmp_path.rglob("confusion_matrix.png")) and list(tmp_path.rglob("confusion_matrix.csv"))
 
@@ -88,13 +69,13 @@ def test_describe_command(shared_data):
     assert "19,182" in proc.stdout and "128 x 128" in proc.stdout
 
 
-def test_resume_continues_the_same_run(tmp_path):
+def test_resume_continues_the_same_run(tmp_path, synthetic_config, tiny_overrides):
     """1 epoch + resume to 2 epochs gives the same weights as 2 epochs straight (no dropout), in the same
     run folder, whose metrics.csv keeps the first epoch's rows."""
     from eventtransact.lightning_cli import run_lightning_cli
 
     common = [
-        "--config", str(CONFIG), *tiny_overrides(tmp_path),
+        "--config", str(synthetic_config), *tiny_overrides(tmp_path),
         "--model.model.init_args.dropout=0.0", "--model.model.init_args.head_dropout=0.0",
         "--model.model.init_args.backbone_kwargs={drop_rate: 0.0}",
         "--trainer.limit_val_batches=1",
@@ -123,14 +104,14 @@ def _logged(metrics_csv: Path, key: str) -> list[float]:
 
 
 @pytest.mark.slow
-def test_ddp_on_two_cpu_processes(tmp_path):
+def test_ddp_on_two_cpu_processes(tmp_path, synthetic_config, tiny_overrides):
     """Scale-out through Lightning: 2 CPU processes, recordings sharded, metrics reduced over processes.
 
     7 validation recordings split 4 / 3 over the processes (no padding): the reduced ``val/acc`` and
     ``val/loss`` of a 2-process validation must equal a 1-process validation of the same checkpoint.
     """
     ddp = ["--trainer.strategy=ddp", "--trainer.devices=2", "--trainer.accelerator=cpu"]
-    proc = _cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=1", *ddp], tmp_path)
+    proc = _cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1", *ddp], tmp_path)
     assert "best checkpoint" in proc.stdout
     assert "GLOBAL_RANK: 1" in proc.stdout + proc.stderr
     best = next(tmp_path.rglob("best.ckpt"))
@@ -141,7 +122,7 @@ def test_ddp_on_two_cpu_processes(tmp_path):
     for name, extra in (("one", ["--trainer.devices=1"]), ("two", ddp)):
         save = tmp_path / f"validate_{name}"
         over = [a for a in tiny_overrides(tmp_path) if not a.startswith("--trainer.logger.init_args.save_dir")]
-        _cli(["validate", "--config", str(CONFIG), *over, f"--trainer.logger.init_args.save_dir={save}",
+        _cli(["validate", "--config", str(synthetic_config), *over, f"--trainer.logger.init_args.save_dir={save}",
               f"--ckpt_path={best}", *extra], tmp_path)
         csv_path = next(save.rglob("metrics.csv"))
         results[name] = (_logged(csv_path, "val/acc")[0], _logged(csv_path, "val/loss")[0])
@@ -151,7 +132,7 @@ def test_ddp_on_two_cpu_processes(tmp_path):
 
 
 @pytest.mark.slow
-def test_bf16_and_gradient_accumulation_from_the_config(tmp_path):
-    proc = _cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.max_epochs=1",
+def test_bf16_and_gradient_accumulation_from_the_config(tmp_path, synthetic_config, tiny_overrides):
+    proc = _cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1",
                  "--trainer.precision=bf16-mixed", "--trainer.accumulate_grad_batches=2"], tmp_path)
     assert "best checkpoint" in proc.stdout

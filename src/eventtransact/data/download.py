@@ -23,6 +23,7 @@ by hand: ``eventtransact download dvs-gesture --ibm --root PATH`` prints what to
 from __future__ import annotations
 
 import argparse
+import hashlib
 import http.client
 import re
 import shutil
@@ -65,7 +66,13 @@ def api_url(url: str) -> str:
 def dvs_gesture_archives(mirror: str | None = None) -> tuple[Archive, Archive]:
     """tonic's two DVSGesture archives (train, test), fetched via the figshare API or from ``mirror``
     (a base URL holding files of the same names)."""
-    from tonic.datasets.dvsgesture import DVSGesture as T
+    try:
+        from tonic.datasets.dvsgesture import DVSGesture as T
+    except ImportError as err:
+        raise ImportError(
+            "downloading DVS Gesture needs tonic (its archive URLs and checksums): "
+            "pip install 'eventtransact[tonic]' (or pip install 'tonic>=1.4')"
+        ) from err
 
     def url(original: str, filename: str) -> str:
         return f"{mirror.rstrip('/')}/{filename}" if mirror else api_url(original)
@@ -77,9 +84,12 @@ def dvs_gesture_archives(mirror: str | None = None) -> tuple[Archive, Archive]:
 
 
 def md5sum(path: Path) -> str:
-    from tonic.download_utils import calculate_md5
-
-    return calculate_md5(str(path))
+    """The hex MD5 of a file (as tonic's published checksums)."""
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _refuse_page(url: str, status: int, headers, first: bytes) -> None:
