@@ -19,7 +19,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 torch.set_num_threads(1)
 
 from eventtransact.commands import main  # noqa: E402
-from test_training import CONFIG, tiny_overrides  # noqa: E402
 
 HUMAN = "dvs128_human_actions"
 
@@ -29,12 +28,12 @@ def _err_lines(capsys) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def ckpt128(tmp_path_factory) -> Path:
+def ckpt128(tmp_path_factory, synthetic_config, tiny_overrides) -> Path:
     """A 1-batch fit of configs/synthetic.yaml on a 128x128 sensor (the real DVS128 recordings fit it)."""
     from eventtransact.lightning_cli import run_lightning_cli
 
     tmp = tmp_path_factory.mktemp("ckpt128")
-    cli = run_lightning_cli(["fit", "--config", str(CONFIG), *tiny_overrides(tmp), "--data.init_args.sensor_size=[128, 128]",
+    cli = run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp), "--data.init_args.sensor_size=[128, 128]",
                              "--data.init_args.duration_us=600000", "--trainer.max_epochs=1",
                              "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1"])
     return Path(cli.trainer.checkpoint_callback.last_model_path)
@@ -64,8 +63,8 @@ def test_fit_without_arguments_shows_fits_usage(capsys):
     ("--model.model.init_args.backbone=resnet_18", "unknown timm model 'resnet_18'"),
     ("--data.init_args.frames.rho_us=0", "rho_us must be > 0 microseconds, got 0.0"),
 ])
-def test_config_mistakes_are_one_line(tmp_path, capsys, override, expected):
-    args = ["fit", "--config", str(CONFIG), *tiny_overrides(tmp_path), "--trainer.fast_dev_run=true", override]
+def test_config_mistakes_are_one_line(tmp_path, capsys, override, expected, synthetic_config, tiny_overrides):
+    args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.fast_dev_run=true", override]
     assert main(args) == 2
     lines = _err_lines(capsys)
     assert len(lines) <= 3 and expected in lines[0] and "Traceback" not in "\n".join(lines), lines
@@ -158,8 +157,8 @@ def test_predict_a_folder_with_windows_as_csv(ckpt128, shared_data, tmp_path, ca
         assert whole[0]["predicted"] == p_cols[int(mean.argmax())].removeprefix("p_")
 
 
-def test_lightning_predict_writes_predictions_csv(ckpt128, tmp_path, capsys):
-    args = ["predict", "--config", str(CONFIG), f"--ckpt_path={ckpt128}", *tiny_overrides(tmp_path),
+def test_lightning_predict_writes_predictions_csv(ckpt128, tmp_path, capsys, synthetic_config, tiny_overrides):
+    args = ["predict", "--config", str(synthetic_config), f"--ckpt_path={ckpt128}", *tiny_overrides(tmp_path),
             "--data.init_args.sensor_size=[128, 128]", "--data.init_args.duration_us=600000"]
     assert main(args) == 0
     found = list(tmp_path.rglob("predictions.csv"))
