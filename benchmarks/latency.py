@@ -121,7 +121,8 @@ def count_flops(fn) -> int:
 
 def load_recording(path: Path | None, repeats: int) -> tuple[object, dict]:
     """The event stream the clip is cut from, and how it was obtained (decode time when read from a file)."""
-    from eventtransact.events import read_events, simulate_gesture
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+    from eventtransact.events import read_events
 
     if path is not None and path.is_file():
         stream = read_events(path)

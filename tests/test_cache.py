@@ -13,7 +13,8 @@ import pytest
 
 from eventtransact.data import cache as cache_mod
 from eventtransact.data.cache import CacheWarning, ensure_cached, is_cached, load_source, resolve_cache_dir
-from eventtransact.events import read_events, simulate_gesture
+from eventtransact.data.synthetic_scenes import simulate_gesture
+from eventtransact.events import read_events
 
 
 def _recording(tmp_path: Path, name: str, seed: int = 0) -> Path:

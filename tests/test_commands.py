@@ -195,7 +195,8 @@ def test_tonic_arrays_and_transforms():
     import tonic
 
     from eventtransact.data import FrameSpec, SyntheticGesturesDataModule
-    from eventtransact.events import EVENT_DTYPE, EventStream, make_events, simulate_gesture, to_frames
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+    from eventtransact.events import EVENT_DTYPE, EventStream, make_events, to_frames
 
     st = simulate_gesture(1, 2, sensor_size=(32, 32), duration_us=400_000)
     ev = st.events
@@ -229,7 +230,7 @@ def test_tonic_arrays_and_transforms():
 
 # -- folder data sets ---------------------------------------------------------------------------------
 def _folder(tmp_path: Path, counts: dict[str, int]) -> Path:
-    from eventtransact.events import simulate_gesture
+    from eventtransact.data.synthetic_scenes import simulate_gesture
 
     root = tmp_path / "rec"
     for k, (cls, n) in enumerate(counts.items()):

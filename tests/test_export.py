@@ -17,8 +17,8 @@ torch.set_num_threads(1)
 
 from eventtransact.checkpoint import TrainedModel  # noqa: E402
 from eventtransact.data.clips import uniform_clip_centers  # noqa: E402
+from eventtransact.data.synthetic_scenes import simulate_gesture  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
-from eventtransact.events import simulate_gesture  # noqa: E402
 from eventtransact.export import ExportedModel, ExportVerificationError, export_model, metadata_path  # noqa: E402
 from eventtransact.models import VTN  # noqa: E402
 

@@ -8,11 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture
 from eventtransact.events import (
-    GESTURE_CLASSES,
     EventStream,
     SimulatorConfig,
-    simulate_gesture,
     validate_events,
     video_to_events,
 )

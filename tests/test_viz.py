@@ -11,7 +11,8 @@ from PIL import Image
 
 from eventtransact.commands import main as cli_main
 from eventtransact.config import load_data_module, split_data_args
-from eventtransact.events import make_events, simulate_gesture
+from eventtransact.data.synthetic_scenes import simulate_gesture
+from eventtransact.events import make_events
 from eventtransact.viz import render
 from eventtransact.viz.windows import frame_windows, span_labels
 
@@ -235,9 +236,8 @@ def test_show_clip_with_its_twin(tiny_cache, tmp_path):
     assert len(frames) == 4 and frames[0].shape == (32 * up + render.gif_strip_px(w * up), w * up, 3)
 
 
-def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch):
+def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tiny_overrides):
     from eventtransact.lightning_cli import run_lightning_cli
-    from test_training import tiny_overrides
 
     monkeypatch.chdir(tmp_path)
     run_lightning_cli(["fit", "--config", str(CONFIG), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",

@@ -15,7 +15,7 @@ import numpy as np
 
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.dataset import Recording, cached_recording
-from eventtransact.events.simulate import GESTURE_CLASSES, simulate_gesture
+from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture
 
 #: Bump when the simulator's output changes, so old caches are not reused.
 SIMULATOR_VERSION = 1
@@ -23,7 +23,7 @@ _SPLIT_OFFSET = {"train": 0, "val": 1_000_000, "test": 2_000_000}
 
 
 class SyntheticGesturesDataModule(EventDataModule):
-    """Synthetic gestures (:data:`~eventtransact.events.simulate.GESTURE_CLASSES`), no download needed.
+    """Synthetic gestures (:data:`~eventtransact.data.synthetic_scenes.GESTURE_CLASSES`), no download needed.
 
     Args:
         root: cache folder for the generated recordings.

@@ -1,5 +1,6 @@
 """Events: one representation (a structured array), readers for real sensor formats, binning to frames,
-and a synthetic DVS simulator."""
+and an ESIM-style DVS simulator core (its gesture scenes are the synthetic data set's:
+:mod:`eventtransact.data.synthetic_scenes`)."""
 
 from eventtransact.events.binning import (
     frames_over_range,
@@ -10,7 +11,7 @@ from eventtransact.events.binning import (
 )
 from eventtransact.events.describe import StreamSummary, describe
 from eventtransact.events.io import READERS, SUFFIXES, detect_format, iter_chunks, read_events
-from eventtransact.events.simulate import GESTURE_CLASSES, SimulatorConfig, simulate_gesture, video_to_events
+from eventtransact.events.simulate import SimulatorConfig, log_frames_to_events, video_to_events
 from eventtransact.events.types import (
     EVENT_DTYPE,
     EventFormatError,
@@ -21,9 +22,8 @@ from eventtransact.events.types import (
 )
 
 __all__ = [
-    "GESTURE_CLASSES",
     "SimulatorConfig",
-    "simulate_gesture",
+    "log_frames_to_events",
     "video_to_events",
     "StreamSummary",
     "describe",
