@@ -192,7 +192,7 @@ def test_exported_metadata_rebuilds_the_input_with_numpy_alone(ckpt128, shared_d
 
 # -- tonic ------------------------------------------------------------------------------------------
 def test_tonic_arrays_and_transforms():
-    import tonic
+    tonic = pytest.importorskip("tonic", reason="tonic is an optional extra")
 
     from eventtransact.data import FrameSpec, SyntheticGesturesDataModule
     from eventtransact.data.synthetic_scenes import simulate_gesture
