@@ -1,17 +1,24 @@
-"""Helpers for the benchmark scripts: timing with warm-up and repeats, and the machine's description."""
+"""What the benchmark scripts share: the machine's description, timing with warm-up and repeats, device
+options, autocast and synchronisation, model names, results files, and fit-then-test in child processes.
+
+The scripts import it as ``from _support import ...`` (Python puts a script's own folder first on
+``sys.path``); tests put ``benchmarks/`` on the path to do the same.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 
@@ -89,6 +96,36 @@ def time_call(fn: Callable[[], object], *, warmup: int = 1, repeats: int = 5) ->
     }
 
 
+def ms_stats(stats: dict, key: str) -> dict:
+    """:func:`time_call` seconds as milliseconds: ``key`` (the median), ``key_min``, ``key_max``."""
+    return {key: 1e3 * stats["median_s"], f"{key}_min": 1e3 * stats["min_s"], f"{key}_max": 1e3 * stats["max_s"]}
+
+
+def sync(device) -> None:
+    """Wait for the device's queued work (CUDA), so a timer measures it; nothing on the CPU."""
+    if device.type == "cuda":
+        import torch
+
+        torch.cuda.synchronize(device)
+
+
+def autocast(device, precision: str):
+    """bf16 autocast on ``device`` for ``precision == "bf16"``, else a no-op context."""
+    if precision == "bf16":
+        import torch
+
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def split_model_name(name: str) -> tuple[str, int | None]:
+    """``<model>[@<frame size>]`` -> (model, size or ``None``); a size that is not a number is a ``ValueError``."""
+    base, sep, size = name.partition("@")
+    if not base or (sep and not size.isdigit()):
+        raise ValueError(f"bad model name {name!r}: expected <model>@<pixels>, e.g. vtn/resnet18@128")
+    return base, int(size) if sep else None
+
+
 def write_json(path: str | Path, payload: dict) -> Path:
     """Write ``payload`` as indented JSON, creating the folder."""
     path = Path(path)
@@ -113,12 +150,61 @@ def _cli(args: list[str], cwd: Path | None) -> str:
     return proc.stdout
 
 
-def _last_value(stdout: str, prefix: str) -> str:
-    """The rest of the last output line that starts with ``prefix``."""
-    lines = [line for line in stdout.splitlines() if line.startswith(prefix)]
-    if not lines:
-        raise RuntimeError(f"no line starting with {prefix!r} in the command's output")
-    return lines[-1][len(prefix):].strip()
+def _option(args: Sequence[str], key: str) -> str | None:
+    """The last value of ``--key=V`` or ``--key V`` in ``args``."""
+    value = None
+    for i, a in enumerate(args):
+        if a.startswith(f"--{key}="):
+            value = a.split("=", 1)[1]
+        elif a == f"--{key}" and i + 1 < len(args):
+            value = args[i + 1]
+    return value
+
+
+def logger_folder(args: Sequence[str], cwd: Path | None = None) -> Path:
+    """``<save_dir>/<name>`` of the CSV logger a fit with CLI ``args`` logs to: the ``--config`` files in
+    order, then ``--trainer.logger.init_args.{save_dir,name}`` overrides (relative to ``cwd``)."""
+    import yaml
+
+    logger: dict = {}
+    configs = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--config"]
+    configs += [a.split("=", 1)[1] for a in args if a.startswith("--config=")]
+    for config in configs:
+        path = Path(config) if Path(config).is_absolute() or cwd is None else Path(cwd) / config
+        section = ((yaml.safe_load(path.read_text()) or {}).get("trainer") or {}).get("logger")
+        if isinstance(section, dict):
+            logger.update(section.get("init_args") or {})
+    for key in ("save_dir", "name"):
+        value = _option(args, f"trainer.logger.init_args.{key}")
+        if value is not None:
+            logger[key] = value
+    root = _option(args, "trainer.default_root_dir") or "."
+    folder = Path(str(logger.get("save_dir", root))).expanduser() / str(logger.get("name", "lightning_logs"))
+    return folder if folder.is_absolute() or cwd is None else Path(cwd) / folder
+
+
+def _version_folders(folder: Path, since: float, holding: str | None = None) -> list[Path]:
+    """``version_N`` folders of ``folder`` (holding the file ``holding``) changed since ``since``, newest last."""
+    found = []
+    for d in folder.glob("version_*"):
+        m = re.fullmatch(r"version_(\d+)", d.name)
+        mark = d / holding if holding else d
+        if m and mark.exists() and mark.stat().st_mtime >= since:
+            found.append((int(m.group(1)), d))
+    return [d for _, d in sorted(found)]
+
+
+def fit_run_folder(folder: Path, since: float) -> Path:
+    """The run folder of a fit started at ``since`` logging under ``folder``: what ``folder/LATEST`` names
+    (the RunFolder callback writes it when the fit starts), else the newest version folder since then."""
+    latest = folder / "LATEST"
+    if latest.is_file() and latest.stat().st_mtime >= since:
+        run = Path(latest.read_text().strip())
+        return run if run.is_absolute() else folder / run
+    fresh = _version_folders(folder, since)
+    if not fresh:
+        raise RuntimeError(f"the fit wrote no run folder under {folder} (no LATEST, no new version_N)")
+    return fresh[-1]
 
 
 def read_confusion(csv_path: str | Path) -> tuple[list[str], list[list[int]]]:
@@ -141,28 +227,32 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     """``eventtransact fit ARGS`` then ``eventtransact test ARGS --ckpt_path RUN/checkpoints/<ckpt>.ckpt``
     in child processes (``ckpt``: ``best``, chosen on validation, or ``last``, the final epoch).
 
-    Returns the run folder, the best validation score and epoch (from the checkpoint callback's state),
+    The fit's run folder is the one its logger folder's ``LATEST`` names, the test's the newest version folder
+    holding a new ``test_report.json`` (nothing is read from the commands' output). Returns the run folder,
+    the best validation score and epoch (from the checkpoint callback's state),
     the tested checkpoint's epoch, the test figures of the test's ``test_report.json`` (sample accuracy
     and balanced accuracy, and per recording when samples are windows) and the wall time of each command.
     """
     if ckpt not in ("best", "last"):
         raise ValueError(f"ckpt must be 'best' or 'last', got {ckpt!r}")
-    t0 = time.perf_counter()
-    out = _cli(["fit", *args], cwd)
+    logs = logger_folder(args, cwd)
+    started, t0 = time.time() - 1.0, time.perf_counter()  # 1 s of slack for coarse file times
+    _cli(["fit", *args], cwd)
     fit_s = time.perf_counter() - t0
-    run_dir = Path(_last_value(out, "run folder:"))
+    run_dir = fit_run_folder(logs, started)
     from eventtransact.checkpoint import read_checkpoint
 
     tested = run_dir / "checkpoints" / f"{ckpt}.ckpt"
     state = read_checkpoint(tested)
     cb = next(v for k, v in state["callbacks"].items() if k.startswith("ModelCheckpoint"))
     best = read_checkpoint(run_dir / "checkpoints" / "best.ckpt")["epoch"] if ckpt != "best" else state["epoch"]
-    t0 = time.perf_counter()
-    out = _cli(["test", *args, f"--ckpt_path={tested}"], cwd)
+    started, t0 = time.time() - 1.0, time.perf_counter()
+    _cli(["test", *args, f"--ckpt_path={tested}"], cwd)
     test_s = time.perf_counter() - t0
-    report_path = Path(_last_value(out, "test report:"))
-    if not report_path.is_absolute() and cwd is not None:
-        report_path = Path(cwd) / report_path
+    tests = _version_folders(logs, started, holding="test_report.json")
+    if not tests:
+        raise RuntimeError(f"the test wrote no test_report.json in a new version folder of {logs}")
+    report_path = tests[-1] / "test_report.json"
     report = json.loads(report_path.read_text())
     rec = report["recording"]
     return {"run_dir": str(run_dir), "checkpoint": ckpt, "tested_epoch": int(state["epoch"]), "best_epoch": int(best),

@@ -26,7 +26,7 @@ import statistics
 import time
 from pathlib import Path
 
-from eventtransact.benchmarking import fit_then_test, machine_info, mean_sd, write_json
+from _support import fit_then_test, machine_info, mean_sd, write_json
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"

@@ -16,7 +16,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from eventtransact.benchmarking import machine_info, time_call, write_json
+from _support import machine_info, time_call, write_json
 from eventtransact.events import make_events, to_frames, to_frames_reference, uniform_centers
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from eventtransact.benchmarking import machine_info, write_json
+from _support import machine_info, time_call, write_json
 from eventtransact.config import load_data_module
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,15 +52,13 @@ def step_rate(dm, model_cfg: dict, steps: int) -> float:
     opt = torch.optim.AdamW(module.parameters(), lr=1e-4)
     dm.num_workers = 0
     batch = next(iter(dm.train_dataloader()))
-    times = []
-    for _ in range(steps + 1):
-        t0 = time.perf_counter()
+
+    def step() -> None:
         opt.zero_grad()
         module.training_step(batch, 1).backward()
         opt.step()
-        times.append(time.perf_counter() - t0)
-    times = sorted(times[1:])
-    return batch["clip"].shape[0] / times[len(times) // 2]
+
+    return batch["clip"].shape[0] / time_call(step, warmup=1, repeats=steps)["median_s"]
 
 
 def main() -> None:

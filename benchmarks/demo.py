@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from eventtransact.benchmarking import fit_then_test, machine_info, write_json
+from _support import fit_then_test, machine_info, write_json
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "synthetic.yaml"

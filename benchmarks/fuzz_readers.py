@@ -20,7 +20,7 @@ import platform
 import time
 from pathlib import Path
 
-from eventtransact.benchmarking import cpu_model, write_json
+from _support import cpu_model, write_json
 from eventtransact.events.io.fuzz import CHILD_MEMORY, fuzz
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,6 @@ Usage: ``python benchmarks/latency.py [--device cuda] [--precision bf16] [--comp
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import math
 import sys
@@ -30,7 +29,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from eventtransact.benchmarking import device_parser, machine_info, start_device, time_call, write_json
+from _support import (
+    autocast,
+    device_parser,
+    machine_info,
+    ms_stats,
+    split_model_name,
+    start_device,
+    sync,
+    time_call,
+    write_json,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -73,15 +82,13 @@ def parse_model(name: str) -> ModelSpec:
     """``vtn/<timm name>@<size>`` or ``<torchvision video model>[@<size>]`` -> :class:`ModelSpec`."""
     from eventtransact.models import BASELINES
 
-    base, _, size = name.partition("@")
-    if size and not size.isdigit():
-        raise ValueError(f"bad size in model name {name!r}: expected <model>@<pixels>, e.g. vtn/resnet18@128")
+    base, size = split_model_name(name)
     if base.startswith("vtn/"):
-        if not size:
+        if size is None:
             raise ValueError(f"a VTN row needs its frame size: {name!r} -> e.g. {base}@224")
-        return ModelSpec(name, "vtn", base[len("vtn/") :], int(size))
+        return ModelSpec(name, "vtn", base[len("vtn/") :], size)
     if base in BASELINES:
-        img = int(size) if size else BASELINE_SIZE
+        img = size if size is not None else BASELINE_SIZE
         return ModelSpec(base if img == BASELINE_SIZE else f"{base}@{img}", "baseline", base, img)
     raise ValueError(f"unknown model {name!r}: use vtn/<timm backbone>@<size> or one of {sorted(BASELINES)}")
 
@@ -182,22 +189,13 @@ class Preprocess:
 
         clip = make_clip(self.slice(), self.stream.sensor_size, self.centers, self.spec)
         clip = clip.unsqueeze(0).to(self.device)  # (1, n, C, S, S)
-        _sync(self.device)
+        sync(self.device)
         return clip
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def _ms(stats: dict, key: str) -> dict:
-    return {key: 1e3 * stats["median_s"], f"{key}_min": 1e3 * stats["min_s"], f"{key}_max": 1e3 * stats["max_s"]}
-
-
 def measure_preprocess(prep: Preprocess, repeats: int) -> dict:
-    out = _ms(time_call(prep, warmup=2, repeats=repeats), "preprocess_ms")
-    out.update(_ms(time_call(prep.bin_only, warmup=2, repeats=repeats), "bin_ms"))
+    out = ms_stats(time_call(prep, warmup=2, repeats=repeats), "preprocess_ms")
+    out.update(ms_stats(time_call(prep.bin_only, warmup=2, repeats=repeats), "bin_ms"))
     out["clip_events"] = int(prep.slice().shape[0])
     out["clip_span_ms"] = (prep.hi - prep.lo) / 1e3
     return out
@@ -205,12 +203,6 @@ def measure_preprocess(prep: Preprocess, repeats: int) -> dict:
 
 # --------------------------------------------------------------------------------------------------
 # one model
-
-
-def autocast_ctx(device: torch.device, precision: str):
-    if precision == "bf16":
-        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-    return contextlib.nullcontext()
 
 
 def measure_model(
@@ -225,9 +217,9 @@ def measure_model(
     row["params_M"] = row["params"] / 1e6
 
     def run(m) -> None:
-        with torch.inference_mode(), autocast_ctx(device, precision):
+        with torch.inference_mode(), autocast(device, precision):
             m(clip)
-        _sync(device)
+        sync(device)
 
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
@@ -237,7 +229,7 @@ def measure_model(
     t0 = time.perf_counter()
     run(fwd_model)  # includes compilation with --compile, cuDNN autotuning on CUDA
     row["first_call_ms"] = 1e3 * (time.perf_counter() - t0)
-    row.update(_ms(time_call(lambda: run(fwd_model), warmup=max(0, warmup - 1), repeats=repeats), "forward_ms"))
+    row.update(ms_stats(time_call(lambda: run(fwd_model), warmup=max(0, warmup - 1), repeats=repeats), "forward_ms"))
     if device.type == "cuda":
         row["peak_mem_MB"] = torch.cuda.max_memory_allocated(device) / 2**20
     row["precision"] = precision

@@ -24,7 +24,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from eventtransact.benchmarking import machine_info, mean_sd, write_json
+from _support import machine_info, mean_sd, write_json
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "nmnist_small"

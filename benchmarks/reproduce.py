@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--only", nargs="+", default=None, help="configs to run (file names), default all of the protocol")
     args = parser.parse_args(argv)
 
-    from eventtransact.benchmarking import fit_then_test, machine_info, write_json
+    from _support import fit_then_test, machine_info, write_json
 
     root = str(Path(args.root).expanduser().absolute())
     machine = machine_info()

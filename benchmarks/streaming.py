@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from eventtransact.benchmarking import machine_info, write_json
+from _support import machine_info, write_json
 from eventtransact.checkpoint import TrainedModel
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.models import VTN

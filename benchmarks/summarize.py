@@ -10,7 +10,7 @@ import json
 import re
 from pathlib import Path
 
-from eventtransact.benchmarking import read_confusion
+from _support import read_confusion
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"

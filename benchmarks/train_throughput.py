@@ -14,7 +14,6 @@ Backbones are named ``<timm model>@<frame size>``. Writes
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import sys
 import time
@@ -23,7 +22,17 @@ from pathlib import Path
 
 import torch
 
-from eventtransact.benchmarking import device_parser, machine_info, start_device, time_call, write_json
+from _support import (
+    autocast,
+    device_parser,
+    machine_info,
+    ms_stats,
+    split_model_name,
+    start_device,
+    sync,
+    time_call,
+    write_json,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CUDA_MODELS = (
@@ -39,15 +48,10 @@ NUM_CLASSES = 11
 
 def parse_backbone(name: str) -> tuple[str, int]:
     """``<timm model>@<size>`` -> (model, size); a leading ``vtn/`` is accepted."""
-    base, _, size = name.removeprefix("vtn/").partition("@")
-    if not base or not size.isdigit():
+    base, size = split_model_name(name.removeprefix("vtn/"))
+    if size is None:
         raise ValueError(f"backbone {name!r}: expected <timm model>@<frame size>, e.g. vit_small_patch16_224@224")
-    return base, int(size)
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+    return base, size
 
 
 def measure(
@@ -76,28 +80,20 @@ def measure(
     batch = {"clip": torch.rand(shape, device=device), "label": torch.randint(0, NUM_CLASSES, (batch_size,), device=device)}
     if use_ec:
         batch["twin"] = torch.rand(shape, device=device)
-    amp = (
-        torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-        if precision == "bf16"
-        else contextlib.nullcontext()
-    )
-
     def step() -> None:
         optimizer.zero_grad(set_to_none=True)
-        with amp:
+        with autocast(device, precision):
             loss = module.training_step(batch, 1)
         loss.backward()
         optimizer.step()
-        _sync(device)
+        sync(device)
 
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     stats = time_call(step, warmup=warmup, repeats=steps)
     row = {
         "params": count_parameters(module.model),
-        "step_ms": 1e3 * stats["median_s"],
-        "step_ms_min": 1e3 * stats["min_s"],
-        "step_ms_max": 1e3 * stats["max_s"],
+        **ms_stats(stats, "step_ms"),
         "steps": steps,
         "batch_size": batch_size,
         "clips_per_s": batch_size / stats["median_s"],

@@ -33,7 +33,10 @@ LATENCY_ROW_KEYS = {
 
 
 def _load(name: str):
-    """A benchmark script as a module (they are scripts, not a package)."""
+    """A benchmark script as a module (they are scripts, not a package; their helpers import as ``_support``,
+    from the scripts' folder, as when a script runs)."""
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
     key = f"_benchmark_{name}"
     if key not in sys.modules:
         spec = importlib.util.spec_from_file_location(key, BENCH / f"{name}.py")
@@ -259,9 +262,36 @@ def test_gpu_script_leaves_a_summary_when_steps_fail(tmp_path):
 # accuracy figures: the fit/test helper, the ablation table, the README blocks
 
 
-def test_confusion_accuracy(tmp_path):
-    from eventtransact.benchmarking import confusion_accuracy
+def test_run_folders_are_found_from_the_files(tmp_path):
+    support = _load("_support")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("trainer:\n  logger:\n    class_path: CSVLogger\n    init_args: {save_dir: runs, name: demo}\n")
+    assert support.logger_folder(["--config", str(cfg)], tmp_path) == tmp_path / "runs" / "demo"
+    args = ["--config", str(cfg), "--trainer.logger.init_args.name=x", "--trainer.logger.init_args.save_dir", "/o"]
+    assert support.logger_folder(args, tmp_path) == Path("/o/x")
+    logs = tmp_path / "runs" / "demo"
+    (logs / "version_3").mkdir(parents=True)
+    with pytest.raises(RuntimeError, match="no run folder"):
+        support.fit_run_folder(logs, since=os.stat(logs / "version_3").st_mtime + 10)
+    assert support.fit_run_folder(logs, since=0) == logs / "version_3"  # no LATEST: the newest version folder
+    (logs / "version_12").mkdir()
+    (logs / "LATEST").write_text(f"{logs / 'version_3'}\n")
+    assert support.fit_run_folder(logs, since=0) == logs / "version_3"  # LATEST wins
 
+
+@pytest.mark.slow
+def test_fit_then_test_on_a_tiny_run(tmp_path, synthetic_config, tiny_overrides):
+    args = ["--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1",
+            "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1"]
+    r = _load("_support").fit_then_test(args, cwd=tmp_path, ckpt="last")
+    run = Path(r["run_dir"])
+    assert run.parent == tmp_path / "runs" / "synthetic" and (run / "checkpoints" / "last.ckpt").is_file()
+    assert Path(r["report"]).parent != run and Path(r["report"]).parent.parent == run.parent
+    assert r["test_recordings"] == 7 and 0.0 <= r["test_acc"] <= 1.0 and r["tested_epoch"] == 0
+
+
+def test_confusion_accuracy(tmp_path):
+    confusion_accuracy = _load("_support").confusion_accuracy
     path = tmp_path / "confusion_matrix.csv"
     path.write_text("true \\ predicted,a,b,c\na,3,1,0\nb,0,2,0\nc,1,0,3\n")
     acc, n = confusion_accuracy(path)

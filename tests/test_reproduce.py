@@ -10,13 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from eventtransact import benchmarking
-
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture
-def reproduce():
+def reproduce(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCH))  # the script imports its helpers as `_support`, as when it runs
     spec = importlib.util.spec_from_file_location("_benchmark_reproduce", BENCH / "reproduce.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
@@ -41,7 +40,9 @@ def test_runs_each_config_and_writes_results(reproduce, tmp_path, monkeypatch):
                 "val_score": 0.6, "fit_seconds": 7200.0, "test_seconds": 60.0, "run_dir": "runs/x/version_0",
                 "report": "runs/x/version_1/test_report.json"}
 
-    monkeypatch.setattr(benchmarking, "fit_then_test", fake)
+    import _support
+
+    monkeypatch.setattr(_support, "fit_then_test", fake)
     payload = reproduce.main(["nepic", "--root", str(tmp_path / "data"), "--out-dir", str(tmp_path), "--",
                               "--trainer.precision=bf16-mixed"])
     assert [Path(a[1]).name for a in calls] == ["nepic_d1.yaml", "nepic_d1_d2.yaml", "nepic_d1_d3.yaml"]
