@@ -13,6 +13,7 @@ import pickle
 import shutil
 import struct
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -292,6 +293,31 @@ def test_nepic_voxel_clips(nepic_tree: Path) -> None:
     b = batch_of(dm)
     assert b["clip"].shape == (2, 4, 3, 16, 16) and b["twin"].shape == b["clip"].shape
     assert batch_of(dm, "test")["clip"].shape == (2, 2, 4, 3, 16, 16)
+
+
+def test_nepic_honours_the_data_module_contract(nepic_tree: Path) -> None:
+    from eventtransact.data.splits import SplitWarning
+
+    spec = FrameSpec(n_frames=4, img_size=16, in_chans=3)
+    dm = NEPICKitchensDataModule(root=str(nepic_tree), frames=spec, val_fraction=0.0, batch_size=2, balanced=True)
+    assert (dm.frames.spacing_us, dm.frames.rho_us) == (dm.voxel_us, dm.voxel_us)  # the frames state what is used
+    test = dm.recordings("test")
+    assert [(r.name, r.label) for r in test] == [(s.name, s.label) for s in dm.segments("test")]
+    assert test[0].load().segment == dm.segments("test")[0]
+    with pytest.warns(SplitWarning, match="validating on the training recordings"):
+        val = dm.recordings("val")  # no validation videos: the training segments, never the test set
+    assert [r.name for r in val] == [r.name for r in dm.recordings("train")]
+    report = fill_cache(test, progress=False)  # the cache command's path: counted, not decoded
+    assert report.not_cacheable == len(test) and report.sources == 0
+    dm.setup("test")
+    assert [r.name for r in dm.datasets["test"].recordings] == [r.name for r in test]
+    assert batch_of(dm)["clip"].shape == (2, 4, 3, 16, 16)  # balanced sampling reads the labels of ds.recordings
+    # spacing and window from the frames when the voxel counts are left out
+    two = FrameSpec(n_frames=4, img_size=16, in_chans=3, spacing_us=2 * dm.voxel_us, rho_us=3 * dm.voxel_us)
+    dm2 = NEPICKitchensDataModule(root=str(nepic_tree), frames=two, spacing_voxels=None, rho_voxels=None)
+    assert (dm2.spacing_voxels, dm2.rho_voxels) == (2, 3)
+    with pytest.raises(ValueError, match="whole number of voxel files"):
+        NEPICKitchensDataModule(root=str(nepic_tree), frames=replace(two, rho_us=1.5 * dm.voxel_us), rho_voxels=None)
 
 
 # -- N-MNIST -----------------------------------------------------------------------------------

@@ -5,10 +5,16 @@ temporal bins of signed, polarity-weighted events) covering ``rgb_frames_per_vox
 the MM-SADA split pickles ``D1_train.pkl`` ... ``D3_test.pkl`` (pandas DataFrames with ``video_id``,
 ``start_frame``, ``stop_frame``, ``verb_class``, ...). Kitchens: D1 = P08, D2 = P01, D3 = P22.
 
-This data set is not events, so it has its own clip path (:class:`VoxelClipDataset`) with the base's
-item keys and clip sampling (:mod:`eventtransact.data.clips`), in voxel units: a frame is the sum of
-``k`` consecutive voxel grids (``k = rho_voxels``; the twin view draws ``k`` with the twin augmentation's
-``rho_scale``), and event drop becomes a random drop of active (non-zero) voxels.
+The module honours the base contract: :meth:`NEPICKitchensDataModule.recordings` gives one
+:class:`~eventtransact.data.dataset.Recording` per action segment (its ``load`` returns the segment's
+:class:`VoxelLoader`), the base checks the splits, and the validation fallback is the shared one
+(:func:`~eventtransact.data.splits.val_fallback`). Only binning differs, since the data are voxel grids,
+not events: :class:`VoxelClipDataset` has the base's item keys and clip sampling
+(:mod:`eventtransact.data.clips`), in voxel units: a frame is the sum of ``k`` consecutive voxel grids
+(``k = rho_voxels``; the twin view draws ``k`` with the twin augmentation's ``rho_scale``), frames
+``spacing_voxels`` apart (both stated in microseconds by the module's ``frames``), and event drop becomes
+a random drop of active (non-zero) voxels; cropping and resizing are the event path's
+(:func:`~eventtransact.data.transforms.crop_resize`).
 
 Segment to files. A segment's RGB frames ``start_frame .. stop_frame`` (1-based, as EPIC-Kitchens
 numbers its frames) map to the voxel files that overlap them, ``(start_frame - 1) // r`` to
@@ -37,21 +43,20 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from eventtransact.data.base import EventDataModule
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
-from eventtransact.data.dataset import ClipSampling
-from eventtransact.data.splits import data_not_found
-from eventtransact.data.transforms import FrameSpec, crop_frames
+from eventtransact.data.dataset import ClipSampling, Recording
+from eventtransact.data.splits import data_not_found, val_fallback
+from eventtransact.data.transforms import FrameSpec, crop_resize
 
 NEPIC_CLASSES = ("take", "put", "open", "close", "wash", "cut", "mix", "pour")
 #: The class order of the EventTransAct authors' N-EPIC loader (for reading their checkpoints).
@@ -68,8 +73,9 @@ LAYOUT = (
     "  root/voxels_xy_3/<video_id>/event_<index:010d>.npy   (3, H, W) voxel grids, e.g. P08_01/event_0000000000.npy\n"
     "  <annotations>/D1_train.pkl, D1_test.pkl, ..., D3_test.pkl  (MM-SADA splits; annotations defaults to root)"
 )
-#: Default frames: 16 frames at 224, the 3 voxel bins as the 3 channels.
-VOXEL_FRAMES = FrameSpec(in_chans=3)
+#: Default frames: 16 frames at 224, the 3 voxel bins as the 3 channels, one voxel file (100 ms at the
+#: default 6 RGB frames per voxel and 60 fps) apart and per frame.
+VOXEL_FRAMES = FrameSpec(in_chans=3, spacing_us=100_000.0, rho_us=100_000.0)
 _VOXEL_NAME = re.compile(r"^event_(\d+)\.npy$")
 
 
@@ -91,6 +97,21 @@ def segment_voxels(start_frame: int, stop_frame: int, rgb_frames_per_voxel: int)
         raise ValueError(f"invalid RGB frame range {start_frame}..{stop_frame} (1-based, start <= stop)")
     r = int(rgb_frames_per_voxel)
     return (int(start_frame) - 1) // r, (int(stop_frame) - 1) // r + 1
+
+
+def voxel_steps(
+    frames: FrameSpec, voxel_us: float, spacing_voxels: float | None, rho_voxels: int | None
+) -> tuple[float, int]:
+    """Frame spacing and window in voxel files: as given, else from ``frames.spacing_us`` / ``rho_us``
+    (the window must be a whole number of voxel files)."""
+    spacing = frames.spacing_us / voxel_us if spacing_voxels is None else spacing_voxels
+    if rho_voxels is None:
+        k = frames.rho_us / voxel_us
+        if round(k) < 1 or abs(k - round(k)) > 1e-6 * max(1.0, k):
+            raise ValueError(f"frames.rho_us={frames.rho_us} is not a whole number of voxel files of {voxel_us:g} us: "
+                             "set rho_voxels, or rho_us to a multiple of the voxel duration")
+        rho_voxels = round(k)
+    return (int(spacing) if float(spacing).is_integer() else float(spacing)), int(rho_voxels)
 
 
 def window_indices(centers: np.ndarray, k: int) -> np.ndarray:
@@ -196,9 +217,14 @@ class VoxelLoader:
         return self.grids[i]
 
 
+def segment_recording(segment: VoxelSegment, grid_shape: tuple[int, int, int]) -> Recording:
+    """The :class:`~eventtransact.data.dataset.Recording` of a segment: ``load()`` gives its :class:`VoxelLoader`."""
+    return Recording(partial(VoxelLoader, segment, tuple(int(v) for v in grid_shape)), segment.label, segment.name)
+
+
 class VoxelClipDataset(ClipSampling):
-    """Clips of ``n`` frames from voxel-grid segments, with the same item keys as
-    :class:`~eventtransact.data.dataset.ClipDataset`.
+    """Clips of ``n`` frames from voxel-grid segments (their :func:`segment_recording` s, or the segments),
+    with the same item keys as :class:`~eventtransact.data.dataset.ClipDataset`.
 
     Positions are in voxel units: frames ``spacing`` voxels apart, each the sum of ``rho`` voxel grids.
     ``train=True``: a random clip, and (with ``twin``) its twin at the same centres with
@@ -208,43 +234,37 @@ class VoxelClipDataset(ClipSampling):
 
     def __init__(
         self,
-        segments: Sequence[VoxelSegment],
+        recordings: Sequence[Recording | VoxelSegment],
         grid_shape: tuple[int, int, int],
         spec: FrameSpec,
         *,
-        spacing: int = 1,
+        spacing: float = 1,
         rho: int = 1,
         voxel_us: float = 100_000.0,
         **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
-        self.segments = list(segments)
         self.grid_shape = tuple(int(v) for v in grid_shape)
+        self.recordings = [segment_recording(r, self.grid_shape) if isinstance(r, VoxelSegment) else r
+                           for r in recordings]
         self.sensor_size = (self.grid_shape[2], self.grid_shape[1])
-        self.spacing = int(spacing)
+        self.spacing = spacing
         self.rho = int(rho)
         self.voxel_us = float(voxel_us)
 
     def __len__(self) -> int:
-        return len(self.segments)
+        return len(self.recordings)
 
     def _to_input(self, grids: np.ndarray, spatial: dict | None = None) -> torch.Tensor:
         """Windows ``(n, k, 3, H, W)`` -> model input ``(n, 3, img, img)``."""
         frames = normalize_voxels(grids.sum(axis=1), self.spec.normalize, self.spec.clip_max)
-        x = torch.from_numpy(np.ascontiguousarray(frames))
-        if spatial is not None:
-            x = crop_frames(x, spatial["box"])
-            if spatial["flip"]:
-                x = x.flip(-1)
-        size = self.spec.img_size
-        if tuple(x.shape[-2:]) != (size, size):
-            x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
+        x = crop_resize(torch.from_numpy(np.ascontiguousarray(frames)), self.spec.img_size, spatial)
         return x.contiguous()
 
     def __getitem__(self, item: int | tuple[int, int]) -> dict:
         epoch, index = item if isinstance(item, tuple) else (0, item)
-        seg = self.segments[index]
-        load = VoxelLoader(seg, self.grid_shape)
+        load = self.recordings[index].load()  # a VoxelLoader: the segment's grids, each file read once per item
+        seg = load.segment
         n = self.spec.n_frames
         out = {"label": seg.label, "index": index}
         if not self.train:
@@ -333,11 +353,13 @@ class NEPICKitchensDataModule(EventDataModule):
         rgb_frames_per_voxel: RGB frames covered by one voxel file (default 6; see the module docstring
             for the evidence and what could not be checked).
         fps: RGB frame rate, for the ``*_us`` keys (EPIC-Kitchens-55: 60).
-        spacing_voxels, rho_voxels: frame spacing and window in voxel files (they replace
-            ``frames.spacing_us`` / ``frames.rho_us``, which are not used here).
+        spacing_voxels, rho_voxels: frame spacing and window in voxel files; the module's ``frames`` then
+            states them in microseconds (``spacing_us = spacing_voxels * voxel_us``). ``null``: taken from
+            ``frames.spacing_us`` / ``frames.rho_us`` (the window a whole number of voxel files).
         val_fraction, split_seed: share of the source kitchen's training *videos* held out for validation
-            (seeded); 0: validation runs on the training segments without augmentation (never the test set).
-        frames: ``n_frames``, ``img_size``, ``normalize`` (signed) are used; ``in_chans`` must be 3.
+            (seeded); 0: validation runs on the training segments without augmentation (never the test set,
+            :func:`~eventtransact.data.splits.val_fallback`).
+        frames: ``n_frames``, ``img_size``, ``normalize`` (signed), the spacing and window; ``in_chans`` must be 3.
         (other arguments: see :class:`~eventtransact.data.base.EventDataModule`)
     """
 
@@ -351,8 +373,8 @@ class NEPICKitchensDataModule(EventDataModule):
         annotations: str | None = None,
         rgb_frames_per_voxel: int = 6,
         fps: float = 60.0,
-        spacing_voxels: int = 1,
-        rho_voxels: int = 1,
+        spacing_voxels: float | None = 1,
+        rho_voxels: int | None = 1,
         val_fraction: float = 0.1,
         split_seed: int = 0,
         frames: FrameSpec = VOXEL_FRAMES,
@@ -364,10 +386,11 @@ class NEPICKitchensDataModule(EventDataModule):
                 f"N-EPIC voxel grids have 3 temporal bins, used as the 3 input channels: set frames.in_chans: 3 "
                 f"(got {frames.in_chans})"
             )
-        for name, v in (("rgb_frames_per_voxel", rgb_frames_per_voxel), ("spacing_voxels", spacing_voxels),
-                        ("rho_voxels", rho_voxels)):
-            if int(v) != v or v < 1:
+        for name, v in (("rgb_frames_per_voxel", rgb_frames_per_voxel), ("rho_voxels", rho_voxels)):
+            if v is not None and (int(v) != v or v < 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {v}")
+        if spacing_voxels is not None and not spacing_voxels > 0:
+            raise ValueError(f"spacing_voxels must be > 0, got {spacing_voxels}")
         if not fps > 0:
             raise ValueError(f"fps must be > 0, got {fps}")
         if not 0.0 <= val_fraction < 1.0:
@@ -377,8 +400,10 @@ class NEPICKitchensDataModule(EventDataModule):
         self.annotations = Path(annotations).expanduser() if annotations else self.root
         self.rgb_frames_per_voxel = int(rgb_frames_per_voxel)
         self.fps = float(fps)
-        self.spacing_voxels = int(spacing_voxels)
-        self.rho_voxels = int(rho_voxels)
+        self.spacing_voxels, self.rho_voxels = voxel_steps(frames, self.voxel_us, spacing_voxels, rho_voxels)
+        # the frames state the spacing and window in use
+        self.frames = replace(frames, spacing_us=self.spacing_voxels * self.voxel_us,
+                              rho_us=self.rho_voxels * self.voxel_us)
         self.val_fraction = val_fraction
         self.split_seed = split_seed
         self._splits: dict[str, list[VoxelSegment]] | None = None
@@ -457,23 +482,14 @@ class NEPICKitchensDataModule(EventDataModule):
         return self._splits
 
     def segments(self, split: str) -> list[VoxelSegment]:
-        """The segments of ``split``; no validation videos: the training segments (never the test set)."""
-        segs = self._index()[split]
-        if segs or split != "val":
-            return segs
-        if not getattr(self, "_warned_no_val", False):
-            warnings.warn(
-                f"{type(self).__name__}: no validation videos (val_fraction: 0); validating on the training segments "
-                "(without augmentation). val/acc then measures fit, not generalisation; the test set is never used.",
-                stacklevel=2,
-            )
-            self._warned_no_val = True
-        return self._index()["train"]
+        """The action segments of ``split`` (``val`` is empty with ``val_fraction: 0``)."""
+        return self._index()[split]
 
-    def recordings(self, split: str):
-        raise NotImplementedError(
-            "N-EPIC Kitchens holds voxel grids, not event recordings (they are read directly; see segments())"
-        )
+    def recordings(self, split: str) -> list[Recording]:
+        """One :class:`~eventtransact.data.dataset.Recording` per segment of ``split`` (its ``load`` gives the
+        segment's :class:`VoxelLoader`); no validation videos: the training segments (never the test set)."""
+        recs = [segment_recording(seg, self.grid_shape) for seg in self.segments(split)]
+        return val_fallback(self, split, recs)
 
     @property
     def grid_shape(self) -> tuple[int, int, int]:
@@ -495,20 +511,19 @@ class NEPICKitchensDataModule(EventDataModule):
         _ = self.grid_shape
 
     def make_dataset(self, split: str) -> VoxelClipDataset:
-        segs = self.segments(split)
-        if not segs:
-            raise ValueError(f"{type(self).__name__}: the {split} split is empty (root={self.root})")
+        """The base's dataset of ``split`` (its checks and view settings), binned from voxel grids."""
+        clips = super().make_dataset(split)
         return VoxelClipDataset(
-            segs,
+            clips.recordings,
             self.grid_shape,
             self.frames,
-            train=split == "train",
+            train=clips.train,
             spacing=self.spacing_voxels,
             rho=self.rho_voxels,
             voxel_us=self.voxel_us,
-            seed=self.seed,
-            twin=self.twin,
-            view_aug=self.view_aug,
-            spatial=self.spatial,
-            n_clips=self.test_clips if split == "test" else self.val_clips,
+            seed=clips.seed,
+            twin=clips.twin,
+            view_aug=clips.view_aug,
+            spatial=clips.spatial,
+            n_clips=clips.n_clips,
         )

@@ -200,15 +200,21 @@ def normalize_counts(frames: np.ndarray, how: str, clip_max: float = 4.0) -> np.
     return frames
 
 
-def frames_to_input(frames: np.ndarray, spec: FrameSpec, spatial: dict | None = None) -> torch.Tensor:
-    """Normalised count frames ``(n, 2, H, W)`` -> model input ``(n, in_chans, img, img)`` float32."""
-    x = torch.from_numpy(normalize_counts(frames, spec.normalize, spec.clip_max))
+def crop_resize(x: torch.Tensor, img_size: int, spatial: dict | None = None) -> torch.Tensor:
+    """Frames ``(n, C, H, W)`` cropped and flipped as ``spatial`` says (:meth:`SpatialAugment.sample`), then
+    resized to ``img_size`` x ``img_size`` (bilinear, antialiased)."""
     if spatial is not None:
         x = crop_frames(x, spatial["box"])
         if spatial["flip"]:
             x = x.flip(-1)
-    if tuple(x.shape[-2:]) != (spec.img_size, spec.img_size):
-        x = F.interpolate(x, size=(spec.img_size, spec.img_size), mode="bilinear", align_corners=False, antialias=True)
+    if tuple(x.shape[-2:]) != (img_size, img_size):
+        x = F.interpolate(x, size=(img_size, img_size), mode="bilinear", align_corners=False, antialias=True)
+    return x
+
+
+def frames_to_input(frames: np.ndarray, spec: FrameSpec, spatial: dict | None = None) -> torch.Tensor:
+    """Normalised count frames ``(n, 2, H, W)`` -> model input ``(n, in_chans, img, img)`` float32."""
+    x = crop_resize(torch.from_numpy(normalize_counts(frames, spec.normalize, spec.clip_max)), spec.img_size, spatial)
     if spec.in_chans == 3:
         x = torch.cat([x, x.new_zeros(x.shape[0], 1, *x.shape[-2:])], dim=1)
     return x.contiguous()
