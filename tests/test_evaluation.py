@@ -15,7 +15,7 @@ import torch
 from eventtransact.data import EventFolderDataModule, FrameSpec, Recording
 from eventtransact.data.dataset import BalancedEpochSampler
 from eventtransact.data.splits import SplitWarning, check_class_coverage, seeded_split, stratified_folds
-from eventtransact.module import (
+from eventtransact.reports import (
     balanced_accuracy,
     class_accuracies,
     confusion,
@@ -71,7 +71,7 @@ def test_class_coverage_warning_names_counts_and_remedies() -> None:
     with pytest.warns(SplitWarning) as w:
         missing = check_class_coverage("M", "val", recs, ["x", "y", "z"])
     assert missing == ["x", "z"]
-    text = str(w[0].message)
+    text = next(str(r.message) for r in w if issubclass(r.category, SplitWarning))
     assert "best.ckpt" in text and "x: val 0" in text and "y: val 2" in text and "folds" in text
     with warnings.catch_warnings():
         warnings.simplefilter("error")

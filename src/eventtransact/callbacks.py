@@ -94,3 +94,20 @@ class RunFolder(L.Callback):
 
 def _fmt(score) -> str:
     return "n/a" if score is None else f"{float(score):.4f}"
+
+
+class TestReport(L.Callback):
+    """Writes the test figures the module computed (``pl_module.test_report``) into the test's run folder:
+    the confusion matrices (PNG, CSV with per-class accuracy), ``predictions.csv`` and ``test_report.json``
+    (see :func:`eventtransact.reports.write_report`)."""
+
+    def on_test_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        folder = Path(trainer.log_dir or trainer.default_root_dir)  # a broadcast: on every process
+        report = getattr(pl_module, "test_report", None)
+        if not trainer.is_global_zero or report is None:
+            return
+        from eventtransact.reports import write_report
+
+        paths = write_report(report, folder)
+        print(f"confusion matrix: {paths[0]} and {paths[1]}")
+        print(f"test report: {paths[-1]}")

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Iterable
-from pathlib import Path
 
 import lightning as L
 import torch
@@ -15,6 +13,7 @@ from torchmetrics.classification import MulticlassAccuracy
 
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN
+from eventtransact.reports import evaluation_report
 from eventtransact.schedules import WarmupCosineLR
 
 
@@ -90,6 +89,7 @@ class EventTransAct(L.LightningModule):
         self.test_acc = MulticlassAccuracy(n, average="micro")
         self.test_macro_acc = MulticlassAccuracy(n, average="macro")
         self._test_outputs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        self.test_report: dict | None = None
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         """Store the VTN's constructor arguments, so :func:`eventtransact.checkpoint.load_trained` can
@@ -178,7 +178,7 @@ class EventTransAct(L.LightningModule):
         self._test_outputs = []
 
     def on_test_epoch_end(self) -> None:
-        """Sample- and recording-level figures over every process, the report files on rank 0."""
+        """Sample- and recording-level figures over every process (:func:`~eventtransact.reports.evaluation_report`)."""
         outputs, self._test_outputs = self._test_outputs, []
         parts = [outputs]
         if torch.distributed.is_available() and torch.distributed.is_initialized():
@@ -197,11 +197,7 @@ class EventTransAct(L.LightningModule):
         if report["windows"]:
             self.log("test/rec_acc", report["recording"]["acc"])
             self.log("test/rec_macro_acc", report["recording"]["macro_acc"])
-        folder = Path(self.trainer.log_dir or self.trainer.default_root_dir)  # a broadcast: on every process
-        if self.trainer.is_global_zero:
-            paths = write_report(report, folder)
-            self.print(f"confusion matrix: {paths[0]} and {paths[1]}")
-            self.print(f"test report: {paths[-1]}")
+        self.test_report = report  # written to the run folder by eventtransact.callbacks.TestReport
 
     def _test_dataset(self):
         dm = getattr(self.trainer, "datamodule", None)
@@ -219,123 +215,3 @@ class EventTransAct(L.LightningModule):
         warmup = int(round(total * min(1.0, self.warmup_epochs / max_epochs)))
         scheduler = WarmupCosineLR(optimizer, warmup_steps=warmup, total_steps=total, min_ratio=self.min_lr_ratio)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
-
-
-def class_accuracies(cm: torch.Tensor) -> list[float | None]:
-    """Per-class accuracy (recall) from a confusion matrix (rows = true); ``None`` for an absent class."""
-    support = cm.sum(1)
-    return [None if int(support[i]) == 0 else float(cm[i, i] / support[i]) for i in range(cm.shape[0])]
-
-
-def balanced_accuracy(cm: torch.Tensor) -> float:
-    """The mean of the per-class accuracies over the classes present (a constant prediction: 1 / classes)."""
-    accs = [a for a in class_accuracies(cm) if a is not None]
-    return float(sum(accs) / len(accs)) if accs else float("nan")
-
-
-def confusion(labels: torch.Tensor, preds: torch.Tensor, n: int) -> torch.Tensor:
-    """Counts ``(n, n)``: rows = true class, columns = predicted."""
-    return torch.bincount(labels.long() * n + preds.long(), minlength=n * n).view(n, n)
-
-
-def evaluation_report(
-    probs: torch.Tensor, labels: torch.Tensor, names: list[str], groups: list[str], class_names: list[str],
-) -> dict:
-    """Accuracy, balanced accuracy and confusion of the test samples, and of their recordings.
-
-    ``groups[i]`` names the recording sample ``i`` was cut from; a recording's prediction averages the
-    probabilities of its samples (windows). ``windows`` is true when some recording has several samples.
-    """
-    n = probs.shape[1]
-    preds = probs.argmax(1)
-    cm = confusion(labels, preds, n)
-    report = {
-        "classes": list(class_names), "samples": len(names), "windows": len(set(groups)) < len(groups),
-        "sample": {"acc": float(cm.diag().sum() / cm.sum().clamp_min(1)), "macro_acc": balanced_accuracy(cm),
-                   "per_class": class_accuracies(cm), "confusion": cm.tolist()},
-        "predictions": [
-            {"name": nm, "recording": g, "true": class_names[int(t)], "predicted": class_names[int(p)],
-             "probs": [round(float(v), 6) for v in pr]}
-            for nm, g, t, p, pr in zip(names, groups, labels.tolist(), preds.tolist(), probs, strict=True)
-        ],
-    }
-    keys = sorted(set(groups))
-    at = {g: i for i, g in enumerate(keys)}
-    gid = torch.tensor([at[g] for g in groups])
-    rec_probs = torch.zeros(len(keys), n).index_add_(0, gid, probs) / torch.bincount(gid, minlength=len(keys))[:, None]
-    rec_labels = torch.zeros(len(keys), dtype=torch.long).index_copy_(0, gid, labels.long())
-    rcm = confusion(rec_labels, rec_probs.argmax(1), n)
-    report["recordings"] = len(keys)
-    report["recording"] = {"acc": float(rcm.diag().sum() / rcm.sum().clamp_min(1)), "macro_acc": balanced_accuracy(rcm),
-                           "per_class": class_accuracies(rcm), "confusion": rcm.tolist()}
-    return report
-
-
-def write_report(report: dict, folder: Path) -> tuple[Path, ...]:
-    """``confusion_matrix.csv/.png`` (samples), ``recording_confusion_matrix.csv/.png`` when samples are
-    windows of longer recordings, ``predictions.csv`` and ``test_report.json``; returns their paths,
-    the sample confusion matrix first and the JSON last."""
-    import json
-
-    folder.mkdir(parents=True, exist_ok=True)
-    names = report["classes"]
-    what = (f"{report['samples']} windows of {report['recordings']} recordings" if report["windows"]
-            else f"{report['samples']} recordings")
-    s = report["sample"]
-    title = f"{'window' if report['windows'] else 'test'} accuracy {100 * s['acc']:.1f} %, balanced {100 * s['macro_acc']:.1f} % ({what})"
-    paths = list(save_confusion_matrix(torch.tensor(s["confusion"]), names, folder, title=title))
-    if report["windows"]:
-        r = report["recording"]
-        title = (f"recording accuracy {100 * r['acc']:.1f} %, balanced {100 * r['macro_acc']:.1f} % "
-                 f"({report['recordings']} recordings, window probabilities averaged)")
-        paths += save_confusion_matrix(torch.tensor(r["confusion"]), names, folder, title=title,
-                                       stem="recording_confusion_matrix")
-    pred_csv = folder / "predictions.csv"
-    with pred_csv.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["name", "recording", "true", "predicted", *(f"p_{c}" for c in names)])
-        for row in report["predictions"]:
-            w.writerow([row["name"], row["recording"], row["true"], row["predicted"], *row["probs"]])
-    out = folder / "test_report.json"
-    out.write_text(json.dumps({k: v for k, v in report.items() if k != "predictions"}, indent=2) + "\n")
-    return (*paths, pred_csv, out)
-
-
-def save_confusion_matrix(
-    cm: torch.Tensor, class_names: list[str], folder: Path, *, title: str | None = None, stem: str = "confusion_matrix",
-) -> tuple[Path, Path]:
-    """Write ``<stem>.csv`` (rows = true, columns = predicted, then each class's accuracy) and ``<stem>.png``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    csv_path, png_path = folder / f"{stem}.csv", folder / f"{stem}.png"
-    accs = class_accuracies(cm)
-    with csv_path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["true \\ predicted", *class_names, "class accuracy"])
-        for name, row, acc in zip(class_names, cm.tolist(), accs, strict=True):
-            w.writerow([name, *row, "" if acc is None else f"{acc:.4f}"])
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = len(class_names)
-    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * n, 0.8 + 0.5 * n), dpi=120)
-    norm = cm.float() / cm.sum(1, keepdim=True).clamp_min(1)
-    ax.imshow(norm.numpy(), cmap="Blues", vmin=0, vmax=1)
-    for i in range(n):
-        for j in range(n):
-            v = int(cm[i, j])
-            if v:
-                ax.text(j, i, str(v), ha="center", va="center", fontsize=8, color="white" if norm[i, j] > 0.5 else "black")
-    ax.set_xticks(range(n), class_names, rotation=45, ha="right", fontsize=8)
-    ax.set_yticks(range(n), class_names, fontsize=8)
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("true")
-    if title is None:
-        acc = float(cm.diag().sum() / cm.sum().clamp_min(1))
-        title = f"test accuracy {100 * acc:.1f} %, balanced {100 * balanced_accuracy(cm):.1f} % ({int(cm.sum())} recordings)"
-    ax.set_title(title, fontsize=8, wrap=True)
-    fig.tight_layout()
-    fig.savefig(png_path)
-    plt.close(fig)
-    return csv_path, png_path

@@ -35,7 +35,7 @@ from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-from eventtransact.callbacks import RunCheckpoint, RunFolder
+from eventtransact.callbacks import RunCheckpoint, RunFolder, TestReport
 from eventtransact.checkpoint import CHECKPOINT_TYPES, read_checkpoint
 from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, EXIT_USAGE
 from eventtransact.data.base import EventDataModule
@@ -70,6 +70,7 @@ class EventTransActCLI(LightningCLI):
             }
         )
         parser.add_lightning_class_args(RunFolder, "run_folder")
+        parser.add_lightning_class_args(TestReport, "test_report")
         for source, target in (
             ("data.num_classes", "model.model.init_args.num_classes"),
             ("data.num_frames", "model.model.init_args.num_frames"),
