@@ -471,6 +471,29 @@ def _fill(paths: list[str], folder: str) -> None:
         ensure_cached(p, folder)
 
 
+def test_synthetic_recordings_are_cache_entries(tmp_path: Path) -> None:
+    from eventtransact.data import SyntheticGesturesDataModule
+    from eventtransact.data.cache import CacheWarning, cache_activity
+
+    dm = SyntheticGesturesDataModule(root=str(tmp_path), train_per_class=1, val_per_class=1, test_per_class=1,
+                                     sensor_size=(32, 32), duration_us=300_000)
+    before = cache_mod._DECODED[0]
+    with cache_activity(progress=False) as activity:
+        dm.prepare_data()
+        again = fill_cache(dm.recordings("train"), progress=False)
+    assert activity.decoded == 21 and cache_mod._DECODED[0] == before  # counted in the block, not per process
+    assert (again.decoded, again.cached, again.not_cacheable) == (0, 7, 0)
+    rec = dm.recordings("test")[2]
+    stream = rec.load()
+    assert Path(stream.source).parent == dm.cache_dir and Path(stream.source).with_suffix(".json").is_file()
+    assert stream.events.base is not None or isinstance(stream.events, np.memmap)  # memory-mapped
+    Path(stream.source).write_bytes(b"")  # damaged: generated again, the same events
+    with pytest.warns(CacheWarning, match="damaged cache entry"):
+        regenerated = rec.load()
+    np.testing.assert_array_equal(regenerated.events, pickle.loads(pickle.dumps(rec.load))().events)
+    assert len(regenerated) == stream.meta["n_events"]
+
+
 def test_cache_concurrent_fillers(shared_data: Path, tmp_path: Path) -> None:
     paths = [str(shared_data / "nmnist_small" / f"{i}.bs2") for i in range(1, 7)]
     folder = str(tmp_path / "cache")

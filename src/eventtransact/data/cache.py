@@ -18,8 +18,13 @@ The default cache (``cache_dir: auto``) is the user's cache folder (:func:`user_
 folder inside a data set (which may be shared or read-only); entries are keyed by the source's absolute
 path, so one folder serves every data set.
 
+Generated recordings (the synthetic data set) use the same entries, keyed by their generator's arguments
+instead of a file (:class:`GeneratedSource`). Loaders are small frozen dataclasses (:class:`CachedSource`,
+:class:`GeneratedSource`), picklable for DataLoader workers. What the cache did (files decoded) and
+whether its progress bars show is scoped to a :func:`cache_activity` block, not kept per process.
+
 ``eventtransact cache --config CFG [--data.root PATH]`` fills the cache of a configured data set ahead
-of training (:func:`main`).
+of training (:mod:`eventtransact.commands.cache`, through :func:`fill_cache`).
 """
 
 from __future__ import annotations
@@ -32,7 +37,9 @@ import sys
 import threading
 import uuid
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -53,10 +60,46 @@ CHECK_BYTES = 8192
 AUTO = "auto"
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-#: Files decoded into a cache by this process (read by the `cache` command's report).
+#: Legacy per-process counter and switch, read and set by ``commands/cache.py`` until it uses
+#: :func:`cache_activity` (outside such a block the cache counts here and honours the switch).
 _DECODED = [0]
-#: Progress bars on (the `cache` command's --no-progress turns them off for the whole run).
 _PROGRESS = [True]
+
+
+@dataclass
+class CacheActivity:
+    """What the cache did inside one :func:`cache_activity` block: entries written (``decoded``), and
+    whether progress bars show (``progress``)."""
+
+    progress: bool = True
+    decoded: int = 0
+
+
+_ACTIVITY: ContextVar[CacheActivity | None] = ContextVar("eventtransact_cache_activity", default=None)
+
+
+@contextmanager
+def cache_activity(progress: bool = True) -> Iterator[CacheActivity]:
+    """Count the entries written in this block (this thread or task) and switch its progress bars."""
+    activity = CacheActivity(progress=progress)
+    token = _ACTIVITY.set(activity)
+    try:
+        yield activity
+    finally:
+        _ACTIVITY.reset(token)
+
+
+def _count_written() -> None:
+    activity = _ACTIVITY.get()
+    if activity is None:
+        _DECODED[0] += 1
+    else:
+        activity.decoded += 1
+
+
+def _progress_on() -> bool:
+    activity = _ACTIVITY.get()
+    return _PROGRESS[0] if activity is None else activity.progress
 
 
 class CacheWarning(UserWarning):
@@ -261,6 +304,34 @@ def _info_of(stream: EventStream, src: Path, st: os.stat_result) -> dict:
     }
 
 
+def _lookup(npy: Path, of: str) -> CacheEntry | None:
+    """The valid entry at ``npy``, else ``None`` (a damaged one is a :class:`CacheWarning` naming ``of``)."""
+    if not npy.exists():
+        return None
+    info = _read_info(npy.with_suffix(".json"))
+    problem = "its .json is missing or unreadable" if info is None else entry_problem(npy, info)
+    if problem is None:
+        return CacheEntry(npy, info, decoded=False)
+    warnings.warn(CacheWarning(f"damaged cache entry {npy} of {of}: {problem}; decoding {of} again"), stacklevel=3)
+    return None
+
+
+def _store(npy: Path, stream: EventStream, info: dict) -> CacheEntry:
+    """Write the events of ``stream`` as the entry ``npy`` with its ``.json`` facts ``info`` (both atomic)."""
+    npy.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _write_temp(npy, partial(_write_npy, np.ascontiguousarray(stream.events)))
+    try:
+        info["npy_bytes"], info["npy_checksum"] = _fingerprint(tmp)
+        # the .json first: whoever sees the .npy finds its .json
+        _atomic_write(npy.with_suffix(".json"), partial(_write_bytes, json.dumps(info, indent=1).encode()))
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _commit(tmp, npy)
+    _count_written()
+    return CacheEntry(npy, info, decoded=True)
+
+
 def ensure_cached(
     path: str | os.PathLike,
     cache_dir: str | os.PathLike,
@@ -281,33 +352,36 @@ def ensure_cached(
     for _attempt in range(3):
         st = src.stat()
         stem, prefix = _entry_stem(src, st, options)
-        npy, meta = folder / f"{stem}.npy", folder / f"{stem}.json"
-        if npy.exists():
-            info = _read_info(meta)
-            problem = "its .json is missing or unreadable" if info is None else entry_problem(npy, info)
-            if problem is None:
-                return CacheEntry(npy, info, decoded=False)
-            warnings.warn(CacheWarning(f"damaged cache entry {npy} of {src}: {problem}; decoding {src} again"),
-                          stacklevel=2)
+        npy = folder / f"{stem}.npy"
+        entry = _lookup(npy, str(src))
+        if entry is not None:
+            return entry
         stream = read_events(src, format=format, sensor_size=sensor_size, sort=sort, allow_empty=allow_empty)
         st2 = src.stat()
         if (st2.st_size, st2.st_mtime_ns) != (st.st_size, st.st_mtime_ns):
             continue  # the file changed while it was read: decode it again
-        info = _info_of(stream, src, st)
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = _write_temp(npy, partial(_write_npy, np.ascontiguousarray(stream.events)))
-        try:
-            info["npy_bytes"], info["npy_checksum"] = _fingerprint(tmp)
-            # the .json first: whoever sees the .npy finds its .json
-            _atomic_write(meta, partial(_write_bytes, json.dumps(info, indent=1).encode()))
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        _commit(tmp, npy)
+        entry = _store(npy, stream, _info_of(stream, src, st))
         _remove_stale(folder, prefix, prefix + stem[len(prefix):].split("-")[0])
-        _DECODED[0] += 1
-        return CacheEntry(npy, info, decoded=True)
+        return entry
     raise OSError(f"{src}: the file kept changing while it was decoded; not cached")
+
+
+def _generated_npy(key: str, name: str, cache_dir: str | os.PathLike) -> Path:
+    return Path(cache_dir) / f"{_SAFE.sub('_', name)[:60]}-{_digest([key, ENTRY_VERSION], 16)}.npy"
+
+
+def ensure_generated(make: Callable[[], EventStream], key: str, name: str, cache_dir: str | os.PathLike) -> CacheEntry:
+    """The entry of a generated recording: ``make()`` is called once, on a miss; ``key`` (a string naming
+    the generator's version and arguments) and ``name`` (for the file name) identify it."""
+    npy = _generated_npy(key, name, cache_dir)
+    entry = _lookup(npy, name)
+    if entry is not None:
+        return entry
+    stream = make()
+    info = {"source": name, "generator": key, "format": None,
+            "sensor_size": [int(stream.sensor_size[0]), int(stream.sensor_size[1])],
+            "n_events": len(stream), "t_start": stream.t_start, "t_end": stream.t_end}
+    return _store(npy, stream, info)
 
 
 def is_cached(
@@ -374,6 +448,55 @@ def source_info(
     return _info_of(read_events(src, **kw), src, src.stat())
 
 
+@dataclass(frozen=True)
+class CachedSource:
+    """A picklable zero-argument loader of a recording file through the cache (:func:`load_source`)."""
+
+    path: str
+    cache_dir: str | None
+    format: str | None = None
+    sensor_size: tuple[int, int] | None = None
+    sort: bool = False
+    allow_empty: bool = False
+
+    def __call__(self) -> EventStream:
+        return load_source(self.path, self.cache_dir, self.format, self.sensor_size, self.sort, self.allow_empty)
+
+    def ensure(self) -> CacheEntry | None:
+        """The valid cache entry, decoding the file on a miss (``None`` when the cache is off)."""
+        if self.cache_dir is None:
+            return None
+        kw = {"format": self.format, "sensor_size": self.sensor_size, "sort": self.sort, "allow_empty": self.allow_empty}
+        return ensure_cached(self.path, self.cache_dir, **kw)
+
+
+@dataclass(frozen=True)
+class GeneratedSource:
+    """A picklable zero-argument loader of a generated recording through the cache
+    (:func:`ensure_generated`): ``make`` must be picklable too (e.g. a ``functools.partial``)."""
+
+    make: Callable[[], EventStream]
+    key: str
+    name: str
+    cache_dir: str
+
+    def __call__(self) -> EventStream:
+        entry = self.ensure()
+        try:
+            events = _map(entry)
+        except (OSError, ValueError, EOFError) as err:  # damaged after the check: drop it and make it again
+            warnings.warn(CacheWarning(f"damaged cache entry {entry.events_path} of {self.name}: {err}"), stacklevel=2)
+            entry.events_path.unlink(missing_ok=True)
+            entry = self.ensure()
+            events = _map(entry)
+        return EventStream(events=events, sensor_size=entry.sensor_size, source=str(entry.events_path),
+                           meta=dict(entry.info))
+
+    def ensure(self) -> CacheEntry:
+        """The valid cache entry, generating the recording on a miss."""
+        return ensure_generated(self.make, self.key, self.name, self.cache_dir)
+
+
 def cached_loader(
     path: str | os.PathLike,
     cache_dir: str | os.PathLike | None,
@@ -382,13 +505,11 @@ def cached_loader(
     sensor_size: Sequence[int] | None = None,
     sort: bool = False,
     allow_empty: bool = False,
-) -> partial:
+) -> CachedSource:
     """A picklable zero-argument loader of ``path`` through the cache (for :class:`Recording`)."""
     size = None if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
-    return partial(
-        load_source, str(Path(path).expanduser().absolute()), None if cache_dir is None else str(cache_dir),
-        format, size, bool(sort), bool(allow_empty),
-    )
+    return CachedSource(str(Path(path).expanduser().absolute()), None if cache_dir is None else str(cache_dir),
+                        format, size, bool(sort), bool(allow_empty))
 
 
 # -- filling -----------------------------------------------------------------------------------
@@ -408,50 +529,62 @@ class FillReport:
         return self.decoded + self.cached
 
 
-def _cache_args(load) -> tuple | None:
-    """The :func:`load_source` arguments of a cache-backed loader, else ``None``. A wrapper
-    ``partial(f, inner_loader, ...)`` (e.g. a crop) is looked through."""
+def cache_source(load) -> CachedSource | GeneratedSource | None:
+    """The cache-backed source of a recording's loader, else ``None``; a wrapper ``partial(f, inner_loader,
+    ...)`` (e.g. a crop) is looked through. A file source with the cache off is not cache-backed."""
     while isinstance(load, partial):
-        if load.func is load_source and not load.keywords:
-            args = load.args + (None, None, False, False)[len(load.args) - 2 :]
-            return args if args[1] is not None else None
         load = load.args[0] if load.args and callable(load.args[0]) else None
+    if isinstance(load, GeneratedSource) or (isinstance(load, CachedSource) and load.cache_dir is not None):
+        return load
     return None
 
 
+def _source_key(source: CachedSource | GeneratedSource) -> tuple:
+    if isinstance(source, GeneratedSource):
+        return ("generated", source.key, source.name, source.cache_dir)
+    return ("file", source.path, source.cache_dir, source.format, source.sensor_size, source.sort, source.allow_empty)
+
+
+def _is_cached(source: CachedSource | GeneratedSource) -> bool:
+    if isinstance(source, GeneratedSource):
+        npy = _generated_npy(source.key, source.name, source.cache_dir)
+        info = _read_info(npy.with_suffix(".json")) if npy.exists() else None
+        return info is not None and entry_problem(npy, info) is None
+    kw = {"format": source.format, "sensor_size": source.sensor_size, "sort": source.sort,
+          "allow_empty": source.allow_empty}
+    return is_cached(source.path, source.cache_dir, **kw)
+
+
 def fill_cache(recordings: Iterable, *, progress: bool = True, desc: str = "decoding into the cache") -> FillReport:
-    """Decode every cache-backed source of ``recordings`` (each once, however many samples share it).
+    """Write the cache entry of every cache-backed source of ``recordings`` (each once, however many samples
+    share it): files are decoded, generated recordings generated.
 
     ``recordings``: :class:`~eventtransact.data.dataset.Recording` s (or anything with a ``load``);
-    loaders that are not :func:`cached_loader` s are counted, not called. Shows a tqdm progress bar.
+    loaders that are not cache-backed (:func:`cache_source`) are counted, not called. Shows a tqdm
+    progress bar (off with ``progress=False`` or in a ``cache_activity(progress=False)`` block).
     """
-    sources: dict[tuple, None] = {}
+    sources: dict[tuple, CachedSource | GeneratedSource] = {}
     other = 0
     for rec in recordings:
-        args = _cache_args(getattr(rec, "load", None))
-        if args is None:
+        source = cache_source(getattr(rec, "load", None))
+        if source is None:
             other += 1
         else:
-            sources.setdefault(args, None)
+            sources.setdefault(_source_key(source), source)
     from tqdm.auto import tqdm
 
     decoded = cached = events = 0
     todo = []
-    for args in sources:
-        path, folder, fmt, size, sort, allow_empty = args
-        kw = {"format": fmt, "sensor_size": size, "sort": sort, "allow_empty": bool(allow_empty)}
-        if is_cached(path, folder, **kw):
+    for source in sources.values():
+        if _is_cached(source):
             cached += 1
-            events += int(ensure_cached(path, folder, **kw).info.get("n_events", 0))
+            events += int(source.ensure().info.get("n_events", 0))
         else:
-            todo.append((path, folder, kw))
-    for path, folder, kw in tqdm(todo, desc=desc, unit="file", disable=not (progress and _PROGRESS[0]) or not todo,
-                      file=sys.stderr):
-        entry = ensure_cached(path, folder, **kw)
+            todo.append(source)
+    for source in tqdm(todo, desc=desc, unit="file", disable=not (progress and _progress_on()) or not todo,
+                       file=sys.stderr):
+        entry = source.ensure()
         decoded += entry.decoded
         cached += not entry.decoded
         events += int(entry.info.get("n_events", 0))
     return FillReport(decoded=decoded, cached=cached, not_cacheable=other, events=events)
-
-
-# -- the `eventtransact cache` command ---------------------------------------------------------

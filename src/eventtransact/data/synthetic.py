@@ -1,20 +1,19 @@
 """The embedded default data set: synthetic DVS gesture recordings from the simulator.
 
-Recordings are generated once (``prepare_data``), deterministically from fixed per-split seeds, and
-cached as ``.npy`` event files under ``root``; later runs and DataLoader workers memory-map them.
+Recordings are generated once (``prepare_data``), deterministically from fixed per-split seeds, into the
+event cache (:class:`~eventtransact.data.cache.GeneratedSource`: the same checked, atomically written
+entries as decoded files) under ``root``; later runs and DataLoader workers memory-map them.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
+from functools import partial
 from pathlib import Path
 
-import numpy as np
-
 from eventtransact.data.base import EventDataModule
-from eventtransact.data.dataset import Recording, cached_recording
+from eventtransact.data.cache import GeneratedSource, fill_cache
+from eventtransact.data.dataset import Recording
 from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture
 
 #: Bump when the simulator's output changes, so old caches are not reused.
@@ -62,31 +61,22 @@ class SyntheticGesturesDataModule(EventDataModule):
         base = self.sim_seed * 10_000_000 + _SPLIT_OFFSET[split]
         return [(i % len(self.classes), base + i) for i in range(n)]
 
-    def _path(self, label: int, seed: int) -> Path:
+    @property
+    def cache_dir(self) -> Path:
+        """The event cache folder of the generated recordings (one per sensor size under ``root``)."""
+        return self.root / f"{self.sensor_size[0]}x{self.sensor_size[1]}"
+
+    def _source(self, label: int, seed: int) -> GeneratedSource:
+        """The cache-backed loader of recording (label, seed): generated on first use."""
+        make = partial(simulate_gesture, label, seed, sensor_size=self.sensor_size, duration_us=self.duration_us)
         key = json.dumps([SIMULATOR_VERSION, label, seed, self.sensor_size, self.duration_us])
-        digest = hashlib.sha1(key.encode()).hexdigest()[:12]
-        return self.root / f"{self.sensor_size[0]}x{self.sensor_size[1]}" / f"{self.classes[label]}_{seed}_{digest}.npy"
+        return GeneratedSource(make, key, f"{self.classes[label]}_{seed}", str(self.cache_dir))
 
     def prepare_data(self) -> None:
         """Generate (once) and cache every split's recordings, with a progress bar."""
-        todo = [(lab, s) for split in ("train", "val", "test") for lab, s in self._specs(split) if not self._path(lab, s).exists()]
-        if not todo:
-            return
-        from tqdm.auto import tqdm
-
-        for label, seed in tqdm(todo, desc=f"simulating recordings into {self.root}", unit="rec"):
-            stream = simulate_gesture(label, seed, sensor_size=self.sensor_size, duration_us=self.duration_us)
-            path = self._path(label, seed)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
-            np.save(tmp, stream.events)
-            os.replace(tmp, path)  # atomic: concurrent writers never leave a half-written file
+        recs = [r for split in ("train", "val", "test") for r in self.recordings(split)]
+        fill_cache(recs, desc=f"simulating recordings into {self.root}")
 
     def recordings(self, split: str) -> list[Recording]:
-        recs = []
-        for label, seed in self._specs(split):
-            path = self._path(label, seed)
-            if not path.exists():
-                self.prepare_data()
-            recs.append(cached_recording(str(path), self.sensor_size, label, f"{self.classes[label]}_{seed}"))
-        return recs
+        return [Recording(self._source(label, seed), label, f"{self.classes[label]}_{seed}")
+                for label, seed in self._specs(split)]
