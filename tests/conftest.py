@@ -25,22 +25,28 @@ def _isolated_user_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.getbasetemp() / "xdg_cache"))
 
 
+def _tiny_data(tmp: Path, prefix: str) -> list[str]:
+    """configs/synthetic.yaml's data module shrunk to 7 recordings of 32x32 per split (under ``tmp``), as
+    ``PREFIX<key>=<value>`` options (``--data.init_args.`` for LightningCLI, ``--data.`` for the commands)."""
+    keys = [f"root={tmp / 'cache'}", "sensor_size=[32, 32]", "train_per_class=1", "val_per_class=1",
+            "test_per_class=1", "num_workers=0", "frames.img_size=32", "frames.n_frames=4"]
+    return [prefix + k for k in keys]
+
+
 def _tiny_overrides(tmp: Path) -> list[str]:
     """Shrink configs/synthetic.yaml so a run takes seconds (recordings and runs under ``tmp``)."""
     return [
-        f"--data.init_args.root={tmp / 'cache'}",
-        "--data.init_args.sensor_size=[32, 32]",
-        "--data.init_args.train_per_class=1",
-        "--data.init_args.val_per_class=1",
-        "--data.init_args.test_per_class=1",
+        *_tiny_data(tmp, "--data.init_args."),
         "--data.init_args.batch_size=4",
-        "--data.init_args.num_workers=0",
-        "--data.init_args.frames.img_size=32",
-        "--data.init_args.frames.n_frames=4",
         f"--trainer.logger.init_args.save_dir={tmp / 'runs'}",
         "--trainer.enable_progress_bar=false",
         "--trainer.enable_model_summary=false",
     ]
+
+
+def _tiny_data_options(tmp: Path) -> list[str]:
+    """The commands' ``--data.*`` options of the tiny data module, with 600 ms recordings."""
+    return [*_tiny_data(tmp, "--data."), "--data.duration_us=600000"]
 
 
 @pytest.fixture(scope="session")
@@ -54,3 +60,10 @@ def tiny_overrides() -> Callable[[Path], list[str]]:
     """``tiny_overrides(tmp)``: the command-line overrides that shrink configs/synthetic.yaml to a run of
     seconds, with its recordings and run folders under ``tmp``."""
     return _tiny_overrides
+
+
+@pytest.fixture(scope="session")
+def tiny_data() -> Callable[[Path], list[str]]:
+    """``tiny_data(tmp)``: the ``--data.*`` options (for ``show``, ``show-clip``, ...) of the tiny synthetic
+    data module, recordings of 600 ms under ``tmp``."""
+    return _tiny_data_options

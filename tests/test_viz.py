@@ -33,21 +33,6 @@ CONFIG = REPO / "configs" / "synthetic.yaml"
 BG = tuple(int(round(255 * v)) for v in render.BACKGROUND)
 
 
-def _tiny_data(tmp: Path) -> list[str]:
-    """Data settings that make configs/synthetic.yaml's data module tiny (7 short recordings per split)."""
-    return [
-        f"--data.root={tmp / 'cache'}",
-        "--data.sensor_size=[32, 32]",
-        "--data.duration_us=600000",
-        "--data.train_per_class=1",
-        "--data.val_per_class=1",
-        "--data.test_per_class=1",
-        "--data.num_workers=0",
-        "--data.frames.n_frames=4",
-        "--data.frames.img_size=32",
-    ]
-
-
 def _png_size(path: Path) -> tuple[int, int]:
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
     with Image.open(path) as im:
@@ -215,28 +200,28 @@ def test_show_checks_picture_options(synthetic_file, tmp_path, capsys, option, v
 
 
 # -- data modules: show --config, show-clip, show-errors -------------------------------------------
-def test_show_sample_of_a_data_module(tiny_cache, tmp_path):
+def test_show_sample_of_a_data_module(tiny_cache, tmp_path, tiny_data):
     out = tmp_path / "sample.png"
     assert show_main(["--config", str(CONFIG), "--index", "2", "--split", "test", "--out", str(out), "--frames", "6",
-                      *_tiny_data(tiny_cache)]) == 0
+                      *tiny_data(tiny_cache)]) == 0
     assert _png_size(out) == _grid_px(6, (32, 32))
 
 
-def test_show_clip_with_its_twin(tiny_cache, tmp_path):
+def test_show_clip_with_its_twin(tiny_cache, tmp_path, tiny_data):
     out = tmp_path / "clip.png"
     assert show_clip_main(["--config", str(CONFIG), "--index", "1", "--epoch", "3", "--out", str(out),
-                           *_tiny_data(tiny_cache)]) == 0
+                           *tiny_data(tiny_cache)]) == 0
     lay = render.twin_layout(4, (32, 32))
     assert _png_size(out) == (round(lay.width * render.DPI), round(lay.height * render.DPI))
     gif = tmp_path / "clip.gif"
-    assert show_clip_main(["--config", str(CONFIG), "--index", "1", "--out", str(gif), *_tiny_data(tiny_cache)]) == 0
+    assert show_clip_main(["--config", str(CONFIG), "--index", "1", "--out", str(gif), *tiny_data(tiny_cache)]) == 0
     frames = _gif_frames(gif)
     w = 32 + 2 + 32  # the view, a 2-pixel gap, the twin
     up = -(-512 // w)  # enlarged to >= 512 px wide
     assert len(frames) == 4 and frames[0].shape == (32 * up + render.gif_strip_px(w * up), w * up, 3)
 
 
-def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tiny_overrides):
+def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tiny_overrides, tiny_data):
     from eventtransact.lightning_cli import run_lightning_cli
 
     monkeypatch.chdir(tmp_path)
@@ -246,7 +231,7 @@ def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tin
     ckpt = next(tiny_cache.rglob("last.ckpt"))
     out = tmp_path / "errors.png"
     assert show_errors_main(["--ckpt_path", str(ckpt), "--config", str(CONFIG), "--max-clips", "3",
-                             "--out", str(out), *_tiny_data(tiny_cache)]) == 0
+                             "--out", str(out), *tiny_data(tiny_cache)]) == 0
     rows = (tmp_path / "errors.csv").read_text().splitlines()
     n_err = len(rows) - 1
     assert rows[0].startswith("index,name,true,predicted")
