@@ -22,12 +22,10 @@ by hand: ``eventtransact download dvs-gesture --ibm --root PATH`` prints what to
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import http.client
 import re
 import shutil
-import sys
 import tarfile
 import time
 import urllib.error
@@ -262,31 +260,3 @@ def ibm_instructions(root: str | Path) -> str:
         "(with trials_to_train.txt and trials_to_test.txt beside them). Then train with\n"
         f"  eventtransact fit --config configs/dvs_gesture_11.yaml --data.root {base} --data.layout ibm"
     )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``eventtransact download dvs-gesture --root PATH [--mirror URL] [--ibm]``."""
-    parser = argparse.ArgumentParser(
-        prog="eventtransact download",
-        description="Fetch a data set into the layout its data module reads. dvs-gesture: tonic's preprocessed "
-        "DVS128 Gesture archives (about 2.4 GB + 0.7 GB, md5-checked, resumable) unpacked to ROOT/DVSGesture; "
-        "afterwards train with --data.root ROOT.",
-    )
-    parser.add_argument("dataset", choices=["dvs-gesture"])
-    parser.add_argument("--root", required=True, help="the data folder (the data module's --data.root)")
-    parser.add_argument("--mirror", default=None, help="a base URL serving ibmGestureTrain.tar.gz and ibmGestureTest.tar.gz")
-    parser.add_argument("--ibm", action="store_true", help="print how to fetch the original IBM release by hand, download nothing")
-    parser.add_argument("--remove-archives", action="store_true", help="delete each .tar.gz once unpacked")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    if args.ibm:
-        print(ibm_instructions(args.root))
-        return 0
-    try:
-        base = download_dvs_gesture(args.root, mirror=args.mirror, keep_archives=not args.remove_archives,
-                                    progress=not args.no_progress)
-    except DownloadError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    print(f"DVS128 Gesture is in {base}; train with --data.root {Path(args.root).expanduser()}")
-    return 0
