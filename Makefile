@@ -32,13 +32,16 @@ bench: install
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
 	$(PY) benchmarks/summarize.py
 
-# The README's accuracy figures: make demo's (about 4 min) and the N-MNIST ablation (12 runs, about 80 min).
+# The README's accuracy figures: make demo's (a few minutes), the N-MNIST recipe against L_EC (10 fits, 5 paired
+# seeds) and the DVS128 leave-one-recording-out (8 fits; needs the DVS128 recordings beside the checkout).
 bench-results: install
 	$(PY) benchmarks/demo.py
 	$(PY) benchmarks/summarize.py
 
 ablation: install
-	$(PY) benchmarks/nmnist_ablation.py
+	$(PY) benchmarks/nmnist_ablation.py --seeds 0 1 2 3 4 --variants recipe lec_paper
+	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 --name dvs128_loro \
+		-- --data.init_args.root=../shared/data/dvs128_human_actions
 	$(PY) benchmarks/summarize.py
 
 bench-gpu: install
