@@ -33,7 +33,9 @@ bench: install
 	$(PY) benchmarks/summarize.py
 
 # The README's accuracy figures: make demo's (a few minutes), the N-MNIST recipe against L_EC (10 fits, 5 paired
-# seeds) and the DVS128 leave-one-recording-out (8 fits; needs the DVS128 recordings beside the checkout).
+# seeds; the N-MNIST samples are read from the folder beside the checkout, see the script) and the DVS128
+# leave-one-recording-out (8 fits) on the folder DVS128_ROOT of those 8 recordings (not shipped).
+DVS128_ROOT ?= $(error set DVS128_ROOT=PATH, the folder of the 8 DVS128 recordings)
 bench-results: install
 	$(PY) benchmarks/demo.py
 	$(PY) benchmarks/summarize.py
@@ -41,7 +43,7 @@ bench-results: install
 ablation: install
 	$(PY) benchmarks/nmnist_ablation.py --seeds 0 1 2 3 4 --variants recipe lec_paper
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 --name dvs128_loro \
-		-- --data.init_args.root=../shared/data/dvs128_human_actions
+		-- --data.init_args.root=$(DVS128_ROOT)
 	$(PY) benchmarks/summarize.py
 
 bench-gpu: install

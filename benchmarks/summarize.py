@@ -14,6 +14,7 @@ from _support import read_confusion
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
+SHARED_DVS128 = "../shared/data/dvs128_human_actions"
 
 
 def _load(name: str) -> dict | None:
@@ -65,7 +66,8 @@ def ablation(name: str) -> str | None:
     table = md.read_text().split("\n\n", 2)[-1].split("\nPer run:")[0].strip()
     load = d.get("load_average_at_end")
     load_text = f", load average {load[0]:.1f} when it ended" if load else ""
-    return (f"Measured by `{d['command']}` on {_machine(d['machine'])}, {d['date']}{load_text}; tested checkpoint: "
+    command = d["command"].replace(SHARED_DVS128, "DVS128_ROOT")  # the developers' copy: users have their own
+    return (f"Measured by `{command}` on {_machine(d['machine'])}, {d['date']}{load_text}; tested checkpoint: "
             f"{d.get('checkpoint', 'best')} (all runs: `benchmarks/results/{name}.md`):\n\n{table}")
 
 

@@ -25,16 +25,12 @@ def main(argv: list[str]) -> int:
     name = type(dm).__name__
     before = cache._DECODED[0]
     cache._PROGRESS[0] = not args.no_progress
-    try:
-        dm.prepare_data()
-        counts = []
-        for split in args.splits:
-            recs = dm.recordings(split)
-            counts.append((split, len(recs), cache.fill_cache(recs, progress=not args.no_progress,
-                                                              desc=f"{split}: decoding")))
-    except NotImplementedError as err:
-        print(f"{name}: nothing to cache ({err})")
-        return 0
+    dm.prepare_data()
+    counts = []
+    for split in args.splits:
+        recs = dm.recordings(split)
+        counts.append((split, len(recs), cache.fill_cache(recs, progress=not args.no_progress,
+                                                          desc=f"{split}: decoding")))
     for split, n, report in counts:
         extra = f", {report.not_cacheable} not backed by the cache" if report.not_cacheable else ""
         print(f"{name} {split}: {n} samples from {report.sources} files ({report.events:,} events{extra})")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -34,17 +33,6 @@ class Recording:
     name: str
     t_range: tuple[int, int] | None = None
     group: str | None = None
-
-
-def load_cached_events(path: str, sensor_size: tuple[int, int], source: str | None = None) -> EventStream:
-    """Memory-map an event array written by this project (already validated when it was written)."""
-    events = np.load(path, mmap_mode="r")
-    return EventStream(events=events, sensor_size=tuple(sensor_size), source=source or path)
-
-
-def cached_recording(path: str, sensor_size: tuple[int, int], label: int, name: str, **kw) -> Recording:
-    """A :class:`Recording` that memory-maps a cached ``.npy`` event file."""
-    return Recording(partial(load_cached_events, str(path), tuple(sensor_size)), label, name, **kw)
 
 
 def _slice_time(events: np.ndarray, lo: float, hi: float) -> np.ndarray:
