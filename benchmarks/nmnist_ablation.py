@@ -11,6 +11,17 @@ They are laid out as ``Train/`` (ids 1-800; the data module holds a validation s
 * ``lec_paper_small``: Eq. 2 with ``alpha = 0.1`` (its pull scaled down towards the cross-entropy's);
 * ``lec_released_batch``: NT-Xent with the frames of every clip in the batch as negatives.
 
+Recipe changes, one at a time against ``recipe`` (run them with ``--dev``, so that no choice of the
+recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the development ids 641-800):
+
+* ``epochs50``: 50 epochs instead of 25;
+* ``affine``: the events themselves moved (``domain: events``): crops keeping 80-100 % of the area
+  (a zoom of up to 1.12x), rotations up to 10 degrees, besides the shifts;
+* ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (48-96-192-256);
+* ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
+* ``no_smoothing``: label smoothing off;
+* ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
+
 The ``L_EC`` variants log the gradient norms of both loss terms at the spatial encoder.
 
 Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
@@ -37,18 +48,29 @@ VARIANTS = {
     "lec_released": ["--model.alpha=1", "--model.loss_variant=released", *_DIAG],
     "lec_paper_small": ["--model.alpha=0.1", *_DIAG],
     "lec_released_batch": ["--model.alpha=1", "--model.loss_variant=released_batch", *_DIAG],
+    "epochs50": ["--trainer.max_epochs=50"],
+    "affine": ["--data.init_args.spatial.domain=events", "--data.init_args.spatial.scale=[0.8,1.0]",
+               "--data.init_args.spatial.rotate=10"],
+    "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],
+    "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
+            "--trainer.callbacks.decay=0.99"],
+    "no_smoothing": ["--model.label_smoothing=0"],
 }
+VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
+DEV_IDS = (range(1, 641), range(641, 801))  # the development protocol: ids 801-1000 are not read
+TEST_IDS = (range(1, 801), range(801, 1001))
 
 
-def make_tree(dest: Path) -> Path:
-    """``dest/Train`` = ids 1-800, ``dest/Test`` = ids 801-1000 (symlinks to the shared files)."""
+def make_tree(dest: Path, ids: tuple[range, range] = TEST_IDS) -> Path:
+    """``dest/Train`` = ids 1-800, ``dest/Test`` = ids 801-1000 (symlinks to the shared files); with
+    ``ids = DEV_IDS`` Train = 1-640 and Test = 641-800."""
     from eventtransact.data.nmnist import nmnist_tree_from_list
 
     if not SHARED.is_dir():
         raise FileNotFoundError(f"N-MNIST subset not found at {SHARED} (this benchmark reads ../shared/data)")
     labels = SHARED / "train1K.txt"
-    nmnist_tree_from_list(SHARED, labels, dest, split="Train", ids=list(range(1, 801)))
-    nmnist_tree_from_list(SHARED, labels, dest, split="Test", ids=list(range(801, 1001)))
+    nmnist_tree_from_list(SHARED, labels, dest, split="Train", ids=list(ids[0]))
+    nmnist_tree_from_list(SHARED, labels, dest, split="Test", ids=list(ids[1]))
     return dest
 
 
@@ -89,28 +111,33 @@ def main() -> None:
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "nmnist_ablation")
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
     parser.add_argument("--results", type=Path, default=RESULTS, help="folder for nmnist_ablation.md/.json")
+    parser.add_argument("--dev", action="store_true",
+                        help="development protocol: train on ids 1-640, test on 641-800 (for choosing a recipe)")
+    parser.add_argument("--name", default=None, help="results name (default nmnist_ablation, nmnist_dev with --dev)")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--render", action="store_true", help="only recompute the tables from the results file")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
+    name = args.name or ("nmnist_dev" if args.dev else "nmnist_ablation")
+    ids = DEV_IDS if args.dev else TEST_IDS
     if args.render:
-        _ablation().render(args.results, "nmnist_ablation")
-        add_gap(args.results / "nmnist_ablation.json")
-        print((args.results / "nmnist_ablation.md").read_text())
+        _ablation().render(args.results, name)
+        add_gap(args.results / f"{name}.json")
+        print((args.results / f"{name}.md").read_text())
         return
     if args.make_tree:
-        print(f"N-MNIST tree: {make_tree(args.make_tree)}")
+        print(f"N-MNIST tree: {make_tree(args.make_tree, ids)}")
         return
-    root = make_tree(args.workdir / "N-MNIST")
+    root = make_tree(args.workdir / ("N-MNIST-dev" if args.dev else "N-MNIST"), ids)
     extra = [f"--data.init_args.root={root}", f"--data.init_args.cache_dir={args.workdir / 'cache'}", *args.extra]
     command = "python benchmarks/nmnist_ablation.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:] if a != "--resume")
     args.results.mkdir(parents=True, exist_ok=True)
     ab = _ablation()
-    ab.run_all(CONFIG, {v: VARIANTS[v] for v in args.variants}, args.seeds, None, "nmnist_ablation", extra,
-               args.workdir, args.results, "best", args.resume, command)
-    add_gap(args.results / "nmnist_ablation.json")
-    print((args.results / "nmnist_ablation.md").read_text())
+    ab.run_all(CONFIG, {v: VARIANTS[v] for v in args.variants}, args.seeds, None, name, extra,
+               args.workdir / name, args.results, "best", args.resume, command)
+    add_gap(args.results / f"{name}.json")
+    print((args.results / f"{name}.md").read_text())
 
 
 def add_gap(path: Path) -> None:

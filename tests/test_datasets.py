@@ -259,6 +259,7 @@ def test_nepic_mapping_protocols_and_classes(nepic_tree: Path, shared_data: Path
         vids = {s: {Path(g.folder).name for g in dm.segments(s)} for s in ("train", "val")}
         assert vids["train"] and vids["val"] and not vids["train"] & vids["val"]  # validation by video
         assert vids["train"] | vids["val"] == set(train["video_id"])
+    dm.setup("test")  # the voxel grids' size is read in setup (prepare_data assigns nothing)
     assert dm.sensor_size == (16, 16) and dm.in_chans == 3 and dm.num_classes == 8
     with pytest.raises(ValueError, match="in_chans"):
         NEPICKitchensDataModule(root=str(nepic_tree), frames=FrameSpec(in_chans=2))
@@ -477,11 +478,11 @@ def test_synthetic_recordings_are_cache_entries(tmp_path: Path) -> None:
 
     dm = SyntheticGesturesDataModule(root=str(tmp_path), train_per_class=1, val_per_class=1, test_per_class=1,
                                      sensor_size=(32, 32), duration_us=300_000)
-    before = cache_mod._DECODED[0]
     with cache_activity(progress=False) as activity:
         dm.prepare_data()
         again = fill_cache(dm.recordings("train"), progress=False)
-    assert activity.decoded == 21 and cache_mod._DECODED[0] == before  # counted in the block, not per process
+    assert activity.decoded == 21  # counted in the block
+    assert not any(isinstance(v, list) for k, v in vars(cache_mod).items() if k.startswith("_") and k.isupper())
     assert (again.decoded, again.cached, again.not_cacheable) == (0, 7, 0)
     rec = dm.recordings("test")[2]
     stream = rec.load()
@@ -531,3 +532,40 @@ def test_cache_dir_resolution_and_command(shared_data: Path, tmp_path: Path, mon
     assert "EventFolderDataModule train:" in out and "EventFolderDataModule test:" in out
     assert cli_main(["cache", "--config", str(cfg)]) == 2  # the configured root does not exist: a user error
     assert "no data at" in capsys.readouterr().err
+
+
+# -- Lightning's rule: prepare_data assigns no state -------------------------------------------
+
+
+def _state(dm) -> dict[str, str]:
+    return {k: repr(v) for k, v in vars(dm).items() if k != "_hparams_initial"}
+
+
+def _check_prepare_assigns_nothing(dm) -> None:
+    before = _state(dm)
+    dm.prepare_data()
+    assert _state(dm) == before  # Lightning runs prepare_data on one process only
+    dm.setup("fit")  # setup builds what prepare_data checked
+    assert dm.datasets["train"] is not None
+
+
+def test_prepare_data_assigns_nothing_folder_nmnist_synthetic(shared_data: Path, tmp_path: Path) -> None:
+    from eventtransact.data import EventFolderDataModule, SyntheticGesturesDataModule
+
+    src = shared_data / "nmnist_small"
+    root = nmnist_tree_from_list(src, src / "train1K.txt", tmp_path / "N-MNIST", "Train", ids=list(range(1, 41)))
+    nmnist_tree_from_list(src, src / "train1K.txt", root, "Test", ids=list(range(901, 921)))
+    _check_prepare_assigns_nothing(NMNISTDataModule(root=str(root), val_fraction=0.3, frames=SMALL,
+                                                    cache_dir=str(tmp_path / "c1")))
+    _check_prepare_assigns_nothing(EventFolderDataModule(root=str(root / "Train"), val_fraction=0.3, frames=SMALL,
+                                                         sensor_size=(34, 34), cache_dir=str(tmp_path / "c2")))
+    _check_prepare_assigns_nothing(EventFolderDataModule(root=str(root / "Train"), val_fraction=0.3, frames=SMALL,
+                                                         cache_dir=str(tmp_path / "c2")))
+    _check_prepare_assigns_nothing(SyntheticGesturesDataModule(root=str(tmp_path / "syn"), train_per_class=1,
+                                                               val_per_class=1, test_per_class=1, sensor_size=(32, 32),
+                                                               duration_us=300_000, frames=SMALL))
+
+
+def test_prepare_data_assigns_nothing_dvs_gesture_nepic(ibm_tree: Path, nepic_tree: Path, tmp_path: Path) -> None:
+    _check_prepare_assigns_nothing(DVSGestureDataModule(root=str(ibm_tree), cache_dir=str(tmp_path), frames=SMALL))
+    _check_prepare_assigns_nothing(NEPICKitchensDataModule(root=str(nepic_tree), val_fraction=0.34))

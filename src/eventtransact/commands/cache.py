@@ -23,14 +23,13 @@ def main(argv: list[str]) -> int:
     args, rest = pre.parse_known_args(argv)
     dm = load_data_module(args.config, rest)
     name = type(dm).__name__
-    before = cache._DECODED[0]
-    cache._PROGRESS[0] = not args.no_progress
-    dm.prepare_data()
-    counts = []
-    for split in args.splits:
-        recs = dm.recordings(split)
-        counts.append((split, len(recs), cache.fill_cache(recs, progress=not args.no_progress,
-                                                          desc=f"{split}: decoding")))
+    with cache.cache_activity(progress=not args.no_progress) as activity:
+        dm.prepare_data()
+        counts = []
+        for split in args.splits:
+            recs = dm.recordings(split)
+            counts.append((split, len(recs), cache.fill_cache(recs, progress=not args.no_progress,
+                                                              desc=f"{split}: decoding")))
     for split, n, report in counts:
         extra = f", {report.not_cacheable} not backed by the cache" if report.not_cacheable else ""
         print(f"{name} {split}: {n} samples from {report.sources} files ({report.events:,} events{extra})")
@@ -38,5 +37,5 @@ def main(argv: list[str]) -> int:
     if folder is None:
         print(f"{name}: the event cache is off (cache_dir: null); nothing was written")
     else:
-        print(f"cache folder: {folder} ({cache._DECODED[0] - before} files decoded now, the rest were cached)")
+        print(f"cache folder: {folder} ({activity.decoded} files decoded now, the rest were cached)")
     return 0

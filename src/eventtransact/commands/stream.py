@@ -16,6 +16,9 @@ from typing import TextIO
 from eventtransact.commands import checks
 from eventtransact.commands.errors import UserError
 
+#: The recogniser's default backend (the fastest one whose probabilities stay within float32 rounding).
+DEFAULT_BACKEND = "torch"
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -50,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--on-gap", choices=("error", "reset"), default="error",
                         help="at an out-of-order event or a gap: stop with an error, or start a new segment")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+    parser.add_argument("--backend", choices=("torch", "bf16", "onnx"), default=DEFAULT_BACKEND,
+                        help="where the model runs: torch (float32), bf16 (bfloat16 autocast) or onnx (ONNX Runtime); "
+                        f"default {DEFAULT_BACKEND} (benchmarks/streaming.py compares them)")
     parser.add_argument("--summary-json", help="also write the summary as JSON to this file")
     return parser
 
@@ -97,11 +103,15 @@ def main(argv: list[str]) -> int:
         print(f"note: the recording's sensor is {sensor[0]}x{sensor[1]}, the model was trained on "
               f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
               file=sys.stderr)
-    rec = StreamingRecognizer(
-        trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
-        cache_embeddings=not args.no_cache, sensor_size=sensor,
-        max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
-    )
+    try:
+        rec = StreamingRecognizer(
+            trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
+            cache_embeddings=not args.no_cache, sensor_size=sensor,
+            max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
+            backend=args.backend,
+        )
+    except ImportError as err:
+        raise UserError(f"--backend {args.backend}: {err}") from None
     rec.warm_up()
     packets = iter_packets(source.chunks(), args.packet_ms * 1e3)
     pacer = Pacer(args.speed) if args.realtime else None

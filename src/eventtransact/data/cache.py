@@ -60,10 +60,6 @@ CHECK_BYTES = 8192
 AUTO = "auto"
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-#: Legacy per-process counter and switch, read and set by ``commands/cache.py`` until it uses
-#: :func:`cache_activity` (outside such a block the cache counts here and honours the switch).
-_DECODED = [0]
-_PROGRESS = [True]
 
 
 @dataclass
@@ -91,15 +87,14 @@ def cache_activity(progress: bool = True) -> Iterator[CacheActivity]:
 
 def _count_written() -> None:
     activity = _ACTIVITY.get()
-    if activity is None:
-        _DECODED[0] += 1
-    else:
+    if activity is not None:
         activity.decoded += 1
 
 
 def _progress_on() -> bool:
+    """Progress bars show unless a :func:`cache_activity` block switched them off."""
     activity = _ACTIVITY.get()
-    return _PROGRESS[0] if activity is None else activity.progress
+    return True if activity is None else activity.progress
 
 
 class CacheWarning(UserWarning):

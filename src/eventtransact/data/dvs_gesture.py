@@ -232,21 +232,25 @@ class DVSGestureDataModule(EventDataModule):
 
     def _index(self) -> dict[str, list[Gesture]]:
         if self._splits is None:
-            layout, base = self._locate()
-            found = self._tonic(base) if layout == "tonic" else self._ibm(base)
-            keep = len(self.classes)
-            found = {s: [g for g in v if g.label < keep] for s, v in found.items()}
-            test_in_val = sorted({g.subject for g in found["test"]} & set(self.val_subjects))
-            if test_in_val:
-                raise ValueError(f"val_subjects {test_in_val} are test subjects in {base}; choose training subjects")
-            val = set(self.val_subjects)
-            self._splits = {
-                "train": [g for g in found["train"] if g.subject not in val],
-                "val": [g for g in found["train"] if g.subject in val],
-                "test": found["test"],
-            }
-            self.found_layout, self.data_dir = layout, base
+            self._splits, self.found_layout, self.data_dir = self._build_index()
         return self._splits
+
+    def _build_index(self) -> tuple[dict[str, list[Gesture]], str, Path]:
+        """The gestures of the three splits, the layout found and its folder (assigns nothing)."""
+        layout, base = self._locate()
+        found = self._tonic(base) if layout == "tonic" else self._ibm(base)
+        keep = len(self.classes)
+        found = {s: [g for g in v if g.label < keep] for s, v in found.items()}
+        test_in_val = sorted({g.subject for g in found["test"]} & set(self.val_subjects))
+        if test_in_val:
+            raise ValueError(f"val_subjects {test_in_val} are test subjects in {base}; choose training subjects")
+        val = set(self.val_subjects)
+        splits = {
+            "train": [g for g in found["train"] if g.subject not in val],
+            "val": [g for g in found["train"] if g.subject in val],
+            "test": found["test"],
+        }
+        return splits, layout, base
 
     def gestures(self, split: str) -> list[Gesture]:
         """The labelled gestures of ``split`` (before cropping)."""
@@ -274,8 +278,10 @@ class DVSGestureDataModule(EventDataModule):
 
     def prepare_data(self) -> None:
         """Check the data (the error says where it was searched and where it is published) and decode every
-        session into the cache."""
-        self._index()
+        session into the cache (assigns nothing: Lightning runs it on one process only)."""
+        splits = self._splits if self._splits is not None else self._build_index()[0]
         if self.cache_dir is not None:
-            recs = [r for s in ("train", "val", "test") for r in self.recordings(s)]
+            folder = str(self.cache_dir)
+            paths = sorted({g.path for s in ("train", "val", "test") for g in splits[s]})
+            recs = [Recording(cached_loader(p, folder, sensor_size=self.sensor_size), 0, p) for p in paths]
             fill_cache(recs, desc=f"decoding DVS Gesture into {self.cache_dir}")

@@ -167,12 +167,17 @@ class EventFolderDataModule(EventDataModule):
     @property
     def classes(self) -> tuple[str, ...]:
         if self._classes is None:
-            if self.class_from == "filename":
-                self._classes = tuple(self.class_patterns)
-            else:
-                self._check_root()
-                self._classes = tuple(sorted(self._class_dirs()))
+            self._classes = self._find_classes()
         return self._classes
+
+    def _find_classes(self) -> tuple[str, ...]:
+        """The class names: the patterns' keys, or the sorted class folders (``classes`` memoises it)."""
+        if self._classes is not None:
+            return self._classes
+        if self.class_from == "filename":
+            return tuple(self.class_patterns)
+        self._check_root()
+        return tuple(sorted(self._class_dirs()))
 
     @classes.setter
     def classes(self, value) -> None:
@@ -216,7 +221,7 @@ class EventFolderDataModule(EventDataModule):
     def _class_dirs(self) -> list[str]:
         return [p.name for p in self.root.iterdir() if p.is_dir() and not self._skip(p)]
 
-    def _scan(self) -> list[_Item]:
+    def _scan(self, classes: tuple[str, ...]) -> list[_Item]:
         self._check_root()
         items = []
         if self.class_from == "folder":
@@ -227,10 +232,10 @@ class EventFolderDataModule(EventDataModule):
                     "move them into root/<class_name>/ or use class_from: filename with class_patterns"
                 )
             dirs = sorted(self._class_dirs())
-            unknown = [d for d in dirs if d not in self.classes]
+            unknown = [d for d in dirs if d not in classes]
             if unknown:
                 raise ValueError(
-                    f"{self.root}: class folder(s) {unknown} are not among the classes {list(self.classes)}; "
+                    f"{self.root}: class folder(s) {unknown} are not among the classes {list(classes)}; "
                     "pass the classes the model was trained on, or remove those folders"
                 )
             for d in dirs:
@@ -254,11 +259,11 @@ class EventFolderDataModule(EventDataModule):
                 )
         if not items:
             raise ValueError(f"{self.root}: no recordings found (suffixes {', '.join(EVENT_SUFFIXES)})")
-        if len(self.classes) < 2:
-            raise ValueError(f"{self.root}: only one class {list(self.classes)}; a classifier needs recordings of at "
+        if len(classes) < 2:
+            raise ValueError(f"{self.root}: only one class {list(classes)}; a classifier needs recordings of at "
                              "least 2 classes (one folder per class)")
         found = {it.class_name for it in items}
-        empty = [c for c in self.classes if c not in found]
+        empty = [c for c in classes if c not in found]
         if empty and not self.test_all:
             raise ValueError(f"{self.root}: class(es) {empty} have no recordings (suffixes {', '.join(EVENT_SUFFIXES)}); "
                              "add recordings or remove the class")
@@ -305,27 +310,35 @@ class EventFolderDataModule(EventDataModule):
         return {s: class_counts([self.classes.index(it.class_name) for it in v], len(self.classes))
                 for s, v in self._index().items()}
 
+    def _build_index(self) -> tuple[list[_Item], dict[str, list[_Item]]]:
+        """Scan the folder and split it (assigns nothing; :meth:`_index` keeps the result)."""
+        items = self._scan(self._find_classes())
+        return items, self._make_splits(items)
+
     def _index(self) -> dict[str, list[_Item]]:
         if self._splits is None:
-            self._items = self._scan()
-            self._splits = self._make_splits(self._items)
+            self._items, self._splits = self._build_index()
         return self._splits
 
-    def _info(self, item: _Item) -> dict:
-        if item.rel not in self._infos:
-            self._infos[item.rel] = source_info(
+    def _info(self, item: _Item, infos: dict[str, dict] | None = None) -> dict:
+        infos = self._infos if infos is None else infos
+        if item.rel not in infos:
+            infos[item.rel] = source_info(
                 item.path, None if self.cache_dir is None else str(self.cache_dir),
                 self.format, self._sensor_arg, self.sort,
             )
-        return self._infos[item.rel]
+        return infos[item.rel]
 
-    def _resolve_sensor(self) -> tuple[int, int]:
+    def _resolve_sensor(self, items: list[_Item] | None = None, infos: dict[str, dict] | None = None
+                        ) -> tuple[int, int]:
         """The first recording's stated size; another stated size is an error naming both files."""
-        self._index()
+        if items is None:
+            self._index()
+            items = self._items or []
         first: tuple[_Item, tuple[int, int]] | None = None
         inferred = [0, 0]
-        for it in self._items or []:
-            info = self._info(it)
+        for it in items:
+            info = self._info(it, infos)
             size = (int(info["sensor_size"][0]), int(info["sensor_size"][1]))
             if info.get("sensor_size_inferred"):
                 inferred = [max(inferred[0], size[0]), max(inferred[1], size[1])]
@@ -370,20 +383,18 @@ class EventFolderDataModule(EventDataModule):
         return val_fallback(self, split, recs) if not self.test_all else recs
 
     def prepare_data(self) -> None:
-        """Check the folder, classes and split lists, and decode every recording into the cache."""
-        self._index()
+        """Check the folder, classes and split lists, decode every recording into the cache and check that
+        the recordings agree on the sensor size. Assigns nothing (Lightning runs it on one process only);
+        ``setup`` builds the index."""
+        items, splits = (self._items, self._splits) if self._splits is not None else self._build_index()
         if self.cache_dir is not None:
-            recs = [r for s in ("train", "val", "test") for r in self._plain(s)]
+            folder = str(self.cache_dir)
+            recs = [Recording(cached_loader(it.path, folder, format=self.format, sensor_size=self._sensor_arg,
+                                            sort=self.sort), 0, it.rel)
+                    for s in ("train", "val", "test") for it in splits[s]]
             fill_cache(recs, desc=f"decoding {self.root} into {self.cache_dir}")
-        self._size = self.sensor_size  # checks that the recordings agree
-
-    def _plain(self, split: str) -> list[Recording]:
-        folder = None if self.cache_dir is None else str(self.cache_dir)
-        return [
-            Recording(cached_loader(it.path, folder, format=self.format, sensor_size=self._sensor_arg, sort=self.sort),
-                      0, it.rel)
-            for it in self._index()[split]
-        ]
+        if self._size is None:
+            self._resolve_sensor(items or [], {})
 
     def load_state_dict(self, state: dict) -> None:
         """From a checkpoint: map this folder's classes to the checkpoint's class names by name.

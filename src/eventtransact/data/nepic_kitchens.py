@@ -408,7 +408,6 @@ class NEPICKitchensDataModule(EventDataModule):
         self.split_seed = split_seed
         self._splits: dict[str, list[VoxelSegment]] | None = None
         self._shape: tuple[int, int, int] | None = None
-        self._n_files: dict[str, int] = {}
 
     @property
     def voxel_us(self) -> float:
@@ -438,23 +437,23 @@ class NEPICKitchensDataModule(EventDataModule):
             raise ValueError(f"{path}: verb_class {int(bad['verb_class'].iloc[0])} outside 0-{len(self.classes) - 1}")
         return df
 
-    def _files_of(self, video: str) -> int:
-        """Number of voxel files of ``video`` (1 + the largest index present)."""
-        if video not in self._n_files:
+    def _files_of(self, video: str, memo: dict[str, int]) -> int:
+        """Number of voxel files of ``video`` (1 + the largest index present), kept in ``memo``."""
+        if video not in memo:
             folder = self.voxel_dir / video
             if not folder.is_dir():
                 raise data_not_found(type(self).__name__, folder, LAYOUT, PUBLISHED)
             idx = [int(m.group(1)) for p in folder.iterdir() if (m := _VOXEL_NAME.match(p.name))]
             if not idx:
                 raise FileNotFoundError(f"{folder}: no event_<index>.npy voxel files")
-            self._n_files[video] = max(idx) + 1
-        return self._n_files[video]
+            memo[video] = max(idx) + 1
+        return memo[video]
 
-    def _segments(self, df, tag: str) -> list[VoxelSegment]:
+    def _segments(self, df, tag: str, memo: dict[str, int]) -> list[VoxelSegment]:
         out = []
         for row in df.itertuples(index=False):
             video = str(row.video_id)
-            n_files = self._files_of(video)
+            n_files = self._files_of(video, memo)
             first, stop = segment_voxels(int(row.start_frame), int(row.stop_frame), self.rgb_frames_per_voxel)
             first = min(first, n_files - 1)
             stop = max(min(stop, n_files), first + 1)
@@ -465,21 +464,26 @@ class NEPICKitchensDataModule(EventDataModule):
 
     def _index(self) -> dict[str, list[VoxelSegment]]:
         if self._splits is None:
-            if not self.voxel_dir.is_dir():
-                raise data_not_found(type(self).__name__, self.voxel_dir, LAYOUT, PUBLISHED)
-            train = self._table(self.source, "train")
-            test = self._table(self.target, "test")
-            videos = sorted(set(train["video_id"]))
-            n_val = min(math.floor(len(videos) * self.val_fraction + 0.5), len(videos) - 1)
-            order = np.random.default_rng([int(self.split_seed), 31]).permutation(len(videos))
-            val_videos = {videos[i] for i in order[:n_val]}
-            is_val = train["video_id"].isin(val_videos)
-            self._splits = {
-                "train": self._segments(train[~is_val], f"{self.source}_train"),
-                "val": self._segments(train[is_val], f"{self.source}_train"),
-                "test": self._segments(test, f"{self.target}_test"),
-            }
+            self._splits = self._build_index()
         return self._splits
+
+    def _build_index(self) -> dict[str, list[VoxelSegment]]:
+        """The segments of the three splits (assigns nothing; :meth:`_index` keeps them)."""
+        if not self.voxel_dir.is_dir():
+            raise data_not_found(type(self).__name__, self.voxel_dir, LAYOUT, PUBLISHED)
+        train = self._table(self.source, "train")
+        test = self._table(self.target, "test")
+        videos = sorted(set(train["video_id"]))
+        n_val = min(math.floor(len(videos) * self.val_fraction + 0.5), len(videos) - 1)
+        order = np.random.default_rng([int(self.split_seed), 31]).permutation(len(videos))
+        val_videos = {videos[i] for i in order[:n_val]}
+        is_val = train["video_id"].isin(val_videos)
+        memo: dict[str, int] = {}
+        return {
+            "train": self._segments(train[~is_val], f"{self.source}_train", memo),
+            "val": self._segments(train[is_val], f"{self.source}_train", memo),
+            "test": self._segments(test, f"{self.target}_test", memo),
+        }
 
     def segments(self, split: str) -> list[VoxelSegment]:
         """The action segments of ``split`` (``val`` is empty with ``val_fraction: 0``)."""
@@ -495,20 +499,17 @@ class NEPICKitchensDataModule(EventDataModule):
     def grid_shape(self) -> tuple[int, int, int]:
         """``(3, H, W)`` of the voxel grids, from the first file of the training split."""
         if self._shape is None:
-            seg = self._index()["train"][0]
-            path = Path(seg.folder) / VOXEL_FILE.format(seg.first)
-            shape = tuple(np.load(path, mmap_mode="r").shape)
-            if len(shape) != 3 or shape[0] != 3:
-                raise ValueError(f"{path}: voxel grid of shape {shape}, expected (3, H, W)")
-            self._shape = (int(shape[0]), int(shape[1]), int(shape[2]))
+            self._shape = _grid_shape(self._index()["train"][0])
             self.sensor_size = (self._shape[2], self._shape[1])
         return self._shape
 
     # -- Lightning hooks -----------------------------------------------------------------------
     def prepare_data(self) -> None:
-        """Check the voxel folder, the split pickles and every video folder the protocol needs."""
-        self._index()
-        _ = self.grid_shape
+        """Check the voxel folder, the split pickles, every video folder the protocol needs and the first
+        voxel grid. Assigns nothing (Lightning runs it on one process only); ``setup`` builds the index."""
+        splits = self._splits if self._splits is not None else self._build_index()
+        if self._shape is None:
+            _grid_shape(splits["train"][0])
 
     def make_dataset(self, split: str) -> VoxelClipDataset:
         """The base's dataset of ``split`` (its checks and view settings), binned from voxel grids."""
@@ -527,3 +528,12 @@ class NEPICKitchensDataModule(EventDataModule):
             spatial=clips.spatial,
             n_clips=clips.n_clips,
         )
+
+
+def _grid_shape(seg: VoxelSegment) -> tuple[int, int, int]:
+    """``(3, H, W)`` of the voxel grid at the start of ``seg``; another shape is an error naming the file."""
+    path = Path(seg.folder) / VOXEL_FILE.format(seg.first)
+    shape = tuple(np.load(path, mmap_mode="r").shape)
+    if len(shape) != 3 or shape[0] != 3:
+        raise ValueError(f"{path}: voxel grid of shape {shape}, expected (3, H, W)")
+    return int(shape[0]), int(shape[1]), int(shape[2])

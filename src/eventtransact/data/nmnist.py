@@ -77,11 +77,15 @@ class NMNISTDataModule(EventDataModule):
             groups = {d: _choose(v, self.limit_per_class, self.split_seed, i) for i, (d, v) in enumerate(groups.items())}
         return groups
 
+    def _build_index(self) -> dict[str, list[tuple[str, int]]]:
+        """The (path, label) lists of the three splits (assigns nothing; :meth:`_index` keeps them)."""
+        train = seeded_split(self._folder("Train"), self.val_fraction, 0.0, self.split_seed)
+        test = [x for v in self._folder("Test").values() for x in v]
+        return {"train": train["train"], "val": train["val"], "test": sorted(test)}
+
     def _index(self) -> dict[str, list[tuple[str, int]]]:
         if self._splits is None:
-            train = seeded_split(self._folder("Train"), self.val_fraction, 0.0, self.split_seed)
-            test = [x for v in self._folder("Test").values() for x in v]
-            self._splits = {"train": train["train"], "val": train["val"], "test": sorted(test)}
+            self._splits = self._build_index()
         return self._splits
 
     def split_files(self, split: str) -> list[str]:
@@ -89,19 +93,19 @@ class NMNISTDataModule(EventDataModule):
         return [p for p, _ in self._index()[split]]
 
     def recordings(self, split: str) -> list[Recording]:
+        return val_fallback(self, split, self._recordings_of(self._index()[split]))
+
+    def _recordings_of(self, items: list[tuple[str, int]]) -> list[Recording]:
         folder = None if self.cache_dir is None else str(self.cache_dir)
-        recs = [
-            Recording(cached_loader(p, folder, format="nmnist", sensor_size=self.sensor_size), label,
-                      f"{self.classes[label]}/{Path(p).stem}")
-            for p, label in self._index()[split]
-        ]
-        return val_fallback(self, split, recs)
+        return [Recording(cached_loader(p, folder, format="nmnist", sensor_size=self.sensor_size), label,
+                          f"{self.classes[label]}/{Path(p).stem}") for p, label in items]
 
     def prepare_data(self) -> None:
-        """Check ``Train/`` and ``Test/`` and decode every recording into the cache."""
-        self._index()
+        """Check ``Train/`` and ``Test/`` and decode every recording into the cache (assigns nothing:
+        Lightning runs it on one process only; ``setup`` builds the index)."""
+        splits = self._splits if self._splits is not None else self._build_index()
         if self.cache_dir is not None:
-            recs = [r for s in ("train", "val", "test") for r in self.recordings(s)]
+            recs = [r for s in ("train", "val", "test") for r in self._recordings_of(splits[s])]
             fill_cache(recs, desc=f"decoding N-MNIST into {self.cache_dir}")
 
 

@@ -54,6 +54,7 @@ from eventtransact.data.transforms import frames_to_input
 from eventtransact.events.binning import to_frames, window_edges
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
+from eventtransact.streaming.backends import make_backend
 
 __all__ = [
     "GAP_POLICIES",
@@ -169,6 +170,7 @@ class RunSummary:
     cache_embeddings: bool
     hop_ms: float
     skipped: int = 0
+    backend: str = "torch"
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
@@ -184,7 +186,7 @@ class RunSummary:
             f"{self.segments} segment(s)) in {self.processing_s:.2f} s: {self.decisions_per_s:.1f} decisions/s, "
             f"latency median {self.latency_median_ms:.1f} ms, p95 {self.latency_p95_ms:.1f} ms, "
             f"real-time factor {self.real_time_factor:.2f} (cache {'on' if self.cache_embeddings else 'off'}, "
-            f"hop {self.hop_ms:g} ms)"
+            f"hop {self.hop_ms:g} ms, backend {self.backend})"
         )
 
 
@@ -225,6 +227,8 @@ class StreamingRecognizer:
         max_gap_us: the longest time without events that is not a gap (None: never a gap).
         on_gap: ``"error"`` or ``"reset"`` at an out-of-order event or a gap.
         device: where the model runs (default: where its parameters are).
+        backend: ``torch`` (float32, as trained), ``bf16`` (bfloat16 autocast) or ``onnx`` (ONNX Runtime);
+            see :mod:`eventtransact.streaming.backends`.
     """
 
     def __init__(
@@ -238,6 +242,7 @@ class StreamingRecognizer:
         max_gap_us: float | None = 1_000_000.0,
         on_gap: str = "error",
         device: str | torch.device | None = None,
+        backend: str = "torch",
     ) -> None:
         spec = trained.frames
         self.trained = trained
@@ -280,6 +285,9 @@ class StreamingRecognizer:
             )
         self.cache_embeddings = bool(cache_embeddings)
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
+        self.engine = make_backend(backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans),
+                                   img_size=int(spec.img_size))
+        self.backend = self.engine.name
         self._buf = np.empty(1 << 15, dtype=EVENT_DTYPE)
         self._head = 0
         self._tail = 0
@@ -308,10 +316,10 @@ class StreamingRecognizer:
         x = frames_to_input(frames, self.spec).to(self.device)
         with torch.inference_mode():
             if self.cache_embeddings:
-                emb = self.model.spatial.forward_frames(x[: self.hop_frames])
-                self.model.forward_head(self.model.forward_temporal(emb.new_zeros(1, self.n, emb.shape[-1])))
+                emb = self.engine.embed(x[: self.hop_frames])
+                self.engine.classify(emb.new_zeros(1, self.n, emb.shape[-1]))
             else:
-                self.model(x[None])
+                self.engine.clip(x[None])
 
     # -- state -------------------------------------------------------------------------------------
     def _new_segment(self) -> None:
@@ -575,17 +583,17 @@ class StreamingRecognizer:
                 missing = [k for k in ks if k not in self._cache]
                 if missing:
                     x, counts = self._frames_input(missing)
-                    new_emb = self.model.spatial.forward_frames(x)  # (m, D)
+                    new_emb = self.engine.embed(x)  # (m, D), one batch
                     self._cache.update((k, (e, c)) for k, e, c in zip(missing, new_emb, counts, strict=True))
                 emb = torch.stack([self._cache[k][0] for k in ks])[None]  # (1, n, D)
-                logits = self.model.forward_head(self.model.forward_temporal(emb))
+                logits = self.engine.classify(emb)
                 n_events = sum(self._cache[k][1] for k in ks)
                 for k in [k for k in self._cache if k < k_first + self.hop_frames]:
                     del self._cache[k]  # no later decision uses it
                 new = len(missing)
             else:
                 x, counts = self._frames_input(ks)
-                logits = self.model(x[None]).logits  # the training forward on the whole clip
+                logits = self.engine.clip(x[None])  # the training forward on the whole clip
                 n_events, new = sum(counts), self.n
             raw = logits.float().softmax(-1)[0].cpu().numpy().astype(np.float64)
         if not np.isfinite(raw).all():
@@ -642,6 +650,7 @@ class StreamingRecognizer:
             cache_embeddings=self.cache_embeddings,
             hop_ms=self.hop_us / 1e3,
             skipped=self._skipped,
+            backend=self.backend,
         )
 
 

@@ -1,0 +1,160 @@
+"""Where a recogniser's model runs: PyTorch in float32, PyTorch under bfloat16 autocast, or ONNX Runtime.
+
+A backend offers the three computations the streaming recogniser needs, all on float32 tensors in and out:
+
+* ``embed(frames (m, C, H, W)) -> (m, D)``: the spatial encoder on the new frames of a hop (one batch);
+* ``classify(embeddings (1, n, D)) -> logits (1, K)``: the temporal transformer and the head;
+* ``clip(clip (1, n, C, H, W)) -> logits (1, K)``: the whole model (the recogniser without its cache).
+
+``torch`` is the model as trained. ``bf16`` runs the same modules under ``torch.autocast(dtype=bfloat16)``
+(on CPUs with bf16 matrix units a ViT runs 2-7x faster; outputs differ by bf16 rounding). ``onnx`` exports
+the two parts once (float32, torch's TorchScript-based exporter, into a temporary folder) and runs them
+with ONNX Runtime (needs ``onnxruntime``, the ``export`` extra); outputs equal PyTorch's to float32
+rounding. ``benchmarks/streaming.py`` measures all of them side by side.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import warnings
+from pathlib import Path
+
+import torch
+from torch import nn
+
+__all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend"]
+
+BACKENDS = ("torch", "bf16", "onnx")
+_ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
+
+
+class Backend:
+    """The interface (see the module docstring); :class:`TorchBackend` and :class:`OnnxBackend` implement it."""
+
+    name: str = ""
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def clip(self, clip: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+
+class TorchBackend(Backend):
+    """The VTN's own modules; ``bf16`` wraps each call in bfloat16 autocast (outputs returned as float32)."""
+
+    def __init__(self, model: nn.Module, device: torch.device, *, bf16: bool = False) -> None:
+        self.model = model.eval()
+        self.device = torch.device(device)
+        self.bf16 = bool(bf16)
+        self.name = "bf16" if bf16 else "torch"
+
+    def _autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        with self._autocast():
+            return self.model.spatial.forward_frames(frames.to(self.device)).float()
+
+    def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
+        with self._autocast():
+            return self.model.forward_head(self.model.forward_temporal(embeddings.to(self.device))).float()
+
+    def clip(self, clip: torch.Tensor) -> torch.Tensor:
+        with self._autocast():
+            return self.model(clip.to(self.device)).logits.float()
+
+
+class _Embed(nn.Module):
+    def __init__(self, vtn: nn.Module) -> None:
+        super().__init__()
+        self.vtn = vtn
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:  # (m, C, H, W) -> (m, D)
+        return self.vtn.spatial.forward_frames(frames)
+
+
+class _Classify(nn.Module):
+    def __init__(self, vtn: nn.Module) -> None:
+        super().__init__()
+        self.vtn = vtn
+
+    def forward(self, embeddings: torch.Tensor) -> torch.Tensor:  # (1, n, D) -> (1, K)
+        return self.vtn.forward_head(self.vtn.forward_temporal(embeddings))
+
+
+class OnnxBackend(Backend):
+    """The spatial encoder and the temporal part exported to ONNX once and run with ONNX Runtime.
+
+    ``n_frames``, ``in_chans`` and ``img_size`` fix the exported shapes (the encoder's batch stays
+    dynamic); ``threads``: ONNX Runtime's intra-op threads (default: ``torch.get_num_threads()``).
+    """
+
+    name = "onnx"
+
+    def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int,
+                 threads: int | None = None, opset: int = 17) -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError as err:
+            raise ImportError(_ORT_HINT) from err
+        model = model.eval()
+        self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-onnx-")
+        folder = Path(self._dir.name)
+        frames = torch.zeros(2, in_chans, img_size, img_size)
+        with torch.no_grad():
+            dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])
+        parts = {
+            "embed": (_Embed(model), frames, {"x": {0: "m"}, "y": {0: "m"}}),
+            "classify": (_Classify(model), torch.zeros(1, n_frames, dim), None),
+            "clip": (_ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None),
+        }
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = int(threads or torch.get_num_threads())
+        options.inter_op_num_threads = 1
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        self._sessions = {}
+        for name, (module, example, axes) in parts.items():
+            path = folder / f"{name}.onnx"
+            with torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # tracer warnings about shape checks turned into constants
+                torch.onnx.export(module.eval(), (example,), str(path), dynamo=False, input_names=["x"],
+                                  output_names=["y"], dynamic_axes=axes, opset_version=opset)
+            self._sessions[name] = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+    def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        out = self._sessions[name].run(None, {"x": x.detach().to("cpu", torch.float32).contiguous().numpy()})[0]
+        return torch.from_numpy(out)
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        return self._run("embed", frames)
+
+    def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
+        return self._run("classify", embeddings)
+
+    def clip(self, clip: torch.Tensor) -> torch.Tensor:
+        return self._run("clip", clip)
+
+
+class _ClipLogits(nn.Module):
+    def __init__(self, vtn: nn.Module) -> None:
+        super().__init__()
+        self.vtn = vtn
+
+    def forward(self, clip: torch.Tensor) -> torch.Tensor:  # (1, n, C, H, W) -> (1, K)
+        return self.vtn(clip).logits
+
+
+def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
+                 img_size: int, threads: int | None = None) -> Backend:
+    """The backend called ``name`` (one of :data:`BACKENDS`) for ``model`` on ``device``."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
+    if name == "onnx":
+        if torch.device(device).type != "cpu":
+            raise ValueError(f"the onnx backend runs on the CPU here; got device {device} (use torch or bf16)")
+        return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
+    return TorchBackend(model, device, bf16=name == "bf16")
