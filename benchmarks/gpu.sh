@@ -10,7 +10,7 @@
 #      must fall and the speed reach half the estimate of step 4 (benchmarks/gpu_check.py train)
 #   6. a DDP launch on one device (eventtransact fit --trainer.strategy=ddp --trainer.devices=1, a few steps)
 #   7. the accuracy-vs-latency plot from the fp32 latencies
-#   8. with time left: bf16 latency with torch.compile, and training throughput in fp32
+#   8. with time left: latency with torch.compile, and training throughput in fp32
 # Each step has its own time limit and the whole run stays within BUDGET_S seconds (default 540, 9 minutes);
 # a step cut short keeps the rows it finished. After every step the summary
 # ${SUMMARY:-benchmarks/results/gpu-<device>.json} is rewritten (every result and each step's status), so a
@@ -126,19 +126,19 @@ else
   CAPS=(90 80 110 150 60 20 90 120)
 fi
 
-step "latency fp32" "${CAPS[0]}" "$PYTHON" "${LAT[@]}" --precision fp32
-step "latency bf16" "${CAPS[1]}" "$PYTHON" "${LAT[@]}" --precision bf16
+step "latency fp32 and bf16" "$((CAPS[0] + CAPS[1]))" "$PYTHON" "${LAT[@]}" --backends fp32 bf16
 step "train throughput bf16" "${CAPS[2]}" "$PYTHON" "${TRAIN[@]}" --precision bf16
 step "train the paper's VTN, bf16: loss falls, speed as estimated" "${CAPS[3]}" "$PYTHON" "${CHECK[@]}"
 step "DDP launch on one device" "${CAPS[4]}" "$PYTHON" "${DDP[@]}"
-LAT_JSON=$(ls "$OUT_DIR"/latency-"$DEVICE"*.json 2>/dev/null | grep -v -- '-bf16' | head -n 1)
+LAT_JSON=$(ls "$OUT_DIR"/latency-"$DEVICE"*.json 2>/dev/null | grep -v -- '-compile' | head -n 1)
 if [ -n "$LAT_JSON" ]; then
   step "plot" "${CAPS[5]}" "$PYTHON" benchmarks/plot_accuracy_latency.py --latency "$LAT_JSON"
 else
   echo "== plot: skipped, no fp32 latency JSON" | tee -a "$LOG"; FAILED+=("plot (no latency JSON)"); record plot skipped 0
 fi
 # torch.compile where it works: a model that does not compile leaves its row's error and does not fail the run
-OPTIONAL=1 step "latency bf16 torch.compile (with the time left)" "${CAPS[6]}" "$PYTHON" "${LAT[@]}" --precision bf16 --compile "${COMPILE_MODELS[@]}"
+OPTIONAL=1 step "latency torch.compile (with the time left)" "${CAPS[6]}" "$PYTHON" "${LAT[@]}" --backends fp32 compile \
+  --out "$OUT_DIR/latency-$DEVICE-compile$SUFFIX.json" "${COMPILE_MODELS[@]}"
 OPTIONAL=1 step "train throughput fp32 (with the time left)" "${CAPS[7]}" "$PYTHON" "${TRAIN[@]}" --precision fp32
 summarize
 

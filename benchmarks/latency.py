@@ -2,8 +2,9 @@
 
 For each model: the time to turn raw events into the model's input clip (slice the clip's time span,
 bin into frames, normalise, resize, copy to the device; decoding the file is timed once, separately),
-the forward time of that clip at batch size 1 (``torch.inference_mode``, optionally bf16 autocast and
-``torch.compile``), each after warm-up and over repeats (median, min, max), with the parameter count
+the forward time of that clip at batch size 1 on each backend (``torch.inference_mode`` float32, bf16
+autocast, ONNX Runtime, optionally ``torch.compile``), each after warm-up and over repeats (median, min,
+max), with the parameter count
 and the FLOPs of one forward (``torch.utils.flop_counter.FlopCounterMode``; a multiply-add is 2 FLOPs).
 All models run in one process on one clip, so the ratios hold.
 
@@ -12,16 +13,18 @@ temporal encoder, head; no projection head, it is not used at inference) or a to
 (``r3d_18``, ``r2plus1d_18``, ``s3d``, ``swin3d_t``, ``swin3d_b``; ``@<size>`` optional, default 224),
 random weights, adapted to 2-channel event frames.
 
-Writes ``benchmarks/results/latency-<device>[-bf16][-compile][-quick].json`` and a Markdown table
-beside it (rewritten after every model, so an interrupted run keeps what it measured).
-Usage: ``python benchmarks/latency.py [--device cuda] [--precision bf16] [--compile] [--quick]``.
+Writes ``benchmarks/results/latency-<device>[-quick].json`` and a Markdown table beside it (rewritten
+after every model, so an interrupted run keeps what it measured), with the load average at the start and end.
+Usage: ``python benchmarks/latency.py [--device cuda] [--backends fp32 bf16 onnx] [--compile] [--quick]``.
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import os
 import sys
+from collections.abc import Sequence
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -205,9 +208,64 @@ def measure_preprocess(prep: Preprocess, repeats: int) -> dict:
 # one model
 
 
+#: The backends a row can be timed on: PyTorch float32 and bf16 autocast, ONNX Runtime (CPU, float32),
+#: and ``torch.compile`` (float32; compile time in ``first_call_ms``).
+BACKENDS = ("fp32", "bf16", "onnx", "compile")
+
+
+def _logits(out) -> torch.Tensor:
+    return getattr(out, "logits", out).float()
+
+
+def backend_forward(model: torch.nn.Module, clip: torch.Tensor, backend: str, device: torch.device, folder: Path):
+    """A function running one forward of ``clip`` on ``backend`` and returning float32 logits on the CPU."""
+    if backend in ("fp32", "bf16", "compile"):
+        fwd = torch.compile(model) if backend == "compile" else model
+        precision = "bf16" if backend == "bf16" else "fp32"
+
+        def run() -> torch.Tensor:
+            with torch.inference_mode(), autocast(device, precision):
+                out = _logits(fwd(clip))
+            sync(device)
+            return out.cpu()
+
+        return run
+    if backend != "onnx":
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+    import warnings
+
+    import onnxruntime as ort
+
+    if device.type != "cpu":
+        raise ValueError("the onnx column is measured on the CPU only")
+    path = folder / "model.onnx"
+
+    class Logits(torch.nn.Module):
+        def __init__(self, m) -> None:
+            super().__init__()
+            self.m = m
+
+        def forward(self, x):
+            return _logits(self.m(x))
+
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(Logits(model).eval(), (clip,), str(path), dynamo=False, input_names=["clip"],
+                          output_names=["logits"], opset_version=17)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = torch.get_num_threads()
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    x = clip.cpu().numpy()
+    return lambda: torch.from_numpy(session.run(None, {"clip": x})[0])
+
+
 def measure_model(
-    spec: ModelSpec, clip: torch.Tensor, *, device: torch.device, precision: str, compile: bool, warmup: int, repeats: int
+    spec: ModelSpec, clip: torch.Tensor, *, device: torch.device, backends: Sequence[str], warmup: int, repeats: int
 ) -> dict:
+    """Parameters, FLOPs and the forward time of one clip on each backend (side by side, one process); the
+    first backend's time is ``forward_ms``; each other one's largest logit difference from the first."""
+    import tempfile
+
     from eventtransact.models import count_parameters
 
     torch.manual_seed(0)
@@ -216,24 +274,35 @@ def measure_model(
     row["params"] = count_parameters(model)
     row["params_M"] = row["params"] / 1e6
 
-    def run(m) -> None:
-        with torch.inference_mode(), autocast(device, precision):
-            m(clip)
-        sync(device)
-
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
-    row["flops"] = count_flops(lambda: run(model))  # eager, also the first warm-up call
+    with torch.inference_mode():
+        row["flops"] = count_flops(lambda: model(clip))  # eager, also the first warm-up call
     row["gflops"] = row["flops"] / 1e9
-    fwd_model = torch.compile(model) if compile else model
-    t0 = time.perf_counter()
-    run(fwd_model)  # includes compilation with --compile, cuDNN autotuning on CUDA
-    row["first_call_ms"] = 1e3 * (time.perf_counter() - t0)
-    row.update(ms_stats(time_call(lambda: run(fwd_model), warmup=max(0, warmup - 1), repeats=repeats), "forward_ms"))
+    row["backends"] = {}
+    reference = None
+    with tempfile.TemporaryDirectory(prefix="latency-") as tmp:
+        for backend in backends:
+            try:
+                t0 = time.perf_counter()
+                run = backend_forward(model, clip, backend, device, Path(tmp))
+                out = run()  # compilation, export/session set-up, cuDNN autotuning
+                b = {"first_call_ms": 1e3 * (time.perf_counter() - t0)}
+                b.update(ms_stats(time_call(run, warmup=max(0, warmup - 1), repeats=repeats), "forward_ms"))
+                if reference is None:
+                    reference = out
+                else:
+                    b["max_abs_logit_diff"] = float((out - reference).abs().max())
+            except Exception as e:  # noqa: BLE001 - a backend that cannot run this model is a row entry, not a crash
+                b = {"error": f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"[:300]}
+            row["backends"][backend] = b
+    first = row["backends"][backends[0]]
+    if "error" in first:
+        raise RuntimeError(f"{backends[0]}: {first['error']}")
+    row.update({k: first[k] for k in ("first_call_ms", "forward_ms", "forward_ms_min", "forward_ms_max")})
     if device.type == "cuda":
         row["peak_mem_MB"] = torch.cuda.max_memory_allocated(device) / 2**20
-    row["precision"] = precision
-    row["compiled"] = bool(compile)
+    row["precision"] = backends[0]
     row["repeats"] = repeats
     return row
 
@@ -251,12 +320,15 @@ def _fmt(v: float | None, digits: int = 1) -> str:
 def markdown(payload: dict) -> str:
     """The results as a Markdown table with the machine and the settings."""
     s, m, rec = payload["settings"], payload["machine"], payload["recording"]
+    backends = s.get("backends") or [s.get("precision", "fp32")]
     hw = m.get("gpu") or f"{m['cpu']} ({m['cpu_count']} cores, {m.get('torch_threads')} threads)"
     lines = [
-        f"# Inference latency on {s['device']} ({s['precision']}{', torch.compile' if s['compile'] else ''})",
+        f"# Inference latency on {s['device']} ({', '.join(backends)})",
         "",
-        f"{hw}; torch {m.get('torch')}; {payload['date']}. One clip of {s['n_frames']} frames at batch size 1; "
-        f"median (min-max) of {s['repeats']} runs after {s['warmup']} warm-up runs.",
+        f"{hw}; torch {m.get('torch')}; {payload['date']}; load average {_load(payload)}. One clip of "
+        f"{s['n_frames']} frames at batch size 1; median of {s['repeats']} runs after {s['warmup']} warm-up runs, "
+        "every backend of a row in the same process one after the other. `max diff`: the largest logit "
+        f"difference from {backends[0]}; `fails`: the backend cannot run that model (the error is in the JSON).",
         f"Clip from {rec['source']} ({rec['events']:,} events, {rec['duration_s']:.1f} s); "
         + (
             f"decoding the whole file: {rec['decode_ms']:.1f} ms ({rec['decode_M_events_per_s']:.1f} M events/s), not included below."
@@ -266,31 +338,49 @@ def markdown(payload: dict) -> str:
         "Preprocessing = slice + bin + log1p + resize + copy to the device; GFLOPs = 1e9 FLOPs per clip "
         "(a multiply-add is 2 FLOPs); total = preprocessing + forward medians.",
         "",
-        "| model | params (M) | GFLOPs | preprocess ms | forward ms | total ms |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| model | params (M) | GFLOPs | preprocess ms | " + " | ".join(f"{b} forward ms" for b in backends)
+        + " | total ms (fastest) |",
+        "|---|---:|---:|---:|" + "---:|" * len(backends) + "---:|",
     ]
     for name, r in payload["results"].items():
         if "error" in r:
-            lines.append(f"| {name} | - | - | - | error: {r['error'][:80]} | - |")
+            lines.append(f"| {name} | - | - | - | error: {r['error'][:80]} |" + " - |" * len(backends))
             continue
+        cells = []
+        for b in backends:
+            v = r.get("backends", {}).get(b, {})
+            if "forward_ms" in v:
+                diff = f" (max diff {v['max_abs_logit_diff']:.1g})" if v.get("max_abs_logit_diff") else ""
+                cells.append(f"{_fmt(v['forward_ms'])}{diff}")
+            else:
+                cells.append("fails" if "error" in v else "-")
+        fastest = min((v["forward_ms"] for v in r.get("backends", {}).values() if "forward_ms" in v),
+                      default=r["forward_ms"])
         lines.append(
-            f"| {name} | {r['params_M']:.1f} | {_fmt(r['gflops'])} | "
-            f"{r['preprocess_ms']:.2f} ({r['preprocess_ms_min']:.2f}-{r['preprocess_ms_max']:.2f}) | "
-            f"{_fmt(r['forward_ms'])} ({_fmt(r['forward_ms_min'])}-{_fmt(r['forward_ms_max'])}) | {_fmt(r['total_ms'])} |"
+            f"| {name} | {r['params_M']:.1f} | {_fmt(r['gflops'])} | {r['preprocess_ms']:.2f} | "
+            + " | ".join(cells) + f" | {_fmt(r['preprocess_ms'] + fastest)} |"
         )
     if payload.get("notes"):
         lines += ["", *[f"- {n}" for n in payload["notes"]]]
     return "\n".join(lines) + "\n"
 
 
-def default_out(device: str, precision: str, compile: bool, quick: bool) -> Path:
-    stem = f"latency-{device}" + ("-bf16" if precision == "bf16" else "") + ("-compile" if compile else "")
-    return RESULTS / (stem + ("-quick" if quick else "") + ".json")
+def _load(payload: dict) -> str:
+    start, end = payload.get("load_average_at_start"), payload.get("load_average_at_end")
+    if not start:
+        return "not recorded"
+    return f"{start[0]:.2f} at the start" + (f", {end[0]:.2f} at the end" if end else "")
+
+
+def default_out(device: str, quick: bool) -> Path:
+    return RESULTS / (f"latency-{device}" + ("-quick" if quick else "") + ".json")
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = device_parser(__doc__)
-    parser.add_argument("--compile", action="store_true", help="torch.compile each model (compile time in first_call_ms)")
+    parser.add_argument("--backends", nargs="+", choices=BACKENDS, default=None,
+                        help="columns, the first is the reference (default: fp32 bf16 onnx on cpu, fp32 bf16 on cuda)")
+    parser.add_argument("--compile", action="store_true", help="add a torch.compile column (compile time in first_call_ms)")
     parser.add_argument("--models", nargs="+", default=None, help=f"rows to measure (default: {' '.join(ALL_MODELS)})")
     parser.add_argument("--frames", type=int, default=16, help="frames per clip (paper: 16)")
     parser.add_argument("--repeats", type=int, default=None, help="timed forward runs (default 20 on cuda, 5 on cpu)")
@@ -307,7 +397,12 @@ def main(argv: list[str] | None = None) -> dict:
     models = [parse_model(m) for m in (args.models or ALL_MODELS)]
     repeats = args.repeats or (20 if cuda else 5)
     warmup = (5 if cuda else 2) if args.warmup is None else args.warmup
-    out = args.out or default_out(args.device, args.precision, args.compile, args.quick)
+    if args.precision != "fp32" and args.backends is None:
+        parser.error("every backend is a column here: use --backends bf16 ... (the first is the reference)")
+    backends = list(args.backends or (["fp32", "bf16"] if cuda else ["fp32", "bf16", "onnx"]))
+    if args.compile and "compile" not in backends:
+        backends.append("compile")
+    out = args.out or default_out(args.device, args.quick)
     if args.out is None and args.out_dir is not None:
         out = args.out_dir / out.name
     device = torch.device(args.device)
@@ -325,8 +420,7 @@ def main(argv: list[str] | None = None) -> dict:
         "date": time.strftime("%Y-%m-%d"),
         "settings": {
             "device": args.device,
-            "precision": args.precision,
-            "compile": bool(args.compile),
+            "backends": backends,
             "n_frames": args.frames,
             "batch_size": 1,
             "repeats": repeats,
@@ -334,6 +428,7 @@ def main(argv: list[str] | None = None) -> dict:
             "num_classes": NUM_CLASSES,
             "quick": bool(args.quick),
         },
+        "load_average_at_start": list(os.getloadavg()),
         "recording": recording,
         "preprocess": {},
         "results": {},
@@ -345,8 +440,8 @@ def main(argv: list[str] | None = None) -> dict:
         ],
     }
     print(
-        f"latency on {machine.get('gpu') or machine['cpu']} ({args.device}, {args.precision}"
-        f"{', compile' if args.compile else ''}); clip of {args.frames} frames from {recording['source']}"
+        f"latency on {machine.get('gpu') or machine['cpu']} ({args.device}, {', '.join(backends)}); clip of "
+        f"{args.frames} frames from {recording['source']}"
     )
     preps: dict[int, tuple[Preprocess, dict]] = {}
     for spec in models:
@@ -358,19 +453,19 @@ def main(argv: list[str] | None = None) -> dict:
         prep, pstats = preps[spec.img_size]
         clip = prep()
         try:
-            row = measure_model(
-                spec, clip, device=device, precision=args.precision, compile=args.compile, warmup=warmup, repeats=repeats
-            )
+            row = measure_model(spec, clip, device=device, backends=backends, warmup=warmup, repeats=repeats)
             row.update({k: pstats[k] for k in ("preprocess_ms", "preprocess_ms_min", "preprocess_ms_max", "bin_ms")})
             row["total_ms"] = row["preprocess_ms"] + row["forward_ms"]
             print(
                 f"  {spec.name:34s} {row['params_M']:7.1f} M {row['gflops']:9.1f} GFLOPs  preprocess {row['preprocess_ms']:7.2f} ms"
-                f"  forward {row['forward_ms']:9.1f} ms ({row['forward_ms_min']:.1f}-{row['forward_ms_max']:.1f})"
+                "  " + "  ".join(f"{b} {v['forward_ms']:.1f} ms" if "forward_ms" in v else f"{b} fails"
+                                 for b, v in row["backends"].items())
             )
         except Exception as e:  # noqa: BLE001 - one failing model (e.g. out of memory) must not lose the others
             row = {"family": spec.family, "arch": spec.arch, "img_size": spec.img_size, "error": f"{type(e).__name__}: {e}"}
             print(f"  {spec.name:34s} FAILED: {row['error'][:200]}", file=sys.stderr)
         payload["results"][spec.name] = row
+        payload["load_average_at_end"] = list(os.getloadavg())
         gc.collect()
         if cuda:
             torch.cuda.empty_cache()

@@ -102,7 +102,7 @@ def plot(points: list[dict], latency: dict, out: Path, metric: str = "total", sk
     what = "preprocessing + forward" if metric == "total" else "forward"
     ax.set_xlabel(f"inference time per clip, {what}, batch size 1 (ms, log scale)")
     ax.set_ylabel("top-1 accuracy (%)")
-    prec = s.get("precision", "?") + (", torch.compile" if s.get("compile") else "")
+    prec = (s.get("backends") or [s.get("precision", "?")])[0]
     ax.set_title(f"Accuracy vs inference time on {s.get('device', '?')} ({hw}, {prec}; {s.get('n_frames', '?')} frames)",
                  fontsize=9)
     ax.grid(True, which="both", alpha=0.3)

@@ -1,21 +1,25 @@
-"""Streaming recogniser speed on the real DVS128 recordings, with and without the embedding cache.
+"""Streaming recogniser speed on the real DVS128 recordings: every backend, with and without the cache.
 
-The configuration of the issue: a VTN with a ViT-Ti spatial encoder at 128x128, ``n = 16`` frames 25 ms
-apart (window 25 ms), a decision every 100 ms (4 new frames each), random weights (speed does not depend
-on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jAER AEDAT 2.0, read in chunks) is
-cut into 10 ms packets once and fed to both recognisers side by side in one process, cache first, then
-recompute, recording by recording. Per mode: decisions per second, median and p95 latency per decision,
-real-time factor (stream time / processing time) and whether it keeps up (RTF > 1 and the steady-state
-p95 latency, without each recording's first decision, below the hop); the speed-up of the cache; and the largest difference between the two modes' probabilities.
+The configuration: a VTN with a ViT-Ti spatial encoder at 128x128, ``n = 16`` frames 25 ms apart (window
+25 ms), a decision every 100 ms (4 new frames each, embedded as one batch), random weights (speed does not
+depend on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jAER AEDAT 2.0, read in
+chunks) is cut into 10 ms packets once and fed to every mode side by side in one process, recording by
+recording: the backends ``torch`` (float32), ``bf16`` (autocast) and ``onnx`` (ONNX Runtime) with the
+embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
+decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
+time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
+decision, below the hop) and the largest probability difference from ``torch``. ``fastest_exact_enough``
+names the fastest cached mode within ``EXACT_ENOUGH`` of torch's probabilities.
 
 Writes ``benchmarks/results/streaming.json`` (``streaming-quick.json`` with ``--quick``: the first 2.5 s of
 one recording, a smoke run of well under a minute). Usage:
-``python benchmarks/streaming.py [--quick] [--threads N] [--hop-ms 100]``.
+``python benchmarks/streaming.py [--quick] [--threads N] [--hop-ms 100] [--modes torch onnx ...]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from pathlib import Path
@@ -28,6 +32,7 @@ from eventtransact.checkpoint import TrainedModel
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.models import VTN
 from eventtransact.streaming import StreamingRecognizer, iter_packets, open_recording
+from eventtransact.streaming.backends import Backend, make_backend
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "dvs128_human_actions"
@@ -49,10 +54,32 @@ def packets_of(path: Path, packet_us: float, max_s: float | None) -> list:
     return [p for p in packets if p.t_end_us <= t0 + max_s * 1e6]
 
 
-def run_mode(trained: TrainedModel, packets: list, hop_us: float, cache: bool) -> tuple[dict, list]:
-    rec = StreamingRecognizer(trained, hop_us=hop_us, cache_embeddings=cache)
-    rec.warm_up()
-    decisions = list(rec.run(packets))
+#: (name, backend, embedding cache, threads or None for torch's default)
+MODES = (
+    ("torch", "torch", True, None),
+    ("bf16", "bf16", True, None),
+    ("onnx", "onnx", True, None),
+    ("onnx-1thread", "onnx", True, 1),
+    ("torch-1thread", "torch", True, 1),
+    ("torch-recompute", "torch", False, None),
+)
+#: The largest probability difference from ``torch`` that still counts as the same predictions (float32
+#: rounding of another runtime); bf16 is reported beside it and is not the default unless it stays within.
+EXACT_ENOUGH = 1e-4
+
+
+def run_mode(trained: TrainedModel, hop_us: float, engine: Backend, cache: bool, packets: list,
+             threads: int | None) -> tuple[dict, list]:
+    """A fresh recogniser on ``engine`` (shared, so ONNX export happens once) fed ``packets``."""
+    default = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(threads)
+    try:
+        rec = StreamingRecognizer(trained, hop_us=hop_us, cache_embeddings=cache, backend=engine)
+        rec.warm_up()
+        decisions = list(rec.run(packets))
+    finally:
+        torch.set_num_threads(default)
     return rec.summary().as_dict(), decisions
 
 
@@ -87,11 +114,13 @@ def main() -> None:
     parser.add_argument("--hop-ms", type=float, default=100.0)
     parser.add_argument("--packet-ms", type=float, default=10.0)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+    parser.add_argument("--modes", nargs="+", choices=[m[0] for m in MODES], help="only these modes")
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    load_at_start = list(os.getloadavg())
     out = args.out or RESULTS / ("streaming-quick.json" if args.quick else "streaming.json")
     files = sorted(args.data.glob("*.aedat"))
     if not files:
@@ -101,65 +130,78 @@ def main() -> None:
     max_s = 2.5 if args.quick else None
     trained = build_model()
     hop_us = args.hop_ms * 1e3
+    modes = [m for m in MODES if not args.modes or m[0] in args.modes]
+    recs = {}
+    for name, backend, _cache, threads in modes:
+        try:
+            spec = trained.frames
+            recs[name] = make_backend(backend, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
+                                      in_chans=spec.in_chans, img_size=spec.img_size, threads=threads)
+        except ImportError as err:
+            print(f"{name}: skipped ({err})")
+    if "onnx" in {m[1] for m in modes} and not any(m[1] == "onnx" for m in modes if m[0] in recs):
+        print("note: ONNX Runtime is not installed; the onnx rows are missing")
+    modes = [m for m in modes if m[0] in recs]
 
-    # warm-up: the numba kernel, torch's first calls
-    warm = packets_of(files[0], args.packet_ms * 1e3, 0.6)
-    for cache in (True, False):
-        run_mode(trained, warm, hop_us, cache)
+    warm = packets_of(files[0], args.packet_ms * 1e3, 0.6)  # the numba kernel, each runtime's first calls
+    for name, _, cache, threads in modes:
+        run_mode(trained, hop_us, recs[name], cache, warm, threads)
 
-    per_file, lat = [], {True: [], False: []}
-    rows = {True: [], False: []}
-    max_diff = 0.0
+    per_file = []
+    rows: dict[str, list] = {m[0]: [] for m in modes}
+    lat: dict[str, list] = {m[0]: [] for m in modes}
+    diffs: dict[str, float] = {m[0]: 0.0 for m in modes}
     for path in files:
         packets = packets_of(path, args.packet_ms * 1e3, max_s)
         entry = {"file": path.name, "events": int(sum(p.events.shape[0] for p in packets))}
-        results = {}
-        for cache in (True, False):
-            summary, decisions = run_mode(trained, packets, hop_us, cache)
-            results[cache] = decisions
-            rows[cache].append(summary)
-            lat[cache].append([d.latency_ms for d in decisions])
-            entry["cache" if cache else "recompute"] = {
-                k: summary[k] for k in ("decisions", "stream_s", "processing_s", "latency_median_ms",
-                                        "latency_p95_ms", "real_time_factor")
-            }
-        a = np.array([d.probs for d in results[True]])
-        b = np.array([d.probs for d in results[False]])
-        entry["max_prob_diff"] = float(np.abs(a - b).max()) if a.size else 0.0
-        max_diff = max(max_diff, entry["max_prob_diff"])
+        probs = {}
+        for name, _, cache, threads in modes:  # side by side, recording by recording
+            summary, decisions = run_mode(trained, hop_us, recs[name], cache, packets, threads)
+            probs[name] = np.array([d.probs for d in decisions])
+            rows[name].append(summary)
+            lat[name].append([d.latency_ms for d in decisions])
+            entry[name] = {k: summary[k] for k in ("decisions", "stream_s", "processing_s", "latency_median_ms",
+                                                   "latency_p95_ms", "real_time_factor")}
+        ref = probs[modes[0][0]]
+        for name in probs:
+            d = float(np.abs(probs[name] - ref).max()) if ref.size else 0.0
+            entry[name]["max_prob_diff"] = d
+            diffs[name] = max(diffs[name], d)
         per_file.append(entry)
-        c, r = entry["cache"], entry["recompute"]
-        print(f"{path.name}: {entry['events']:,} events, {c['stream_s']:.1f} s; cache {c['latency_median_ms']:.1f} ms "
-              f"(RTF {c['real_time_factor']:.2f}), recompute {r['latency_median_ms']:.1f} ms "
-              f"(RTF {r['real_time_factor']:.2f})", flush=True)
+        print(f"{path.name}: {entry['events']:,} events, {entry[modes[0][0]]['stream_s']:.1f} s; " + ", ".join(
+            f"{n} {entry[n]['latency_median_ms']:.1f} ms (RTF {entry[n]['real_time_factor']:.1f})" for n in probs),
+            flush=True)
 
-    cache_agg = aggregate(rows[True], lat[True], args.hop_ms)
-    full_agg = aggregate(rows[False], lat[False], args.hop_ms)
+    agg = {name: {**aggregate(rows[name], lat[name], args.hop_ms), "backend": backend, "cache": cache,
+                  "threads": threads or torch.get_num_threads(), "max_prob_diff_vs_torch": diffs[name]}
+           for name, backend, cache, threads in modes}
+    exact = [n for n in agg if agg[n]["max_prob_diff_vs_torch"] <= EXACT_ENOUGH and agg[n]["cache"]]
+    fastest = max(exact, key=lambda n: agg[n]["real_time_factor"]) if exact else None
     spec = trained.frames
     payload = {
-        "benchmark": "streaming recogniser on the DVS128 recordings",
+        "benchmark": "streaming recogniser on the DVS128 recordings, every backend side by side",
         "machine": machine_info(),
+        "load_average_at_start": load_at_start,
         "config": {
             "backbone": "vit_tiny_patch16_224", "img_size": spec.img_size, "n_frames": spec.n_frames,
             "spacing_us": spec.spacing_us, "rho_us": spec.rho_us, "hop_ms": args.hop_ms,
             "packet_ms": args.packet_ms, "new_frames_per_decision": int(round(hop_us / spec.spacing_us)),
             "weights": "random", "sensor_size": [128, 128], "quick": args.quick,
-            "max_stream_s_per_file": max_s,
+            "max_stream_s_per_file": max_s, "exact_enough": EXACT_ENOUGH,
         },
-        "cache": cache_agg,
-        "recompute": full_agg,
-        "speedup_median_latency": full_agg["latency_median_ms"] / cache_agg["latency_median_ms"],
-        "speedup_real_time_factor": cache_agg["real_time_factor"] / full_agg["real_time_factor"],
-        "max_prob_diff_cache_vs_recompute": max_diff,
+        "modes": agg,
+        "fastest_exact_enough": fastest,
         "files": per_file,
         "measured_at": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
+    if "torch" in agg and "torch-recompute" in agg:
+        payload["cache_speedup_median_latency"] = (agg["torch-recompute"]["latency_median_ms"]
+                                                   / agg["torch"]["latency_median_ms"])
     write_json(out, payload)
-    print(f"cache: median {cache_agg['latency_median_ms']:.1f} ms, p95 {cache_agg['latency_p95_ms']:.1f} ms, "
-          f"RTF {cache_agg['real_time_factor']:.2f}; recompute: median {full_agg['latency_median_ms']:.1f} ms, "
-          f"p95 {full_agg['latency_p95_ms']:.1f} ms, RTF {full_agg['real_time_factor']:.2f}; "
-          f"speed-up {payload['speedup_median_latency']:.2f}x -> {out}")
-
+    for name, a in agg.items():
+        print(f"{name:16s} median {a['latency_median_ms']:6.1f} ms  p95 {a['latency_p95_ms_steady']:6.1f} ms (steady)  "
+              f"RTF {a['real_time_factor']:6.2f}  max |dp| vs torch {a['max_prob_diff_vs_torch']:.2g}")
+    print(f"fastest within {EXACT_ENOUGH:g} of torch's probabilities: {fastest} -> {out}")
 
 if __name__ == "__main__":
     main()

@@ -3,6 +3,7 @@ sources, a class change followed by a trained model, and the `stream` command.""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 from pathlib import Path
@@ -86,6 +87,33 @@ def test_cached_predictions_equal_recomputed(trained, recording, rho_us):
     assert [d.events for d in cached] == [d.events for d in full]
     assert cached[0].new_frames == 4 and all(d.new_frames == 2 for d in cached[1:])  # hop = 2 frames
     assert all(d.new_frames == 4 for d in full)
+
+
+@pytest.mark.parametrize("cache", [True, False])
+def test_backends_give_the_torch_decisions(trained, recording, cache):
+    pytest.importorskip("onnxruntime")
+    runs = {}
+    for backend in ("torch", "bf16", "onnx"):
+        rec = StreamingRecognizer(trained, hop_us=200_000, cache_embeddings=cache, backend=backend)
+        rec.warm_up()
+        runs[backend] = list(rec.run(packets_of(recording.events)))
+        assert rec.summary().backend == backend and f"backend {backend}" in str(rec.summary())
+    ref = runs["torch"]
+    assert len(ref) > 5 and all([d.t_us for d in r] == [d.t_us for d in ref] for r in runs.values())
+    np.testing.assert_allclose(probs(runs["onnx"]), probs(ref), atol=1e-5)  # float32 rounding only
+    np.testing.assert_allclose(probs(runs["bf16"]), probs(ref), atol=0.05)  # bf16 rounding
+    assert [d.events for d in runs["onnx"]] == [d.events for d in ref]
+
+
+def test_a_backend_is_shared_and_unknown_ones_are_refused(trained, recording):
+    from eventtransact.streaming.backends import make_backend
+
+    engine = make_backend("torch", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32)
+    a = StreamingRecognizer(trained, hop_us=200_000, backend=engine)
+    b = StreamingRecognizer(trained, hop_us=200_000, backend=engine)
+    assert a.engine is b.engine is engine and a.backend == "torch"
+    with pytest.raises(ValueError, match="backend must be one of"):
+        StreamingRecognizer(trained, backend="tensorrt")
 
 
 def test_decisions_are_training_clips_on_a_fixed_grid(trained, recording):
@@ -447,6 +475,14 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
     assert "real-time factor" in err and "latency median" in err
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["decisions"] == len(lines) and summary["real_time_factor"] > 0
+    if importlib.util.find_spec("onnxruntime") is not None:  # the same decisions through ONNX Runtime
+        out_onnx = tmp_path / "onnx.jsonl"
+        assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--output",
+                     str(out_onnx), "--hop-ms", "100", "--smooth", "2", "--backend", "onnx"]) == 0
+        onnx = [json.loads(line) for line in out_onnx.read_text().splitlines()]
+        assert [d["label"] for d in onnx] == [d["label"] for d in lines]
+        assert max(abs(a["probs"][c] - b["probs"][c]) for a, b in zip(onnx, lines, strict=True) for c in a["probs"]) < 1e-4
+        assert "backend onnx" in capsys.readouterr().err
     # a bad hop is a clear error, not a traceback
     bad_hop = 1.5 * trained.frames.spacing_us / 1e3
     rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--hop-ms", str(bad_hop)])

@@ -54,7 +54,7 @@ from eventtransact.data.transforms import frames_to_input
 from eventtransact.events.binning import to_frames, window_edges
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
-from eventtransact.streaming.backends import make_backend
+from eventtransact.streaming.backends import Backend, make_backend
 
 __all__ = [
     "GAP_POLICIES",
@@ -228,7 +228,7 @@ class StreamingRecognizer:
         on_gap: ``"error"`` or ``"reset"`` at an out-of-order event or a gap.
         device: where the model runs (default: where its parameters are).
         backend: ``torch`` (float32, as trained), ``bf16`` (bfloat16 autocast) or ``onnx`` (ONNX Runtime);
-            see :mod:`eventtransact.streaming.backends`.
+            see :mod:`eventtransact.streaming.backends` (or a backend built for this model, to share one).
     """
 
     def __init__(
@@ -242,7 +242,7 @@ class StreamingRecognizer:
         max_gap_us: float | None = 1_000_000.0,
         on_gap: str = "error",
         device: str | torch.device | None = None,
-        backend: str = "torch",
+        backend: str | Backend = "torch",
     ) -> None:
         spec = trained.frames
         self.trained = trained
@@ -285,8 +285,8 @@ class StreamingRecognizer:
             )
         self.cache_embeddings = bool(cache_embeddings)
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
-        self.engine = make_backend(backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans),
-                                   img_size=int(spec.img_size))
+        self.engine = backend if isinstance(backend, Backend) else make_backend(
+            backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans), img_size=int(spec.img_size))
         self.backend = self.engine.name
         self._buf = np.empty(1 << 15, dtype=EVENT_DTYPE)
         self._head = 0
