@@ -22,6 +22,12 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``no_smoothing``: label smoothing off;
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
 
+The ``L_EC`` study (each against ``recipe``, its ``alpha = 0``): ``lec_a0.03``, ``lec_paper_small`` (0.1),
+``lec_a0.3`` and ``lec_paper`` (1) sweep Eq. 2's weight; ``lec_tau0.5`` (alpha 0.1, tau 0.5),
+``lec_warmup`` (alpha 0.1 reached over 10 epochs), ``lec_weak_twin`` (alpha 0.1, window scale 0.5-2x and
+at most 10 % dropped instead of 0.25-4x and 5-30 %), ``lec_released_small`` (NT-Xent, alpha 0.1) and
+``lec_batch_small`` (NT-Xent over the batch's frames, alpha 0.1).
+
 The ``L_EC`` variants log the gradient norms of both loss terms at the spatial encoder.
 
 Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
@@ -57,6 +63,18 @@ VARIANTS = {
     "no_smoothing": ["--model.label_smoothing=0"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
+# the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,
+# the twin's strength, and the negatives
+VARIANTS.update({
+    "lec_a0.03": ["--model.alpha=0.03", *_DIAG],
+    "lec_a0.3": ["--model.alpha=0.3", *_DIAG],
+    "lec_tau0.5": ["--model.alpha=0.1", "--model.tau=0.5", *_DIAG],
+    "lec_warmup": ["--model.alpha=0.1", "--model.alpha_warmup_epochs=10", *_DIAG],
+    "lec_weak_twin": ["--model.alpha=0.1", "--data.init_args.twin.rho_scale=[0.5,2.0]",
+                      "--data.init_args.twin.drop_fraction=[0.0,0.1]", *_DIAG],
+    "lec_released_small": ["--model.alpha=0.1", "--model.loss_variant=released", *_DIAG],
+    "lec_batch_small": ["--model.alpha=0.1", "--model.loss_variant=released_batch", *_DIAG],
+})
 DEV_IDS = (range(1, 641), range(641, 801))  # the development protocol: ids 801-1000 are not read
 TEST_IDS = (range(1, 801), range(801, 1001))
 

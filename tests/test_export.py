@@ -53,6 +53,8 @@ def test_exported_logits_equal_pytorch(trained, tmp_path, fmt):
     report = export_model(trained, fmt, path, repeats=2)
     assert report.max_abs_diff is not None and report.max_abs_diff < 1e-4
     assert report.torch_ms > 0 and report.exported_ms > 0
+    assert report.speedup == pytest.approx(report.torch_ms / report.exported_ms)
+    assert ("x faster" in str(report)) or ("x slower" in str(report))
     meta = json.loads(metadata_path(path).read_text())
     assert meta["classes"] == ["a", "b", "c"] and meta["input"]["shape"][0] == "batch"
     exported = ExportedModel(path)

@@ -13,6 +13,7 @@ import torch
 from eventtransact.data import FrameSpec, SyntheticGesturesDataModule
 from eventtransact.models import VTN
 from eventtransact.module import EventTransAct
+from eventtransact.schedules import ramp
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -136,3 +137,14 @@ def test_bf16_and_gradient_accumulation_from_the_config(tmp_path, synthetic_conf
     proc = _cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1",
                  "--trainer.precision=bf16-mixed", "--trainer.accumulate_grad_batches=2"], tmp_path)
     assert "best checkpoint" in proc.stdout
+
+
+def test_alpha_ramps_over_its_warm_up_epochs():
+    assert [ramp(1.0, 2.0, e) for e in (0.0, 0.5, 1.0, 2.0, 7.0)] == [0.0, 0.25, 0.5, 1.0, 1.0]
+    assert ramp(0.3, 0.0, 0.0) == 0.3  # no warm-up: the full weight from the first step
+    model = VTN("vit_tiny_patch16_224", num_classes=3, img_size=32, num_frames=4, backbone_kwargs={"patch_size": 8,
+                "depth": 1})
+    module = EventTransAct(model, alpha=1.0, alpha_warmup_epochs=2.0)
+    assert module._alpha_now(0) == 0.0  # epoch 0, no trainer: one batch per epoch
+    with pytest.raises(ValueError, match="alpha_warmup_epochs"):
+        EventTransAct(model, alpha=1.0, alpha_warmup_epochs=-1)

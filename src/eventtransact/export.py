@@ -88,13 +88,21 @@ class ExportReport:
     torch_ms: float | None = None
     exported_ms: float | None = None
 
+    @property
+    def speedup(self) -> float | None:
+        """PyTorch's time over the exported model's, both measured at batch size 1 in the same process."""
+        if not self.torch_ms or not self.exported_ms:
+            return None
+        return self.torch_ms / self.exported_ms
+
     def __str__(self) -> str:
         text = f"exported {self.format} model to {self.path} (metadata {self.metadata}), input {self.input_shape}"
         if self.max_abs_diff is not None:
             text += (
                 f"\nverified on random clips, batch sizes {list(self.batch_sizes)}: max |logits difference| "
                 f"{self.max_abs_diff:.3g}\none clip: PyTorch {self.torch_ms:.1f} ms, {_runtime_name(self.format)} "
-                f"{self.exported_ms:.1f} ms (median)"
+                f"{self.exported_ms:.1f} ms (median): "
+                + (f"{self.speedup:.2f}x faster" if self.speedup >= 1 else f"{1 / self.speedup:.2f}x slower")
             )
         return text
 

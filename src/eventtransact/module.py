@@ -14,7 +14,7 @@ from torchmetrics.classification import MulticlassAccuracy
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN
 from eventtransact.reports import evaluation_report
-from eventtransact.schedules import WarmupCosineLR
+from eventtransact.schedules import WarmupCosineLR, ramp
 
 
 def default_optimizer(params: Iterable) -> torch.optim.Optimizer:
@@ -40,6 +40,8 @@ class EventTransAct(L.LightningModule):
         grad_norm_every: every this many training steps, log the gradient norms of ``L_C`` and of
             ``alpha * L_EC`` at the spatial encoder (``train/grad_norm_c``, ``train/grad_norm_ec``), to see
             which term drives the frame embeddings (an extra backward pass on those steps; 0: off).
+        alpha_warmup_epochs: ramp ``alpha`` linearly from 0 over this many epochs (0: the full weight from
+            the start), so the contrastive pull starts once the classifier has begun to learn.
     """
 
     def __init__(
@@ -55,6 +57,7 @@ class EventTransAct(L.LightningModule):
         label_smoothing: float = 0.0,
         class_names: list[str] | None = None,
         grad_norm_every: int = 0,
+        alpha_warmup_epochs: float = 0.0,
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -78,6 +81,9 @@ class EventTransAct(L.LightningModule):
         self.class_names = list(class_names or [])
         if grad_norm_every < 0:
             raise ValueError(f"grad_norm_every must be >= 0, got {grad_norm_every}")
+        if alpha_warmup_epochs < 0:
+            raise ValueError(f"alpha_warmup_epochs must be >= 0, got {alpha_warmup_epochs}")
+        self.alpha_warmup_epochs = alpha_warmup_epochs
         self.grad_norm_every = grad_norm_every
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
@@ -115,15 +121,26 @@ class EventTransAct(L.LightningModule):
         if use_ec:
             z = self.model.project(feats)  # (2B, n, 128)
             loss_ec = event_contrastive_loss(z[:B], z[B:], tau=self.tau, **self.loss_kwargs)
-            loss = loss_c + self.alpha * loss_ec
+            alpha = self._alpha_now(batch_idx)
+            loss = loss_c + alpha * loss_ec
             self.log("train/loss_ec", loss_ec, batch_size=B)
+            if self.alpha_warmup_epochs:
+                self.log("train/alpha", alpha, batch_size=B)
             if self.grad_norm_every and batch_idx % self.grad_norm_every == 0:
-                self._log_grad_norms(loss_c, self.alpha * loss_ec, B)
+                self._log_grad_norms(loss_c, alpha * loss_ec, B)
         self.train_acc(logits.detach(), y)
         self.log("train/loss_c", loss_c, batch_size=B)
         self.log("train/loss", loss, prog_bar=True, batch_size=B)
         self.log("train/acc", self.train_acc, prog_bar=True, on_step=False, on_epoch=True, batch_size=B)
         return loss
+
+    def _alpha_now(self, batch_idx: int) -> float:
+        """``alpha``, ramped linearly over the first ``alpha_warmup_epochs`` epochs."""
+        if not self.alpha_warmup_epochs:
+            return self.alpha
+        batches = getattr(self.trainer, "num_training_batches", 0) if self._trainer is not None else 0
+        per_epoch = batches if isinstance(batches, int) and batches > 0 else 1
+        return ramp(self.alpha, self.alpha_warmup_epochs, self.current_epoch + batch_idx / per_epoch)
 
     def _log_grad_norms(self, loss_c: torch.Tensor, loss_ec: torch.Tensor, batch_size: int) -> None:
         """The norms of d(loss_c)/dF and d(alpha * loss_ec)/dF over the spatial encoder's parameters."""

@@ -24,3 +24,11 @@ class WarmupCosineLR(torch.optim.lr_scheduler.LambdaLR):
             raise ValueError(f"need total_steps >= 1 and warmup_steps >= 0, got {total_steps} and {warmup_steps}")
         self.warmup_steps, self.total_steps, self.min_ratio = warmup_steps, total_steps, min_ratio
         super().__init__(optimizer, lambda s: warmup_cosine_factor(s, warmup_steps, total_steps, min_ratio))
+
+
+def ramp(value: float, warmup_epochs: float, epoch_progress: float) -> float:
+    """``value`` reached linearly over the first ``warmup_epochs`` epochs (``epoch_progress``: epochs done,
+    fractional); ``warmup_epochs = 0``: ``value`` from the start."""
+    if warmup_epochs <= 0:
+        return float(value)
+    return float(value) * min(1.0, max(0.0, epoch_progress) / warmup_epochs)
