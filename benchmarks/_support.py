@@ -223,7 +223,8 @@ def confusion_accuracy(csv_path: str | Path) -> tuple[float, int]:
     return (correct / total if total else float("nan")), total
 
 
-def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best") -> dict:
+def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best",
+                  also: Sequence[str] = ()) -> dict:
     """``eventtransact fit ARGS`` then ``eventtransact test ARGS --ckpt_path RUN/checkpoints/<ckpt>.ckpt``
     in child processes (``ckpt``: ``best``, chosen on validation, or ``last``, the final epoch).
 
@@ -232,6 +233,7 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     the best validation score and epoch (from the checkpoint callback's state),
     the tested checkpoint's epoch, the test figures of the test's ``test_report.json`` (sample accuracy
     and balanced accuracy, and per recording when samples are windows) and the wall time of each command.
+    ``also``: other checkpoints (``best``/``last``) of the same run to test, under ``also_<name>``.
     """
     if ckpt not in ("best", "last"):
         raise ValueError(f"ckpt must be 'best' or 'last', got {ckpt!r}")
@@ -246,8 +248,23 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     state = read_checkpoint(tested)
     cb = next(v for k, v in state["callbacks"].items() if k.startswith("ModelCheckpoint"))
     best = read_checkpoint(run_dir / "checkpoints" / "best.ckpt")["epoch"] if ckpt != "best" else state["epoch"]
+    out = {"run_dir": str(run_dir), "checkpoint": ckpt, "tested_epoch": int(state["epoch"]), "best_epoch": int(best),
+           "val_score": None if cb.get("best_model_score") is None else float(cb["best_model_score"]),
+           "monitor": cb.get("monitor"), **evaluate_checkpoint(args, tested, cwd=cwd), "fit_seconds": fit_s}
+    for other in also:
+        if other != ckpt:
+            path = run_dir / "checkpoints" / f"{other}.ckpt"
+            out[f"also_{other}"] = {**evaluate_checkpoint(args, path, cwd=cwd),
+                                    "tested_epoch": int(read_checkpoint(path)["epoch"])}
+    return out
+
+
+def evaluate_checkpoint(args: list[str], ckpt_path: str | Path, *, cwd: Path | None = None) -> dict:
+    """``eventtransact test ARGS --ckpt_path CKPT`` in a child process; the figures of its ``test_report.json``
+    (the newest version folder of the logger folder holding a new one)."""
+    logs = logger_folder(args, cwd)
     started, t0 = time.time() - 1.0, time.perf_counter()
-    _cli(["test", *args, f"--ckpt_path={tested}"], cwd)
+    _cli(["test", *args, f"--ckpt_path={ckpt_path}"], cwd)
     test_s = time.perf_counter() - t0
     tests = _version_folders(logs, started, holding="test_report.json")
     if not tests:
@@ -255,11 +272,8 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     report_path = tests[-1] / "test_report.json"
     report = json.loads(report_path.read_text())
     rec = report["recording"]
-    return {"run_dir": str(run_dir), "checkpoint": ckpt, "tested_epoch": int(state["epoch"]), "best_epoch": int(best),
-            "val_score": None if cb.get("best_model_score") is None else float(cb["best_model_score"]),
-            "monitor": cb.get("monitor"),
-            "test_acc": report["sample"]["acc"], "test_macro_acc": report["sample"]["macro_acc"],
+    return {"test_acc": report["sample"]["acc"], "test_macro_acc": report["sample"]["macro_acc"],
             "test_samples": report["samples"], "test_recordings": report["recordings"],
             "windows": report["windows"], "rec_acc": rec["acc"], "rec_macro_acc": rec["macro_acc"],
             "report": str(report_path), "confusion_csv": str(report_path.parent / "confusion_matrix.csv"),
-            "fit_seconds": fit_s, "test_seconds": test_s}
+            "test_seconds": test_s}

@@ -26,7 +26,8 @@ import statistics
 import time
 from pathlib import Path
 
-from _support import fit_then_test, machine_info, mean_sd, write_json
+from _support import evaluate_checkpoint, fit_then_test, machine_info, mean_sd, write_json
+from eventtransact.checkpoint import read_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
@@ -109,6 +110,29 @@ def summarize(rows: list[dict], variants: list[str], baseline: str, folds: int |
     return {"metrics": keys, "variants": table, "baseline": baseline}
 
 
+def checkpoint_table(payload: dict, other: str) -> list[str]:
+    """Markdown lines: each variant's test accuracy with the ``other`` checkpoint of the same runs, and the
+    paired difference (other minus tested) - what choosing the checkpoint on validation buys."""
+    rows = [r for r in payload["rows"] if f"also_{other}" in r]
+    if not rows:
+        return []
+    tested = payload.get("checkpoint", "best")
+    lines = ["", f"The same runs tested with their `{other}` checkpoint (paired by run: `{other}` minus `{tested}`):", "",
+             f"| variant | runs | {tested} test acc % | {other} test acc % | {other} - {tested} (95 % interval) |",
+             "|---|---|---|---|---|"]
+    for v in payload["variants"]:
+        rs = [r for r in rows if r["variant"] == v]
+        if not rs:
+            continue
+        a = [r["test_acc"] for r in rs]
+        b = [r[f"also_{other}"]["test_acc"] for r in rs]
+        p = paired_difference(a, b)
+        (ma, sa), (mb, sb) = mean_sd(a), mean_sd(b)
+        lines.append(f"| {v} | {len(rs)} | {100 * ma:.1f} ± {100 * sa:.1f} | {100 * mb:.1f} ± {100 * sb:.1f} | "
+                     f"{100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
+    return lines
+
+
 def verdict(p: dict) -> str:
     """Words for a paired difference: which side its 95 % interval lies on."""
     lo, hi = p["ci95"]
@@ -153,12 +177,55 @@ def markdown(payload: dict) -> str:
             lines.append(f"| {v} | {len(g)} | {statistics.median(n['c'] for n in g):.3g} | "
                          f"{statistics.median(n['ec'] for n in g):.3g} | "
                          f"{statistics.median(n['ratio_ec_to_c'] for n in g):.3g} |")
-    lines += ["", "Per run:", "", "| variant | seed | fold | tested epoch | test acc % | recording acc % | fit s |",
-              "|---|---|---|---|---|---|---|"]
+    other = "last" if payload.get("checkpoint", "best") == "best" else "best"
+    lines += checkpoint_table(payload, other)
+    lines += ["", "Per run:", "", f"| variant | seed | fold | tested epoch | test acc % | recording acc % | "
+              f"{other} epoch | {other} test acc % | fit s |", "|---|---|---|---|---|---|---|---|---|"]
     for r in payload["rows"]:
+        o = r.get(f"also_{other}")
+        o_epoch, o_acc = ("", "") if o is None else (str(o["tested_epoch"] + 1), f"{100 * o['test_acc']:.1f}")
         lines.append(f"| {r['variant']} | {r['seed']} | {r.get('fold', '')} | {r['tested_epoch'] + 1} | "
-                     f"{100 * r['test_acc']:.1f} | {100 * r['rec_acc']:.1f} | {r['fit_seconds']:.0f} |")
+                     f"{100 * r['test_acc']:.1f} | {100 * r['rec_acc']:.1f} | {o_epoch} | {o_acc} | "
+                     f"{r['fit_seconds']:.0f} |")
     return "\n".join(lines) + "\n"
+
+
+def run_tag(variant: str, seed: int, fold: int | None) -> str:
+    return f"{variant}_s{seed}" + (f"_f{fold}" if fold is not None else "")
+
+
+def run_args(config: Path, workdir: Path, tag: str, seed: int, extra: list[str], overrides: list[str],
+             folds: int | None, fold: int | None) -> list[str]:
+    """The ``fit``/``test`` arguments of one run (its logger folder ``workdir/tag``)."""
+    args = ["--config", str(config), f"--trainer.logger.init_args.save_dir={workdir}",
+            f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
+            f"--seed_everything={seed}", f"--data.init_args.seed={seed}", *extra, *overrides]
+    if fold is not None:
+        args += [f"--data.init_args.folds={folds}", f"--data.init_args.fold={fold}"]
+    return args
+
+
+def retest(results: Path, name: str) -> Path:
+    """Test the other checkpoint (``last`` when ``best`` was tested, and the reverse) of every run of
+    ``<name>.json`` that lacks it, store it under ``also_<ckpt>`` and rewrite the tables."""
+    path = results / f"{name}.json"
+    payload = json.loads(path.read_text())
+    other = "last" if payload["checkpoint"] == "best" else "best"
+    config = Path(payload["config"])
+    config = config if config.is_absolute() else REPO / config
+    for r in payload["rows"]:
+        if f"also_{other}" in r:
+            continue
+        run = Path(r["run_dir"])
+        args = run_args(config, run.parents[1], run.parent.name, r["seed"], payload["overrides"],
+                        payload["variants"][r["variant"]], payload.get("folds"), r.get("fold"))
+        ckpt = run / "checkpoints" / f"{other}.ckpt"
+        r[f"also_{other}"] = {**evaluate_checkpoint(args, ckpt, cwd=REPO),
+                              "tested_epoch": int(read_checkpoint(ckpt)["epoch"])}
+        print(f"{run.parent.name}: {other} checkpoint {100 * r[f'also_{other}']['test_acc']:.1f} % "
+              f"({payload['checkpoint']}: {100 * r['test_acc']:.1f} %)", flush=True)
+        write_json(path, payload)
+    return render(results, name)
 
 
 def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
@@ -179,13 +246,11 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
             for variant, overrides in variants.items():
                 if (variant, seed, fold) in done:
                     continue
-                tag = f"{variant}_s{seed}" + (f"_f{fold}" if fold is not None else "")
-                args = ["--config", str(config), f"--trainer.logger.init_args.save_dir={workdir}",
-                        f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
-                        f"--seed_everything={seed}", f"--data.init_args.seed={seed}", *extra, *overrides]
-                if fold is not None:
-                    args += [f"--data.init_args.folds={folds}", f"--data.init_args.fold={fold}"]
-                r = {"variant": variant, "seed": seed, "fold": fold, **fit_then_test(args, cwd=REPO, ckpt=ckpt)}
+                tag = run_tag(variant, seed, fold)
+                args = run_args(config, workdir, tag, seed, extra, overrides, folds, fold)
+                other = [c for c in ("best", "last") if c != ckpt]
+                r = {"variant": variant, "seed": seed, "fold": fold,
+                     **fit_then_test(args, cwd=REPO, ckpt=ckpt, also=other)}
                 r["grad_norms"] = grad_norms(r["run_dir"])
                 rows.append(r)
                 print(f"{tag}: test {100 * r['test_acc']:.1f} % (balanced {100 * r['test_macro_acc']:.1f}, "
@@ -231,11 +296,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--results", type=Path, default=RESULTS)
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--render", action="store_true", help="only rewrite <name>.md from <name>.json")
+    parser.add_argument("--retest", action="store_true",
+                        help="test the other checkpoint (best/last) of every run of <name>.json that lacks it")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
-    if args.render:
+    if args.render or args.retest:
         name = args.name or args.config.stem
-        print(render(args.results, name).read_text())
+        print((retest if args.retest else render)(args.results, name).read_text())
         return
     variants = dict(args.variant or [("config", [])])
     if args.baseline is not None and args.baseline not in variants:

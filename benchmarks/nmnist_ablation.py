@@ -134,12 +134,14 @@ def main() -> None:
     parser.add_argument("--name", default=None, help="results name (default nmnist_ablation, nmnist_dev with --dev)")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--render", action="store_true", help="only recompute the tables from the results file")
+    parser.add_argument("--retest", action="store_true",
+                        help="test the last checkpoint of every finished run that lacks it, then the tables")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
     name = args.name or ("nmnist_dev" if args.dev else "nmnist_ablation")
     ids = DEV_IDS if args.dev else TEST_IDS
-    if args.render:
-        _ablation().render(args.results, name)
+    if args.render or args.retest:
+        (_ablation().retest if args.retest else _ablation().render)(args.results, name)
         add_gap(args.results / f"{name}.json")
         print((args.results / f"{name}.md").read_text())
         return

@@ -125,3 +125,57 @@ def test_bad_arguments():
     model = _meta("r3d_18")
     with pytest.raises(ValueError, match=r"\(B, n, 2, H, W\)"):
         model(torch.zeros(1, 2, 4, 16, 16, device="meta"))  # (B, C, T, H, W): torchvision's layout, not ours
+
+
+# --------------------------------------------------------------------------------------------------
+# a baseline as the model of `eventtransact fit`
+
+
+def test_video_classifier_checks_its_clip_and_refuses_lec():
+    from eventtransact.models import VideoClassifier
+    from eventtransact.module import EventTransAct
+
+    model = VideoClassifier("r3d_18", num_classes=3, num_frames=2, img_size=16)
+    out = model(torch.rand(2, 2, 2, 16, 16))
+    assert out.logits.shape == (2, 3) and out.frame_embeddings is None
+    assert model.config == {"arch": "r3d_18", "num_classes": 3, "in_chans": 2, "num_frames": 2, "img_size": 16}
+    with pytest.raises(ValueError, match="s3d needs clips of at least 6 frames"):
+        VideoClassifier("s3d", num_frames=4, img_size=32)
+    with pytest.raises(ValueError, match="unknown baseline arch"):
+        VideoClassifier("i3d")
+    with pytest.raises(ValueError, match="per-frame embeddings"):
+        EventTransAct(model, alpha=1.0)
+    module = EventTransAct(model, alpha=0.0)
+    batch = {"clip": torch.rand(2, 2, 2, 16, 16), "label": torch.tensor([0, 2])}
+    loss = module.training_step(batch, 0)
+    loss.backward()
+    assert loss.item() > 0 and model.net.model.fc.weight.grad is not None
+
+
+def test_fit_test_and_load_a_baseline_from_its_config(tmp_path, synthetic_config, tiny_overrides):
+    """configs/models/r3d_18.yaml after the data config: fit, test, then load_trained rebuilds it strictly."""
+    import subprocess
+    import sys
+
+    from eventtransact.checkpoint import load_trained
+    from eventtransact.models import VideoClassifier
+    from eventtransact.streaming import StreamingRecognizer
+
+    repo = synthetic_config.parents[1]
+    args = ["--config", str(synthetic_config), "--config", str(repo / "configs" / "accuracy_latency" / "models" / "r3d_18.yaml"),
+            *tiny_overrides(tmp_path)]
+    env = {**__import__("os").environ, "OMP_NUM_THREADS": "1"}
+    for cmd in (["fit", "--trainer.max_epochs=1", "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1"],):
+        proc = subprocess.run([sys.executable, "-m", "eventtransact", *cmd, *args], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    ckpt = next(tmp_path.rglob("last.ckpt"))
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "test", *args, "--ckpt_path", str(ckpt)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and "test/macro_acc" in proc.stdout, proc.stdout[-2000:] + proc.stderr[-2000:]
+    trained = load_trained(ckpt)
+    assert isinstance(trained.model, VideoClassifier) and trained.model.config["arch"] == "r3d_18"
+    assert trained.model(torch.rand(1, 4, 2, 32, 32)).logits.shape == (1, 7)
+    with pytest.raises(ValueError, match="no per-frame embeddings to cache"):
+        StreamingRecognizer(trained)
+    assert StreamingRecognizer(trained, cache_embeddings=False).backend == "torch"

@@ -414,6 +414,35 @@ def test_ablation_script_crossval_tiny(tmp_path):
     assert all(r["windows"] and 0.0 <= r["rec_acc"] <= 1.0 for r in payload["rows"])
     md = (tmp_path / "results" / "tiny.md").read_text()
     assert "| a | 1 |" in md and "Paired by seed against `a`" in md
+    # the other checkpoint of the same runs is tested too (best here, as last was the tested one)
+    assert all(r["also_best"]["test_recordings"] == r["test_recordings"] for r in payload["rows"])
+    assert "tested with their `best` checkpoint" in md
+
+
+@pytest.mark.slow
+def test_accuracy_latency_quick(tmp_path):
+    """Two models trained, tested and timed on tiny synthetic data: the table, the JSON and the plot."""
+    _run(sys.executable, str(BENCH / "accuracy_latency.py"), "--quick", "--workdir", str(tmp_path / "work"),
+         "--results", str(tmp_path / "results"), timeout=1200)
+    payload = json.loads((tmp_path / "results" / "accuracy_latency-quick.json").read_text())
+    assert [(r["dataset"], r["model"], r["seed"]) for r in payload["rows"]] == [
+        ("synthetic", "vtn_resnet18", 0), ("synthetic", "r3d_18", 0)]
+    for p in payload["points"]:
+        assert 0 <= p["acc_mean"] <= 100 and p["latency_ms"] > p["fp32_forward_ms"] > 0
+        assert p["onnx_forward_ms"] > 0 and isinstance(p["pareto"], bool)
+    assert any(p["pareto"] for p in payload["points"])  # the front is never empty
+    md = (tmp_path / "results" / "accuracy_latency-quick.md").read_text()
+    assert "| synthetic | R3D-18 | 1 |" in md and "load average" in md
+    assert (tmp_path / "results" / "accuracy_latency_measured-quick-cpu.png").stat().st_size > 10_000
+
+
+def test_pareto_front_of_measured_points():
+    al = _load("accuracy_latency")
+    rows = [{"dataset": "d", "model": m, "seed": 0, "test_acc": a, "fit_seconds": 1.0}
+            for m, a in (("fast", 0.80), ("slow_good", 0.95), ("slow_bad", 0.70))]
+    lat = {"d/fast": {"total_ms": 10.0}, "d/slow_good": {"total_ms": 100.0}, "d/slow_bad": {"total_ms": 200.0}}
+    front = {p["model"]: p["pareto"] for p in al.summarize(rows, lat)}
+    assert front == {"fast": True, "slow_good": True, "slow_bad": False}  # slower and less accurate than both
 
 
 def test_ablation_verdicts_and_gradient_norms(tmp_path):

@@ -9,7 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").rglob("*.yaml"))
+MODEL_CONFIGS = sorted((ROOT / "configs" / "accuracy_latency" / "models").glob("*.yaml"))
 
 
 def _class_paths(node) -> list[str]:
@@ -21,7 +23,7 @@ def _class_paths(node) -> list[str]:
     return []
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: str(p.relative_to(ROOT / "configs")))
 def test_config_stands_alone(path: Path) -> None:
     text = path.read_text()
     assert "shared/" not in text and "DESIGN.md" not in text, f"{path.name} points outside the repository"
@@ -39,3 +41,20 @@ def test_folder_config_without_root_says_how_to_give_one() -> None:
     assert "root" not in init
     with pytest.raises(ValueError, match=r"no data folder given: set data\.init_args\.root .*--data\.root PATH"):
         EventFolderDataModule(**init).prepare_data()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", MODEL_CONFIGS, ids=lambda p: p.stem)
+def test_model_configs_compose_with_the_data_configs(model: Path) -> None:
+    """Each model of the accuracy-latency benchmark, after each data set's config, is a complete fit config."""
+    import subprocess
+    import sys
+
+    for data in ("synthetic", "nmnist"):
+        proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config",
+                               str(ROOT / "configs" / "accuracy_latency" / f"{data}.yaml"), "--config", str(model),
+                               "--print_config"], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        printed = yaml.safe_load(proc.stdout)
+        assert printed["model"]["model"]["class_path"] in ("eventtransact.models.VTN",
+                                                           "eventtransact.models.VideoClassifier")

@@ -17,7 +17,10 @@ from typing import Any
 import torch
 
 from eventtransact.data.transforms import EventAugment, FrameSpec, SpatialAugment
-from eventtransact.models import VTN
+from eventtransact.models import VTN, VideoClassifier
+
+#: The model classes a checkpoint's ``model_config`` may name (``vtn_config`` is the VTN's).
+MODEL_CLASSES = {"VideoClassifier": VideoClassifier}
 
 #: The non-tensor types a checkpoint of this project may hold: a data module made in Python keeps its
 #: frame/augmentation dataclasses and a ``pathlib`` root in ``datamodule_hyper_parameters``.
@@ -68,9 +71,10 @@ def _refusal(message: str) -> str:
 
 @dataclass(frozen=True)
 class TrainedModel:
-    """A VTN in eval mode and how its training clips were made."""
+    """A trained model (a VTN, or a :class:`~eventtransact.models.VideoClassifier` baseline) in eval mode and
+    how its training clips were made."""
 
-    model: VTN
+    model: VTN | VideoClassifier
     classes: tuple[str, ...]
     frames: FrameSpec
     sensor_size: tuple[int, int]
@@ -104,7 +108,7 @@ def _frames(value: Any, path: Path) -> FrameSpec:
 
 
 def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> TrainedModel:
-    """Rebuild the VTN of a checkpoint written by ``eventtransact fit`` and load its weights.
+    """Rebuild the model of a checkpoint written by ``eventtransact fit`` and load its weights.
 
     Every fact comes from the checkpoint, none is defaulted: ``vtn_config``, ``state_dict``, the data
     module's ``frames`` (``datamodule_hyper_parameters``) and its ``classes`` and ``sensor_size`` (the
@@ -113,17 +117,29 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
     """
     path = Path(path)
     ckpt = read_checkpoint(path, map_location)
-    if "vtn_config" not in ckpt:
-        raise CheckpointError(f"{path}: not an EventTransAct checkpoint (it has no vtn_config entry)")
-    config = dict(ckpt["vtn_config"])
-    config["pretrained_path"] = None  # the weights come from the checkpoint
-    config["pretrained"] = False  # nothing is fetched from a model hub either
+    if "vtn_config" in ckpt:
+        config = dict(ckpt["vtn_config"])
+        config["pretrained_path"] = None  # the weights come from the checkpoint
+        config["pretrained"] = False  # nothing is fetched from a model hub either
+        build = VTN
+    elif "model_config" in ckpt:
+        config = dict(ckpt["model_config"])
+        name = config.pop("class", None)
+        if name not in MODEL_CLASSES:
+            raise CheckpointError(f"{path}: checkpoint['model_config'] names the model class {name!r}; "
+                                  f"expected one of {sorted(MODEL_CLASSES)}")
+        build = MODEL_CLASSES[name]
+    else:
+        raise CheckpointError(f"{path}: not an EventTransAct checkpoint (it has no vtn_config or model_config entry)")
     full_state = _entry(ckpt, "state_dict", "checkpoint", path)
     state = {k.removeprefix("model."): v for k, v in full_state.items() if k.startswith("model.")}
     if not state:
         raise CheckpointError(f"{path}: checkpoint['state_dict'] holds no 'model.*' weights")
     check_finite(state, path)
-    model = VTN(**config)
+    try:
+        model = build(**config)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{path}: the stored model configuration does not build a {build.__name__}: {err}") from None
     model.load_state_dict(state)
     model.eval()
     dm_hp = _entry(ckpt, "datamodule_hyper_parameters", "checkpoint", path)

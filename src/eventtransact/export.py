@@ -59,6 +59,8 @@ def _logits_module(model):
             self.vtn = vtn
 
         def forward(self, clip):  # (B, n, C, H, W) -> (B, classes)
+            if not hasattr(self.vtn, "spatial"):  # a video baseline: the whole clip at once
+                return self.vtn(clip).logits
             n, c, h, w = clip.shape[1:]
             emb = self.vtn.spatial.forward_frames(clip.reshape(-1, c, h, w))  # (B * n, D)
             emb = emb.reshape(-1, n, self.vtn.embed_dim)  # (B, n, D)

@@ -12,7 +12,7 @@ from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
-from eventtransact.models import VTN
+from eventtransact.models import VTN, VideoClassifier
 from eventtransact.reports import evaluation_report
 from eventtransact.schedules import WarmupCosineLR, ramp
 
@@ -46,7 +46,7 @@ class EventTransAct(L.LightningModule):
 
     def __init__(
         self,
-        model: VTN,
+        model: VTN | VideoClassifier,
         alpha: float = 1.0,
         tau: float = 0.1,
         loss_variant: str = "paper",
@@ -66,6 +66,9 @@ class EventTransAct(L.LightningModule):
             raise ValueError(f"tau must be > 0, got {tau}")
         if loss_variant not in LOSS_VARIANTS:
             raise ValueError(f"loss_variant must be one of {sorted(LOSS_VARIANTS)}, got {loss_variant!r}")
+        if alpha > 0 and not isinstance(model, VTN):
+            raise ValueError(f"alpha > 0 needs per-frame embeddings (a VTN); {type(model).__name__} has none: "
+                             "set alpha: 0")
         if alpha > 0 and model.projector is None:
             raise ValueError("alpha > 0 needs a projection head: build the VTN with proj_dim (e.g. 128)")
         self.save_hyperparameters(ignore=["model", "optimizer", "scheduler"])
@@ -100,7 +103,10 @@ class EventTransAct(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         """Store the VTN's constructor arguments, so :func:`eventtransact.checkpoint.load_trained` can
         rebuild it (kept out of ``hyper_parameters``, which the CLI reads back as options)."""
-        checkpoint["vtn_config"] = dict(self.model.config)
+        if isinstance(self.model, VTN):
+            checkpoint["vtn_config"] = dict(self.model.config)
+        else:
+            checkpoint["model_config"] = {"class": type(self.model).__name__, **self.model.config}
 
     # -- steps ---------------------------------------------------------------------------------
     def forward(self, clip: torch.Tensor) -> torch.Tensor:
@@ -113,9 +119,11 @@ class EventTransAct(L.LightningModule):
         if use_ec and "twin" not in batch:
             raise ValueError("alpha > 0 but the batch has no twin view: enable the data module's twin/make_twin")
         B = clip.shape[0]
-        x = torch.cat([clip, batch["twin"]]) if use_ec else clip
-        feats = self.model.forward_features(x)  # (B or 2B, n, D)
-        logits = self.model.forward_head(self.model.forward_temporal(feats[:B]))
+        if use_ec:
+            feats = self.model.forward_features(torch.cat([clip, batch["twin"]]))  # (2B, n, D)
+            logits = self.model.forward_head(self.model.forward_temporal(feats[:B]))
+        else:
+            logits = self.model(clip).logits
         loss_c = F.cross_entropy(logits, y, label_smoothing=self.label_smoothing)
         loss = loss_c
         if use_ec:

@@ -1,7 +1,7 @@
 """Models: the VTN (timm spatial encoder, Longformer-style temporal encoder, heads)."""
 
 from . import encoders  # noqa: F401  (registers the EventCNN encoders in timm)
-from .baselines import BASELINES, VideoBaseline, build_baseline, count_parameters
+from .baselines import BASELINES, VideoBaseline, VideoClassifier, build_baseline, count_parameters
 from .heads import ClassificationHead, ProjectionHead
 from .temporal import LongformerTemporalEncoder, TemporalBlock, longformer_attention_mask
 from .vtn import VTN, LoadReport, SpatialEncoder, VTNOutput, load_pretrained_weights
@@ -16,6 +16,7 @@ __all__ = [
     "SpatialEncoder",
     "TemporalBlock",
     "VideoBaseline",
+    "VideoClassifier",
     "VTNOutput",
     "build_baseline",
     "count_parameters",

@@ -18,11 +18,12 @@ torchvision's video models take ``(B, C, T, H, W)``; our clips are ``(B, n, C, H
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any, NamedTuple
 
 from torch import Tensor, nn
 from torchvision.models import video as tv_video
 
-__all__ = ["BASELINES", "VideoBaseline", "build_baseline", "count_parameters"]
+__all__ = ["BASELINES", "VideoBaseline", "VideoClassifier", "build_baseline", "count_parameters"]
 
 
 def _kaiming_fan_out(conv: nn.Conv3d) -> None:  # VideoResNet's and S3D's conv init
@@ -121,6 +122,55 @@ def build_baseline(name: str, num_classes: int, in_chans: int = 2) -> VideoBasel
     model = builder(weights=None, num_classes=num_classes)
     adapt_stem(model, in_chans)
     return VideoBaseline(model, name, num_classes, in_chans)
+
+
+#: The smallest clip each baseline takes: (frames, pixels); see :func:`build_baseline`.
+MIN_INPUT = {"r3d_18": (1, 16), "r2plus1d_18": (1, 16), "s3d": (6, 32), "swin3d_t": (2, 16), "swin3d_b": (2, 16)}
+
+
+class ClassifierOutput(NamedTuple):
+    """What :meth:`VideoClassifier.forward` returns: the logits; no per-frame embeddings (``None``)."""
+
+    logits: Tensor
+    frame_embeddings: None = None
+
+
+class VideoClassifier(nn.Module):
+    """A torchvision video baseline as the model of ``eventtransact fit``, trained like the VTN (with
+    ``alpha = 0``: it has no per-frame embeddings for ``L_EC``)::
+
+        model:
+          model:
+            class_path: eventtransact.models.VideoClassifier
+            init_args: {arch: r3d_18}
+
+    ``num_classes``, ``num_frames``, ``img_size`` and ``in_chans`` come from the data module as for the
+    VTN; a clip smaller than the model takes is an error at construction.
+    """
+
+    projector = None  # no projection head: L_EC is not defined for it
+
+    def __init__(self, arch: str = "r3d_18", num_classes: int = 11, in_chans: int = 2, num_frames: int = 16,
+                 img_size: int = 224) -> None:
+        super().__init__()
+        #: The constructor arguments, stored in checkpoints so a trained model can be rebuilt.
+        self.config: dict[str, Any] = {"arch": arch, "num_classes": num_classes, "in_chans": in_chans,
+                                       "num_frames": num_frames, "img_size": img_size}
+        if arch not in BASELINES:
+            raise ValueError(f"unknown baseline arch {arch!r}; expected one of {sorted(BASELINES)}")
+        frames, pixels = MIN_INPUT[arch]
+        if num_frames < frames or img_size < pixels:
+            raise ValueError(f"{arch} needs clips of at least {frames} frames of {pixels}x{pixels} pixels, "
+                             f"got {num_frames} frames of {img_size}x{img_size}")
+        self.net = build_baseline(arch, num_classes, in_chans)
+        self.num_classes = num_classes
+        self.num_frames = num_frames
+        self.img_size = img_size
+        self.in_chans = in_chans
+
+    def forward(self, x: Tensor) -> ClassifierOutput:
+        """Clip ``(B, n, C, H, W)`` -> :class:`ClassifierOutput` (logits ``(B, num_classes)``)."""
+        return ClassifierOutput(self.net(x))
 
 
 def count_parameters(model: nn.Module) -> int:

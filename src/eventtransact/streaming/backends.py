@@ -104,14 +104,13 @@ class OnnxBackend(Backend):
         model = model.eval()
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-onnx-")
         folder = Path(self._dir.name)
-        frames = torch.zeros(2, in_chans, img_size, img_size)
-        with torch.no_grad():
-            dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])
-        parts = {
-            "embed": (_Embed(model), frames, {"x": {0: "m"}, "y": {0: "m"}}),
-            "classify": (_Classify(model), torch.zeros(1, n_frames, dim), None),
-            "clip": (_ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None),
-        }
+        parts = {"clip": (_ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
+        if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
+            frames = torch.zeros(2, in_chans, img_size, img_size)
+            with torch.no_grad():
+                dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])
+            parts["embed"] = (_Embed(model), frames, {"x": {0: "m"}, "y": {0: "m"}})
+            parts["classify"] = (_Classify(model), torch.zeros(1, n_frames, dim), None)
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads or torch.get_num_threads())
         options.inter_op_num_threads = 1

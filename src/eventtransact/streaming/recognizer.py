@@ -284,6 +284,9 @@ class StreamingRecognizer:
                 f"FrameSpec.n_frames={self.n} is longer than the model's num_frames={self.model.num_frames}"
             )
         self.cache_embeddings = bool(cache_embeddings)
+        if self.cache_embeddings and not hasattr(self.model, "spatial"):
+            raise ValueError(f"{type(self.model).__name__} has no per-frame embeddings to cache: use "
+                             "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
         self.engine = backend if isinstance(backend, Backend) else make_backend(
             backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans), img_size=int(spec.img_size))

@@ -1,0 +1,289 @@
+"""Accuracy against latency with both axes measured: every model trained, tested and timed here.
+
+For each data set (``configs/accuracy_latency/<data set>.yaml``: one budget and recipe for every model) and
+each model (``configs/accuracy_latency/models/<model>.yaml``: VTNs with ViT-Ti/S and ResNet-18 spatial
+encoders; R3D-18, R(2+1)D-18, S3D and Video Swin-T adapted to 2 channels), for every seed:
+``eventtransact fit --config DATA --config MODEL`` then ``test`` on the best checkpoint (the test clip
+protocol of the data module: 5 clips per recording, probabilities averaged). Latency, the paper's protocol
+on the trained model at its own input size: preprocessing (slice, bin, normalise, resize one clip from a
+test recording) + forward of that clip at batch size 1, float32 PyTorch and ONNX Runtime, medians after
+warm-up (seed 0's model; latency does not depend on the weights).
+
+Each point is rerun alone with its two configs. Writes ``benchmarks/results/accuracy_latency.json`` and
+``.md`` (rewritten after every run) and ``accuracy_latency_measured-cpu.png``: one panel per data set,
+measured points filled with the spread over seeds as error bars, the Pareto front (no other point both
+faster and more accurate), and a panel of the paper's reported DVS128 accuracies (hollow) at the latencies
+``benchmarks/latency.py`` measured here at the paper's size, when its results file is there.
+
+Data: the synthetic gestures (generated) and N-MNIST (the 1000 training recordings of
+``../shared/data/nmnist_small``: Train = ids 1-800, Test = ids 801-1000; or ``--nmnist-root``).
+Usage: ``python benchmarks/accuracy_latency.py [--datasets synthetic nmnist] [--models ...] [--seeds 0 1 2]
+[--resume] [--quick]`` (``--quick``: tiny synthetic data, 2 models, 1 seed, 1 epoch: checks the script).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import shlex
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from _support import fit_then_test, machine_info, mean_sd, ms_stats, time_call, write_json
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs" / "accuracy_latency"
+RESULTS = REPO / "benchmarks" / "results"
+DATASETS = ("synthetic", "nmnist")
+MODELS = ("vtn_vit_tiny_patch16_224", "vtn_vit_small_patch16_224", "vtn_resnet18", "r3d_18", "r2plus1d_18", "s3d",
+          "swin3d_t")
+QUICK_MODELS = ("vtn_resnet18", "r3d_18")
+QUICK_DATA = ["--data.init_args.sensor_size=[32,32]", "--data.init_args.train_per_class=2",
+              "--data.init_args.val_per_class=1", "--data.init_args.test_per_class=1", "--data.init_args.num_workers=0",
+              "--data.init_args.batch_size=4", "--trainer.max_epochs=1", "--trainer.limit_train_batches=2",
+              "--trainer.limit_val_batches=1"]
+LABELS = {"vtn_vit_tiny_patch16_224": "VTN ViT-Ti", "vtn_vit_small_patch16_224": "VTN ViT-S",
+          "vtn_resnet18": "VTN ResNet-18", "r3d_18": "R3D-18", "r2plus1d_18": "R(2+1)D-18", "s3d": "S3D",
+          "swin3d_t": "Video Swin-T"}
+
+
+def _module(name: str):
+    spec = importlib.util.spec_from_file_location(f"_{name}", Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# --------------------------------------------------------------------------------------------------
+# latency of a trained model
+
+
+def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, warmup: int = 3) -> dict:
+    """Preprocessing + forward of one clip at batch size 1 on the trained model of ``ckpt`` (float32
+    PyTorch and ONNX Runtime where it runs); the clip is the centred one of ``recording``."""
+    import tempfile
+
+    import numpy as np
+    import torch
+
+    from eventtransact.checkpoint import load_trained
+    from eventtransact.data.clips import uniform_clip_centers
+    from eventtransact.data.transforms import make_clip
+    from eventtransact.events import read_events
+
+    latency = _module("latency")
+    trained = load_trained(ckpt)
+    spec, stream = trained.frames, read_events(recording)
+    centers = uniform_clip_centers(stream.t_start, stream.t_end, spec.n_frames, spec.spacing_us, spec.rho_us, 1)[0]
+    lo, hi = centers[0] - spec.rho_us / 2, centers[-1] + spec.rho_us / 2
+
+    def preprocess() -> torch.Tensor:
+        a, b = np.searchsorted(stream.events["t"], [lo, hi])
+        return make_clip(stream.events[a:b], stream.sensor_size, centers, spec).unsqueeze(0)
+
+    out = ms_stats(time_call(preprocess, warmup=warmup, repeats=max(10, repeats)), "preprocess_ms")
+    clip = preprocess()
+    device = torch.device("cpu")
+    with tempfile.TemporaryDirectory(prefix="acc-lat-") as tmp:
+        for backend in ("fp32", "onnx"):
+            try:
+                run = latency.backend_forward(trained.model, clip, backend, device, Path(tmp))
+                out.update({f"{backend}_{k}": v for k, v in
+                            ms_stats(time_call(run, warmup=warmup, repeats=repeats), "forward_ms").items()})
+            except Exception as e:  # noqa: BLE001 - a backend that cannot run a model is recorded, not fatal
+                out[f"{backend}_error"] = f"{type(e).__name__}: {e}"[:300]
+    out["total_ms"] = out["preprocess_ms"] + out["fp32_forward_ms"]
+    out["params_M"] = sum(p.numel() for p in trained.model.parameters()) / 1e6
+    out["input"] = [spec.n_frames, spec.in_chans, spec.img_size, spec.img_size]
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# tables and the plot
+
+
+def summarize(rows: list[dict], latencies: dict) -> list[dict]:
+    """One point per (data set, model): test accuracy mean and sd over seeds, latency, Pareto flag."""
+    points = []
+    for key in dict.fromkeys((r["dataset"], r["model"]) for r in rows):
+        accs = [100 * r["test_acc"] for r in rows if (r["dataset"], r["model"]) == key]
+        mean, sd = mean_sd(accs)
+        lat = latencies.get(f"{key[0]}/{key[1]}", {})
+        points.append({"dataset": key[0], "model": key[1], "label": LABELS.get(key[1], key[1]), "seeds": len(accs),
+                       "acc_mean": mean, "acc_sd": sd, "accs": accs, "latency_ms": lat.get("total_ms"),
+                       "fp32_forward_ms": lat.get("fp32_forward_ms"), "onnx_forward_ms": lat.get("onnx_forward_ms"),
+                       "params_M": lat.get("params_M"),
+                       "fit_s_mean": statistics.mean(r["fit_seconds"] for r in rows if (r["dataset"], r["model"]) == key)})
+    for p in points:
+        rivals = [q for q in points if q["dataset"] == p["dataset"] and q is not p and q["latency_ms"] is not None]
+        p["pareto"] = p["latency_ms"] is not None and not any(
+            q["latency_ms"] <= p["latency_ms"] and q["acc_mean"] >= p["acc_mean"]
+            and (q["latency_ms"] < p["latency_ms"] or q["acc_mean"] > p["acc_mean"]) for q in rivals)
+    return points
+
+
+def markdown(payload: dict) -> str:
+    m = payload["machine"]
+    lines = [
+        "# Accuracy and latency, both measured",
+        "",
+        f"{m['cpu']} ({m['cpu_count']} cores), torch {m['torch']}, {payload['date']}; load average "
+        f"{payload['load_average_at_start'][0]:.2f} at the start, {payload['load_average_at_end'][0]:.2f} at the end. "
+        f"Command: `{payload['command']}`. Test accuracy: mean ± sd over the seeds (best checkpoint on validation); "
+        "latency: preprocessing + float32 forward of one clip, batch size 1, median; ONNX Runtime beside it. "
+        "Pareto: no other model of the data set is both faster and more accurate.",
+        "",
+        "| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward ONNX ms | params (M) | fit s | Pareto |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|:---:|",
+    ]
+
+    def f(v, d=1):
+        return "-" if v is None else f"{v:.{d}f}"
+
+    for p in payload["points"]:
+        lines.append(f"| {p['dataset']} | {p['label']} | {p['seeds']} | {p['acc_mean']:.1f} ± {p['acc_sd']:.1f} | "
+                     f"{f(p['latency_ms'])} | {f(p['fp32_forward_ms'])} | {f(p['onnx_forward_ms'])} | "
+                     f"{f(p['params_M'])} | {p['fit_s_mean']:.0f} | {'yes' if p['pareto'] else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def paper_points(latency_json: Path) -> list[dict]:
+    """The paper's reported DVS128 accuracies at the latencies measured here (``benchmarks/latency.py``)."""
+    if not latency_json.is_file():
+        return []
+    plot = _module("plot_accuracy_latency")
+    rows = [r for r in plot.read_accuracy(plot.ACCURACY_CSV) if r["source"] == "paper (reported)"
+            and "DVS128" in (r.get("dataset") or "")]
+    return plot.join(rows, json.loads(latency_json.read_text()))[0]
+
+
+def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    datasets = list(dict.fromkeys(p["dataset"] for p in points))
+    panels = datasets + (["DVS128 Gesture (paper, reported)"] if paper else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4), dpi=120, squeeze=False)
+    for ax, name in zip(axes[0], panels, strict=True):
+        if name in datasets:
+            pts = [p for p in points if p["dataset"] == name and p["latency_ms"] is not None]
+            for p in pts:
+                ax.errorbar(p["latency_ms"], p["acc_mean"], yerr=p["acc_sd"], fmt="o", ms=7, capsize=3,
+                            color="tab:red" if p["pareto"] else "tab:blue")
+                ax.annotate(p["label"], (p["latency_ms"], p["acc_mean"]), xytext=(6, -3), textcoords="offset points",
+                            fontsize=7.5)
+            front = sorted((p for p in pts if p["pareto"]), key=lambda p: p["latency_ms"])
+            if len(front) > 1:
+                ax.plot([p["latency_ms"] for p in front], [p["acc_mean"] for p in front], "--", color="tab:red",
+                        lw=1, label="Pareto front")
+                ax.legend(fontsize=7.5, loc="lower right")
+            ax.set_title(f"{name}: measured (mean ± sd over seeds)", fontsize=9)
+        else:
+            for p in paper:
+                ax.scatter(p["latency_ms"], p["accuracy"], marker="s", s=60, facecolors="none", edgecolors="0.3")
+                ax.annotate(p.get("label") or p["model"], (p["latency_ms"], p["accuracy"]), xytext=(6, -3),
+                            textcoords="offset points", fontsize=7.5)
+            ax.set_title("paper's accuracy (reported), latency measured here at 224 px", fontsize=9)
+        ax.set_xscale("log")
+        ax.set_xlabel("preprocessing + forward, one clip, batch 1 (ms, log)")
+        ax.set_ylabel("test accuracy (%)")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# the run
+
+
+def test_recording(dataset: str, root: Path) -> Path:
+    """A test recording of ``dataset`` under ``root``: N-MNIST's first ``Test`` file, or the first of the
+    synthetic data set's generated recordings (event arrays in its cache folder)."""
+    pattern = "Test/*/*" if dataset == "nmnist" else "*/*.npy"
+    found = sorted(p for p in root.glob(pattern) if p.suffix.lower() in (".npy", ".bin", ".bs2"))
+    if not found:
+        raise RuntimeError(f"no {dataset} test recording under {root} ({pattern})")
+    return found[0]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--datasets", nargs="+", choices=DATASETS, default=None)
+    parser.add_argument("--models", nargs="+", choices=MODELS, default=None)
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, help="default 0 1 2 (0 with --quick)")
+    parser.add_argument("--nmnist-root", type=Path, default=None, help="an N-MNIST tree (default: ../shared's subset)")
+    parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "accuracy_latency")
+    parser.add_argument("--results", type=Path, default=RESULTS)
+    parser.add_argument("--name", default=None, help="results name (default accuracy_latency[-quick])")
+    parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
+    parser.add_argument("--quick", action="store_true", help="tiny synthetic data, 2 models, 1 seed, 1 epoch")
+    args = parser.parse_args(argv)
+    datasets = args.datasets or (["synthetic"] if args.quick else list(DATASETS))
+    models = args.models or list(QUICK_MODELS if args.quick else MODELS)
+    seeds = args.seeds if args.seeds is not None else ([0] if args.quick else [0, 1, 2])
+    name = args.name or ("accuracy_latency-quick" if args.quick else "accuracy_latency")
+    out_json = args.results / f"{name}.json"
+    command = "python benchmarks/accuracy_latency.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])
+                                                                   if a != "--resume")
+    rows: list[dict] = []
+    latencies: dict[str, dict] = {}
+    if args.resume and out_json.is_file():
+        old = json.loads(out_json.read_text())
+        if old.get("command") != command:
+            raise SystemExit(f"--resume: {out_json} was made by `{old.get('command')}`, not `{command}`")
+        rows, latencies = old["rows"], old["latencies"]
+    done = {(r["dataset"], r["model"], r["seed"]) for r in rows}
+    load_start = list(os.getloadavg())
+    data_root = {"synthetic": args.workdir / ("synthetic-quick" if args.quick else "synthetic")}
+    roots = {"synthetic": [f"--data.init_args.root={data_root['synthetic']}"]}
+    if "nmnist" in datasets:
+        data_root["nmnist"] = args.nmnist_root or _module("nmnist_ablation").make_tree(args.workdir / "N-MNIST")
+        roots["nmnist"] = [f"--data.init_args.root={data_root['nmnist']}",
+                           f"--data.init_args.cache_dir={args.workdir / 'cache'}"]
+    payload: dict = {}
+    for dataset in datasets:
+        for seed in seeds:
+            for model in models:
+                if (dataset, model, seed) in done:
+                    continue
+                tag = f"{dataset}_{model}_s{seed}"
+                fit_args = ["--config", str(CONFIGS / f"{dataset}.yaml"), "--config", str(CONFIGS / "models" / f"{model}.yaml"),
+                            f"--trainer.logger.init_args.save_dir={args.workdir / name}",
+                            f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
+                            f"--seed_everything={seed}", *roots[dataset], *(QUICK_DATA if args.quick else [])]
+                run = {"dataset": dataset, "model": model, "seed": seed, **fit_then_test(fit_args, cwd=REPO)}
+                rows.append(run)
+                key = f"{dataset}/{model}"
+                if key not in latencies:
+                    ckpt = Path(run["run_dir"]) / "checkpoints" / "best.ckpt"
+                    latencies[key] = measure_latency(ckpt, test_recording(dataset, data_root[dataset]), repeats=3 if args.quick else 10,
+                                                     warmup=1 if args.quick else 3)
+                print(f"{tag}: test {100 * run['test_acc']:.1f} %, fit {run['fit_seconds']:.0f} s, latency "
+                      f"{latencies[key]['total_ms']:.1f} ms", flush=True)
+                payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
+                           "load_average_at_start": load_start, "load_average_at_end": list(os.getloadavg()),
+                           "datasets": datasets, "models": models, "seeds": seeds, "rows": rows,
+                           "latencies": latencies, "points": summarize(rows, latencies)}
+                write_json(out_json, payload)
+                out_json.with_suffix(".md").write_text(markdown(payload))
+    if not payload:
+        payload = json.loads(out_json.read_text())
+    png = args.results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured')}-cpu.png"
+    draw(payload["points"], paper_points(args.results / "latency-cpu.json"), png,
+         f"{payload['machine']['cpu']}, {payload['date']}; {len(seeds)} seed(s) per point")
+    print(markdown(payload) + f"\nwrote {out_json}, {out_json.with_suffix('.md')} and {png}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,9 @@
+# The VTN with timm's vit_small_patch16_224 as its spatial encoder (random weights unless pretrained: true); add after a
+# data set's config, e.g.  eventtransact fit --config configs/accuracy_latency/synthetic.yaml --config configs/accuracy_latency/models/vtn_vit_small_patch16_224.yaml
+model:
+  model:
+    class_path: eventtransact.models.VTN
+    init_args:
+      backbone: vit_small_patch16_224
+      backbone_kwargs:
+        patch_size: 4  # 8x8 tokens at the 32-pixel frames of these benchmarks (the paper: 16 at 224)
