@@ -54,6 +54,7 @@ LABELS = {"vtn_vit_tiny_patch16_224": "VTN ViT-Ti", "vtn_vit_small_patch16_224":
 def _module(name: str):
     spec = importlib.util.spec_from_file_location(f"_{name}", Path(__file__).with_name(f"{name}.py"))
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -166,6 +167,7 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     datasets = list(dict.fromkeys(p["dataset"] for p in points))
     panels = datasets + (["DVS128 Gesture (paper, reported)"] if paper else [])
@@ -191,6 +193,9 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
                             textcoords="offset points", fontsize=7.5)
             ax.set_title("paper's accuracy (reported), latency measured here at 224 px", fontsize=9)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # decade labels only
+        lo, hi = ax.get_xlim()
+        ax.set_xlim(lo / 1.5, hi * 2.5)  # room for the labels on the right
         ax.set_xlabel("preprocessing + forward, one clip, batch 1 (ms, log)")
         ax.set_ylabel("test accuracy (%)")
         ax.grid(True, which="both", alpha=0.3)

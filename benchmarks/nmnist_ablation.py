@@ -132,6 +132,8 @@ def main() -> None:
     parser.add_argument("--dev", action="store_true",
                         help="development protocol: train on ids 1-640, test on 641-800 (for choosing a recipe)")
     parser.add_argument("--name", default=None, help="results name (default nmnist_ablation, nmnist_dev with --dev)")
+    parser.add_argument("--checkpoint", choices=["best", "last"], default="best",
+                        help="test the checkpoint chosen on validation (best) or the final epoch (last); both are tested")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--render", action="store_true", help="only recompute the tables from the results file")
     parser.add_argument("--retest", action="store_true",
@@ -155,7 +157,7 @@ def main() -> None:
     args.results.mkdir(parents=True, exist_ok=True)
     ab = _ablation()
     ab.run_all(CONFIG, {v: VARIANTS[v] for v in args.variants}, args.seeds, None, name, extra,
-               args.workdir / name, args.results, "best", args.resume, command)
+               args.workdir / name, args.results, args.checkpoint, args.resume, command)
     add_gap(args.results / f"{name}.json")
     print((args.results / f"{name}.md").read_text())
 

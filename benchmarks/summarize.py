@@ -118,19 +118,27 @@ def binning() -> str | None:
 
 def streaming() -> str | None:
     s = _load("streaming.json")
-    if not s:
+    if not s or "modes" not in s:
         return None
-    c, r, cfg = s["cache"], s["recompute"], s["config"]
-    return (f"Measured by `python benchmarks/streaming.py` on {_machine(s['machine'])}: VTN "
-            f"{cfg['backbone']} at {cfg['img_size']}x{cfg['img_size']}, n = {cfg['n_frames']}, frames every "
-            f"{cfg['spacing_us'] / 1e3:.0f} ms, a decision every {cfg['hop_ms']:.0f} ms ({cfg['weights']} weights), on "
-            f"the 8 real DVS128 recordings of `dvs128_human_actions/` ({c['stream_s']:.0f} s of events, "
-            f"{c['decisions']} decisions):\n\n"
-            "| | median ms / decision | p95 ms | real-time factor | keeps up |\n|---|---|---|---|---|\n"
-            f"| embeddings reused | {c['latency_median_ms']:.1f} | {c['latency_p95_ms']:.1f} | {c['real_time_factor']:.2f} | {c['keeps_up_in_real_time']} |\n"
-            f"| whole clip recomputed | {r['latency_median_ms']:.1f} | {r['latency_p95_ms']:.1f} | {r['real_time_factor']:.2f} | {r['keeps_up_in_real_time']} |\n\n"
-            f"Reuse is {s['speedup_median_latency']:.2f}x faster per decision; the largest probability difference "
-            f"between the two is {s['max_prob_diff_cache_vs_recompute']:.1g}.")
+    cfg, modes = s["config"], s["modes"]
+    load = s.get("load_average_at_start")
+    first = next(iter(modes.values()))
+    lines = [f"Measured by `python benchmarks/streaming.py` on {_machine(s['machine'])}, {s['measured_at']}"
+             + (f" (load average {load[0]:.2f} at the start)" if load else "") + f": VTN {cfg['backbone']} at "
+             f"{cfg['img_size']}x{cfg['img_size']}, n = {cfg['n_frames']}, frames every {cfg['spacing_us'] / 1e3:.0f} ms, "
+             f"a decision every {cfg['hop_ms']:.0f} ms ({cfg['new_frames_per_decision']} new frames, one batch; "
+             f"{cfg['weights']} weights), on the 8 real DVS128 recordings of `dvs128_human_actions/` "
+             f"({first['stream_s']:.0f} s of events, {first['decisions']} decisions per mode), every mode side by side:", "",
+             "| mode | backend | cache | threads | median ms / decision | p95 ms (steady) | real-time factor | "
+             "keeps up | max prob. difference from torch |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, m in modes.items():
+        lines.append(f"| {name} | {m['backend']} | {'yes' if m['cache'] else 'no'} | {m['threads']} | "
+                     f"{m['latency_median_ms']:.1f} | {m['latency_p95_ms_steady']:.1f} | {m['real_time_factor']:.1f} | "
+                     f"{m['keeps_up_in_real_time']} | {m['max_prob_diff_vs_torch']:.1g} |")
+    lines += ["", f"The fastest mode within {cfg['exact_enough']:g} of torch's probabilities: "
+              f"**{s['fastest_exact_enough']}**" + (f"; reusing embeddings is {s['cache_speedup_median_latency']:.1f}x "
+              "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
+    return "\n".join(lines)
 
 
 def bench() -> str | None:
@@ -154,17 +162,51 @@ def bench() -> str | None:
         parts.append("Latency, the paper's protocol (`python benchmarks/latency.py --device cpu`; random weights):\n\n"
                      + lat_md.read_text().strip())
     png = RESULTS / "accuracy_latency-cpu.png"
-    if png.is_file():
+    if png.is_file() and not (RESULTS / "accuracy_latency.json").is_file():
         parts.append("![accuracy vs latency](benchmarks/results/accuracy_latency-cpu.png)\n\nAccuracies in this "
                      "plot are the paper's reported figures unless marked measured; latencies are this machine's.")
     return "\n\n".join(parts) if parts else None
+
+
+def nmnist_final() -> str | None:
+    """The N-MNIST recipe on ids 801-1000, and its paired difference from the earlier 25-epoch recipe (the same
+    seeds, both tested at their last epoch)."""
+    text = ablation("nmnist_final")
+    d, old = _load("nmnist_final.json"), _load("nmnist_ablation.json")
+    if text is None or not old:
+        return text
+    new = {r["seed"]: r["test_acc"] for r in d["rows"]}
+    before = {r["seed"]: r.get("also_last", {}).get("test_acc") for r in old["rows"] if r["variant"] == "recipe"}
+    seeds = sorted(k for k in new if before.get(k) is not None)
+    if len(seeds) < 2:
+        return text
+    import statistics
+
+    from ablation import paired_difference
+
+    p = paired_difference([before[k] for k in seeds], [new[k] for k in seeds])
+    mean, (lo, hi) = p["mean"], p["ci95"]
+    return (text + f"\n\nAgainst the earlier recipe (25 epochs; `benchmarks/results/nmnist_ablation.md`, the same "
+            f"seeds and split, its last epoch tested too): {100 * statistics.mean(before[k] for k in seeds):.1f} % -> "
+            f"{100 * statistics.mean(new[k] for k in seeds):.1f} %, paired difference {100 * mean:+.1f} points "
+            f"[{100 * lo:+.1f}, {100 * hi:+.1f}] (95 % t interval, {len(seeds)} seeds).")
+
+
+def accuracy_latency() -> str | None:
+    md = RESULTS / "accuracy_latency.md"
+    if not md.is_file():
+        return None
+    png = RESULTS / "accuracy_latency_measured-cpu.png"
+    return md.read_text().split("\n", 2)[-1].strip() + (
+        "\n\n![accuracy vs latency, measured](benchmarks/results/accuracy_latency_measured-cpu.png)" if png.is_file() else "")
 
 
 def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap),
+              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")), ("ACCURACY-LATENCY", accuracy_latency),
               ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
