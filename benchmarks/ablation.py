@@ -184,7 +184,8 @@ def markdown(payload: dict) -> str:
     for r in payload["rows"]:
         o = r.get(f"also_{other}")
         o_epoch, o_acc = ("", "") if o is None else (str(o["tested_epoch"] + 1), f"{100 * o['test_acc']:.1f}")
-        lines.append(f"| {r['variant']} | {r['seed']} | {r.get('fold', '')} | {r['tested_epoch'] + 1} | "
+        fold = "" if r.get("fold") is None else r["fold"]
+        lines.append(f"| {r['variant']} | {r['seed']} | {fold} | {r['tested_epoch'] + 1} | "
                      f"{100 * r['test_acc']:.1f} | {100 * r['rec_acc']:.1f} | {o_epoch} | {o_acc} | "
                      f"{r['fit_seconds']:.0f} |")
     return "\n".join(lines) + "\n"
@@ -277,7 +278,8 @@ def render(results: Path, name: str) -> Path:
     m = payload["machine"]
     out = results / f"{name}.md"
     out.write_text(f"# {name}\n\nMeasured by `{payload['command']}` on {m['cpu']} ({m['cpu_count']} cores), torch "
-                   f"{m.get('torch')}, {payload['date']}; tested checkpoint: {payload['checkpoint']}.\n\n" + markdown(payload))
+                   f"{m.get('torch')}, {payload['date']}; tested checkpoint: {payload['checkpoint']}."
+                   + (f" Note: {payload['note']}." if payload.get("note") else "") + "\n\n" + markdown(payload))
     return out
 
 

@@ -9,6 +9,7 @@ Usage: ``python benchmarks/binning.py [--quick]``.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import tracemalloc
 from pathlib import Path
@@ -88,6 +89,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="1 M events, 3 repeats (a smoke run)")
     parser.add_argument("--out", type=Path, default=RESULTS / "binning.json")
     args = parser.parse_args()
+    load_at_start = list(os.getloadavg())
     if args.quick:
         args.events, args.repeats = 1_000_000, 3
         if args.out == RESULTS / "binning.json":
@@ -136,6 +138,8 @@ def main() -> None:
         "what": f"{n:,} events into {args.frames} frames of 2x{args.size}x{args.size}, medians of {args.repeats} runs",
         "machine": machine_info(),
         "date": time.strftime("%Y-%m-%d"),
+        "load_average_at_start": load_at_start,
+        "load_average_at_end": list(os.getloadavg()),
         "exact_vs_tonic": exact_vs_tonic,
         "events_bytes": int(ev.nbytes),
         "to_frames_peak_extra_bytes": int(peak),

@@ -67,8 +67,9 @@ def ablation(name: str) -> str | None:
     load = d.get("load_average_at_end")
     load_text = f", load average {load[0]:.1f} when it ended" if load else ""
     command = d["command"].replace(SHARED_DVS128, "DVS128_ROOT")  # the developers' copy: users have their own
+    note = f" Note: {d['note']}." if d.get("note") else ""
     return (f"Measured by `{command}` on {_machine(d['machine'])}, {d['date']}{load_text}; tested checkpoint: "
-            f"{d.get('checkpoint', 'best')} (all runs: `benchmarks/results/{name}.md`):\n\n{table}")
+            f"{d.get('checkpoint', 'best')} (all runs: `benchmarks/results/{name}.md`).{note}\n\n{table}")
 
 
 def nmnist_gap() -> str | None:
@@ -110,7 +111,9 @@ def binning() -> str | None:
     rows = ["| method | median ms | M events/s | x tonic |", "|---|---|---|---|"]
     for name, r in b["results"].items():
         rows.append(f"| {name} | {1e3 * r['median_s']:.1f} | {r['M_events_per_s']:.0f} | {r['speedup_vs_tonic']:.1f} |")
-    return (f"{b['what']}, measured by `python benchmarks/binning.py` on {_machine(b['machine'])}, {b['date']}; "
+    load = b.get("load_average_at_start")
+    load_text = f" (load average {load[0]:.2f} at the start)" if load else ""
+    return (f"{b['what']}, measured by `python benchmarks/binning.py` on {_machine(b['machine'])}, {b['date']}{load_text}; "
             f"output identical to tonic: {b['exact_vs_tonic']}; peak extra memory "
             f"{b['to_frames_peak_extra_bytes'] / 1e6:.1f} MB for {b['events_bytes'] / 1e6:.0f} MB of events.\n\n"
             + "\n".join(rows))

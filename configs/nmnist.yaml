@@ -1,13 +1,16 @@
 # N-MNIST (ATIS 34x34, 10 digits) on a CPU: a VTN whose spatial encoder is a small VGG-style CNN at the
 # sensor's own 34x34 (timm's ImageNet stems shrink such frames to a few pixels), 4 frames of 100 ms every
-# 75 ms over the ~300 ms recording, random shifts of up to 3 pixels, label smoothing, 25 epochs.
+# 75 ms over the ~300 ms recording, random shifts of up to 3 pixels, label smoothing, 50 epochs.
+# The final epoch is kept (checkpoint.monitor: null, so best.ckpt is last.ckpt): validation accuracy swings
+# from epoch to epoch until the learning rate has decayed, and the epoch chosen on a small validation split
+# is often a lucky spike (benchmarks/results/nmnist_dev.md); the validation split is a curve to watch.
 # Cross-entropy only: in this project's measurements L_EC did not help here (see the README); turn it on
 # with --model.alpha=1 (Eq. 2) or --model.alpha=1 --model.loss_variant=released (NT-Xent).
 # Expects the official layout root/Train/<digit>/<id>.bin (and root/Test/...):
 #   eventtransact fit --config configs/nmnist.yaml --data.root /data/N-MNIST
 seed_everything: 0
 trainer:
-  max_epochs: 25
+  max_epochs: 50
   accelerator: cpu
   devices: 1
   log_every_n_steps: 10
@@ -16,6 +19,8 @@ trainer:
     init_args:
       save_dir: runs
       name: nmnist
+checkpoint:
+  monitor: null  # keep the final epoch (best.ckpt = last.ckpt)
 model:
   alpha: 0.0
   tau: 0.1
@@ -39,7 +44,7 @@ data:
   class_path: eventtransact.data.NMNISTDataModule
   init_args:
     root: data/N-MNIST
-    # 10 % of each digit's Train recordings choose the checkpoint (best.ckpt on balanced accuracy)
+    # 10 % of each digit's Train recordings: a validation curve to watch (no checkpoint is chosen on it)
     val_fraction: 0.1
     batch_size: 32
     num_workers: 1
