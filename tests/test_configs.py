@@ -35,7 +35,7 @@ def test_config_stands_alone(path: Path) -> None:
 def test_folder_config_without_root_says_how_to_give_one() -> None:
     from eventtransact.data import EventFolderDataModule
 
-    cfg = yaml.safe_load((CONFIGS[0].parent / "folder.yaml").read_text())
+    cfg = yaml.safe_load((ROOT / "configs" / "folder.yaml").read_text())
     init = dict(cfg["data"]["init_args"])
     init.pop("frames"), init.pop("spatial")
     assert "root" not in init
