@@ -350,7 +350,7 @@ def markdown(payload: dict) -> str:
         for b in backends:
             v = r.get("backends", {}).get(b, {})
             if "forward_ms" in v:
-                diff = f" (max diff {v['max_abs_logit_diff']:.1g})" if v.get("max_abs_logit_diff") else ""
+                diff = f" (max diff {v['max_abs_logit_diff']:.1g})" if v.get("max_abs_logit_diff") is not None else ""
                 cells.append(f"{_fmt(v['forward_ms'])}{diff}")
             else:
                 cells.append("fails" if "error" in v else "-")
