@@ -24,7 +24,7 @@ Usage: ``python benchmarks/accuracy_latency.py [--datasets synthetic nmnist] [--
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import json
 import os
 import shlex
@@ -52,11 +52,8 @@ LABELS = {"vtn_vit_tiny_patch16_224": "VTN ViT-Ti", "vtn_vit_small_patch16_224":
 
 
 def _module(name: str):
-    spec = importlib.util.spec_from_file_location(f"_{name}", Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    """A sibling benchmark script as a module (this folder is on ``sys.path``, as for ``_support``)."""
+    return importlib.import_module(name)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -24,8 +24,8 @@ import gc
 import math
 import os
 import sys
-from collections.abc import Sequence
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 

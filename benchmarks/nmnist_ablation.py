@@ -37,7 +37,7 @@ Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants re
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import shlex
 import sys
 from pathlib import Path
@@ -116,10 +116,8 @@ def selection_gap(rows: list[dict]) -> dict:
 
 
 def _ablation():
-    spec = importlib.util.spec_from_file_location("_ablation", REPO / "benchmarks" / "ablation.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """``benchmarks/ablation.py`` (this folder is on ``sys.path``, as for ``_support``)."""
+    return importlib.import_module("ablation")
 
 
 def main() -> None:
