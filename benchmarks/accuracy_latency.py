@@ -134,6 +134,9 @@ def markdown(payload: dict) -> str:
         f"Command: `{payload['command']}`. Test accuracy: mean ± sd over the seeds (best checkpoint on validation); "
         "latency: preprocessing + float32 forward of one clip, batch size 1, median; ONNX Runtime beside it. "
         "Pareto: no other model of the data set is both faster and more accurate.",
+        *([f"Latencies timed again by `--latency-only` on {t['date']}, load average {t['load_average_at_start'][0]:.2f} "
+           f"at its start, {t['load_average_at_end'][0]:.2f} at its end (the trainings had shared the CPU)."]
+          if (t := payload.get("latency_timed")) else []),
         "",
         "| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward ONNX ms | params (M) | fit s | Pareto |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|:---:|",
@@ -229,6 +232,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--name", default=None, help="results name (default accuracy_latency[-quick])")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--quick", action="store_true", help="tiny synthetic data, 2 models, 1 seed, 1 epoch")
+    parser.add_argument("--latency-only", action="store_true",
+                        help="train nothing: time every finished point of the results file again (run it on an idle "
+                             "machine when the trainings shared the CPU) and redraw")
     args = parser.parse_args(argv)
     datasets = args.datasets or (["synthetic"] if args.quick else list(DATASETS))
     models = args.models or list(QUICK_MODELS if args.quick else MODELS)
@@ -247,6 +253,11 @@ def main(argv: list[str] | None = None) -> dict:
     done = {(r["dataset"], r["model"], r["seed"]) for r in rows}
     load_start = list(os.getloadavg())
     data_root = {"synthetic": args.workdir / ("synthetic-quick" if args.quick else "synthetic")}
+    if args.latency_only:
+        if "nmnist" in datasets:
+            data_root["nmnist"] = args.nmnist_root or args.workdir / "N-MNIST"
+        payload = retime(out_json, data_root, quick=args.quick)
+        return finish(payload, args.results, name, out_json)
     roots = {"synthetic": [f"--data.init_args.root={data_root['synthetic']}"]}
     if "nmnist" in datasets:
         data_root["nmnist"] = args.nmnist_root or _module("nmnist_ablation").make_tree(args.workdir / "N-MNIST")
@@ -280,9 +291,35 @@ def main(argv: list[str] | None = None) -> dict:
                 out_json.with_suffix(".md").write_text(markdown(payload))
     if not payload:
         payload = json.loads(out_json.read_text())
-    png = args.results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured')}-cpu.png"
-    draw(payload["points"], paper_points(args.results / "latency-cpu.json"), png,
-         f"{payload['machine']['cpu']}, {payload['date']}; {len(seeds)} seed(s) per point")
+    return finish(payload, args.results, name, out_json)
+
+
+def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False) -> dict:
+    """Every point of ``out_json`` timed again on the checkpoint of its lowest seed (the latency does not
+    depend on the weights), with the load average around the timing; the file is rewritten."""
+    if not out_json.is_file():
+        raise SystemExit(f"--latency-only: no results file {out_json}; run the trainings first")
+    payload = json.loads(out_json.read_text())
+    load_start = list(os.getloadavg())
+    for key in dict.fromkeys(f"{r['dataset']}/{r['model']}" for r in payload["rows"]):
+        row = min((r for r in payload["rows"] if f"{r['dataset']}/{r['model']}" == key), key=lambda r: r["seed"])
+        ckpt = Path(row["run_dir"]) / "checkpoints" / "best.ckpt"
+        payload["latencies"][key] = measure_latency(ckpt, test_recording(row["dataset"], data_root[row["dataset"]]),
+                                                    repeats=3 if quick else 10, warmup=1 if quick else 3)
+        print(f"{key}: {payload['latencies'][key]['total_ms']:.1f} ms", flush=True)
+    payload["latency_timed"] = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_at_start": load_start,
+                                "load_average_at_end": list(os.getloadavg()), "machine": machine_info()}
+    payload["points"] = summarize(payload["rows"], payload["latencies"])
+    write_json(out_json, payload)
+    out_json.with_suffix(".md").write_text(markdown(payload))
+    return payload
+
+
+def finish(payload: dict, results: Path, name: str, out_json: Path) -> dict:
+    """Draw the plot of ``payload`` and print its table."""
+    png = results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured')}-cpu.png"
+    draw(payload["points"], paper_points(results / "latency-cpu.json"), png,
+         f"{payload['machine']['cpu']}, {payload['date']}; {len(payload['seeds'])} seed(s) per point")
     print(markdown(payload) + f"\nwrote {out_json}, {out_json.with_suffix('.md')} and {png}")
     return payload
 

@@ -434,6 +434,13 @@ def test_accuracy_latency_quick(tmp_path):
     md = (tmp_path / "results" / "accuracy_latency-quick.md").read_text()
     assert "| synthetic | R3D-18 | 1 |" in md and "load average" in md
     assert (tmp_path / "results" / "accuracy_latency_measured-quick-cpu.png").stat().st_size > 10_000
+    # the finished points timed again without training (an idle machine after shared-CPU trainings)
+    _run(sys.executable, str(BENCH / "accuracy_latency.py"), "--quick", "--latency-only", "--workdir",
+         str(tmp_path / "work"), "--results", str(tmp_path / "results"), timeout=600)
+    again = json.loads((tmp_path / "results" / "accuracy_latency-quick.json").read_text())
+    assert again["rows"] == payload["rows"] and set(again["latencies"]) == set(payload["latencies"])
+    assert again["latency_timed"]["load_average_at_start"] and "timed again" in (
+        tmp_path / "results" / "accuracy_latency-quick.md").read_text()
 
 
 def test_pareto_front_of_measured_points():
