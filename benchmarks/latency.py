@@ -43,6 +43,7 @@ from _support import (
     time_call,
     write_json,
 )
+from eventtransact.models.logits import ClipLogits
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -240,17 +241,9 @@ def backend_forward(model: torch.nn.Module, clip: torch.Tensor, backend: str, de
         raise ValueError("the onnx column is measured on the CPU only")
     path = folder / "model.onnx"
 
-    class Logits(torch.nn.Module):
-        def __init__(self, m) -> None:
-            super().__init__()
-            self.m = m
-
-        def forward(self, x):
-            return _logits(self.m(x))
-
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(Logits(model).eval(), (clip,), str(path), dynamo=False, input_names=["clip"],
+        torch.onnx.export(ClipLogits(model).eval(), (clip,), str(path), dynamo=False, input_names=["clip"],
                           output_names=["logits"], opset_version=17)
     options = ort.SessionOptions()
     options.intra_op_num_threads = torch.get_num_threads()

@@ -48,27 +48,6 @@ def metadata_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".json")
 
 
-def _logits_module(model):
-    """The VTN as ``clip (B, n, C, H, W) -> logits (B, num_classes)``, written so that tracing keeps the
-    batch size symbolic (frames are folded into the batch with ``reshape(-1, ...)``)."""
-    from torch import nn
-
-    class VTNLogits(nn.Module):
-        def __init__(self, vtn) -> None:
-            super().__init__()
-            self.vtn = vtn
-
-        def forward(self, clip):  # (B, n, C, H, W) -> (B, classes)
-            if not hasattr(self.vtn, "spatial"):  # a video baseline: the whole clip at once
-                return self.vtn(clip).logits
-            n, c, h, w = clip.shape[1:]
-            emb = self.vtn.spatial.forward_frames(clip.reshape(-1, c, h, w))  # (B * n, D)
-            emb = emb.reshape(-1, n, self.vtn.embed_dim)  # (B, n, D)
-            return self.vtn.forward_head(self.vtn.forward_temporal(emb))
-
-    return VTNLogits(model).eval()
-
-
 class ExportVerificationError(RuntimeError):
     """The exported model did not reproduce the PyTorch model's logits, or could not be run; its files were removed."""
 
@@ -175,7 +154,9 @@ def export_model(
     path.parent.mkdir(parents=True, exist_ok=True)
     spec = trained.frames
     model = trained.model.eval()
-    wrapper = _logits_module(model)
+    from eventtransact.models.logits import ClipLogits
+
+    wrapper = ClipLogits(model).eval()
     shape = (2, spec.n_frames, spec.in_chans, spec.img_size, spec.img_size)
     gen = torch.Generator().manual_seed(seed)
     example = torch.rand(shape, generator=gen)

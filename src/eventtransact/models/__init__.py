@@ -3,6 +3,7 @@
 from . import encoders  # noqa: F401  (registers the EventCNN encoders in timm)
 from .baselines import BASELINES, VideoBaseline, VideoClassifier, build_baseline, count_parameters
 from .heads import ClassificationHead, ProjectionHead
+from .logits import ClipLogits
 from .temporal import LongformerTemporalEncoder, TemporalBlock, longformer_attention_mask
 from .vtn import VTN, LoadReport, SpatialEncoder, VTNOutput, load_pretrained_weights
 
@@ -10,6 +11,7 @@ __all__ = [
     "BASELINES",
     "VTN",
     "ClassificationHead",
+    "ClipLogits",
     "LoadReport",
     "LongformerTemporalEncoder",
     "ProjectionHead",

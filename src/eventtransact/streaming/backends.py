@@ -22,6 +22,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from eventtransact.models.logits import ClipLogits
+
 __all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend"]
 
 BACKENDS = ("torch", "bf16", "onnx")
@@ -104,7 +106,7 @@ class OnnxBackend(Backend):
         model = model.eval()
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-onnx-")
         folder = Path(self._dir.name)
-        parts = {"clip": (_ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
+        parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
         if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
             frames = torch.zeros(2, in_chans, img_size, img_size)
             with torch.no_grad():
@@ -136,15 +138,6 @@ class OnnxBackend(Backend):
 
     def clip(self, clip: torch.Tensor) -> torch.Tensor:
         return self._run("clip", clip)
-
-
-class _ClipLogits(nn.Module):
-    def __init__(self, vtn: nn.Module) -> None:
-        super().__init__()
-        self.vtn = vtn
-
-    def forward(self, clip: torch.Tensor) -> torch.Tensor:  # (1, n, C, H, W) -> (1, K)
-        return self.vtn(clip).logits
 
 
 def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
