@@ -235,7 +235,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--latency-only", action="store_true",
                         help="train nothing: time every finished point of the results file again (run it on an idle "
                              "machine when the trainings shared the CPU) and redraw")
+    parser.add_argument("--merge", nargs="+", default=None, metavar="NAME",
+                        help="train nothing: join the results files NAME.json (runs split over processes or machines) "
+                             "into --name's file")
     args = parser.parse_args(argv)
+    if args.merge:
+        out_json = args.results / f"{args.name or 'accuracy_latency'}.json"
+        payload = merge([args.results / f"{n}.json" for n in args.merge], out_json)
+        return finish(payload, args.results, out_json.stem, out_json)
     datasets = args.datasets or (["synthetic"] if args.quick else list(DATASETS))
     models = args.models or list(QUICK_MODELS if args.quick else MODELS)
     seeds = args.seeds if args.seeds is not None else ([0] if args.quick else [0, 1, 2])
@@ -292,6 +299,34 @@ def main(argv: list[str] | None = None) -> dict:
     if not payload:
         payload = json.loads(out_json.read_text())
     return finish(payload, args.results, name, out_json)
+
+
+def merge(files: list[Path], out_json: Path) -> dict:
+    """The rows of several results files of this script in one (a (data set, model, seed) run may appear
+    once only; each point's latency from the first file that timed it), written to ``out_json``."""
+    payloads = [json.loads(f.read_text()) for f in files]
+    rows, latencies, seen = [], {}, {}
+    for f, pay in zip(files, payloads, strict=True):
+        for r in pay["rows"]:
+            key = (r["dataset"], r["model"], r["seed"])
+            if key in seen:
+                raise SystemExit(f"--merge: {key} is in both {seen[key]} and {f}")
+            seen[key] = f
+            rows.append(r)
+        for k, v in pay["latencies"].items():
+            latencies.setdefault(k, v)
+    rows.sort(key=lambda r: (r["dataset"], r["seed"]))
+    payload = {"command": " + ".join(p["command"] for p in payloads), "machine": payloads[0]["machine"],
+               "date": max(p["date"] for p in payloads), "merged_from": [str(f.name) for f in files],
+               "load_average_at_start": payloads[0]["load_average_at_start"],
+               "load_average_at_end": payloads[-1]["load_average_at_end"],
+               "datasets": list(dict.fromkeys(r["dataset"] for r in rows)),
+               "models": list(dict.fromkeys(r["model"] for r in rows)),
+               "seeds": sorted({r["seed"] for r in rows}), "rows": rows, "latencies": latencies,
+               "points": summarize(rows, latencies)}
+    write_json(out_json, payload)
+    out_json.with_suffix(".md").write_text(markdown(payload))
+    return payload
 
 
 def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False) -> dict:

@@ -452,6 +452,27 @@ def test_pareto_front_of_measured_points():
     assert front == {"fast": True, "slow_good": True, "slow_bad": False}  # slower and less accurate than both
 
 
+def test_accuracy_latency_merge(tmp_path):
+    """Runs split over two processes are joined: rows of both, each point's seeds counted, duplicates refused."""
+    al = _load("accuracy_latency")
+
+    def results(name, seeds, acc):
+        rows = [{"dataset": "d", "model": m, "seed": s, "test_acc": acc, "fit_seconds": 2.0} for s in seeds for m in "ab"]
+        payload = {"command": f"cmd {name}", "machine": {"cpu": "x", "cpu_count": 2, "torch": "t"}, "date": "2026-01-01",
+                   "load_average_at_start": [0.1], "load_average_at_end": [0.2], "rows": rows,
+                   "latencies": {"d/a": {"total_ms": 1.0}, "d/b": {"total_ms": 2.0}}}
+        (tmp_path / f"{name}.json").write_text(json.dumps(payload))
+
+    results("one", [0, 1], 0.5)
+    results("two", [2], 0.8)
+    payload = al.main(["--merge", "one", "two", "--name", "joined", "--results", str(tmp_path)])
+    assert [(p["model"], p["seeds"]) for p in payload["points"]] == [("a", 3), ("b", 3)]
+    assert payload["seeds"] == [0, 1, 2] and payload["points"][0]["accs"] == pytest.approx([50, 50, 80])
+    assert json.loads((tmp_path / "joined.json").read_text())["merged_from"] == ["one.json", "two.json"]
+    with pytest.raises(SystemExit, match="in both"):
+        al.main(["--merge", "one", "one", "--name", "bad", "--results", str(tmp_path)])
+
+
 def test_ablation_verdicts_and_gradient_norms(tmp_path):
     ab = _load("ablation")
     assert ab.verdict({"mean": 0.02, "ci95": [0.01, 0.03]}).startswith("better by 2.0 points")
