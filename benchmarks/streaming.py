@@ -4,7 +4,8 @@ The configuration: a VTN with a ViT-Ti spatial encoder at 128x128, ``n = 16`` fr
 25 ms), a decision every 100 ms (4 new frames each, embedded as one batch), random weights (speed does not
 depend on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jAER AEDAT 2.0, read in
 chunks) is cut into 10 ms packets once and fed to every mode side by side in one process, recording by
-recording: the backends ``torch`` (float32), ``bf16`` (autocast) and ``onnx`` (ONNX Runtime) with the
+recording: the backends ``torch`` (float32), ``bf16`` (autocast), ``bf16-weights`` (a bfloat16 copy of the
+model) and ``onnx`` (ONNX Runtime) with the
 embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
 decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
 time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
@@ -58,6 +59,7 @@ def packets_of(path: Path, packet_us: float, max_s: float | None) -> list:
 MODES = (
     ("torch", "torch", True, None),
     ("bf16", "bf16", True, None),
+    ("bf16-weights", "bf16-weights", True, None),
     ("onnx", "onnx", True, None),
     ("onnx-1thread", "onnx", True, 1),
     ("torch-1thread", "torch", True, 1),

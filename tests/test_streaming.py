@@ -93,7 +93,7 @@ def test_cached_predictions_equal_recomputed(trained, recording, rho_us):
 def test_backends_give_the_torch_decisions(trained, recording, cache):
     pytest.importorskip("onnxruntime")
     runs = {}
-    for backend in ("torch", "bf16", "onnx"):
+    for backend in ("torch", "bf16", "bf16-weights", "onnx"):
         rec = StreamingRecognizer(trained, hop_us=200_000, cache_embeddings=cache, backend=backend)
         rec.warm_up()
         runs[backend] = list(rec.run(packets_of(recording.events)))
@@ -102,6 +102,8 @@ def test_backends_give_the_torch_decisions(trained, recording, cache):
     assert len(ref) > 5 and all([d.t_us for d in r] == [d.t_us for d in ref] for r in runs.values())
     np.testing.assert_allclose(probs(runs["onnx"]), probs(ref), atol=1e-5)  # float32 rounding only
     np.testing.assert_allclose(probs(runs["bf16"]), probs(ref), atol=0.05)  # bf16 rounding
+    np.testing.assert_allclose(probs(runs["bf16-weights"]), probs(ref), atol=0.05)
+    assert next(trained.model.parameters()).dtype == torch.float32  # the bf16 copy left the model as it was
     assert [d.events for d in runs["onnx"]] == [d.events for d in ref]
 
 

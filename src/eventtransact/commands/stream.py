@@ -53,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--on-gap", choices=("error", "reset"), default="error",
                         help="at an out-of-order event or a gap: stop with an error, or start a new segment")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
-    parser.add_argument("--backend", choices=("torch", "bf16", "onnx"), default=DEFAULT_BACKEND,
-                        help="where the model runs: torch (float32), bf16 (bfloat16 autocast) or onnx (ONNX Runtime); "
+    parser.add_argument("--backend", choices=("torch", "bf16", "bf16-weights", "onnx"), default=DEFAULT_BACKEND,
+                        help="where the model runs: torch (float32), bf16 (bfloat16 autocast), bf16-weights (a "
+                        "bfloat16 copy of the model) or onnx (ONNX Runtime); "
                         f"default {DEFAULT_BACKEND} (benchmarks/streaming.py compares them)")
     parser.add_argument("--summary-json", help="also write the summary as JSON to this file")
     return parser

@@ -7,7 +7,10 @@ A backend offers the three computations the streaming recogniser needs, all on f
 * ``clip(clip (1, n, C, H, W)) -> logits (1, K)``: the whole model (the recogniser without its cache).
 
 ``torch`` is the model as trained. ``bf16`` runs the same modules under ``torch.autocast(dtype=bfloat16)``
-(on CPUs with bf16 matrix units a ViT runs 2-7x faster; outputs differ by bf16 rounding). ``onnx`` exports
+(on CPUs with bf16 matrix units a ViT runs 2-7x faster; outputs differ by bf16 rounding). ``bf16-weights``
+runs a bfloat16 copy of the model (weights, activations, LayerNorm and softmax in bfloat16): no weight is
+cast at each call, which is what autocast spends most of its time on with a small encoder and a few frames;
+its outputs differ from float32 a little more than autocast's. ``onnx`` exports
 the two parts once (float32, torch's TorchScript-based exporter, into a temporary folder) and runs them
 with ONNX Runtime (needs ``onnxruntime``, the ``export`` extra); outputs equal PyTorch's to float32
 rounding. ``benchmarks/streaming.py`` measures all of them side by side.
@@ -15,6 +18,7 @@ rounding. ``benchmarks/streaming.py`` measures all of them side by side.
 
 from __future__ import annotations
 
+import copy
 import tempfile
 import warnings
 from pathlib import Path
@@ -26,7 +30,7 @@ from eventtransact.models.logits import ClipLogits
 
 __all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend"]
 
-BACKENDS = ("torch", "bf16", "onnx")
+BACKENDS = ("torch", "bf16", "bf16-weights", "onnx")
 _ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
 
 
@@ -46,28 +50,35 @@ class Backend:
 
 
 class TorchBackend(Backend):
-    """The VTN's own modules; ``bf16`` wraps each call in bfloat16 autocast (outputs returned as float32)."""
+    """The VTN's own modules; ``bf16`` wraps each call in bfloat16 autocast, ``weights="bf16"`` runs a
+    bfloat16 copy of the model instead (the trained model is left as it is). Outputs are float32."""
 
-    def __init__(self, model: nn.Module, device: torch.device, *, bf16: bool = False) -> None:
-        self.model = model.eval()
+    def __init__(self, model: nn.Module, device: torch.device, *, bf16: bool = False, weights: str = "fp32") -> None:
+        if weights not in ("fp32", "bf16"):
+            raise ValueError(f"weights must be 'fp32' or 'bf16', got {weights!r}")
         self.device = torch.device(device)
-        self.bf16 = bool(bf16)
-        self.name = "bf16" if bf16 else "torch"
+        self.bf16 = bool(bf16) and weights == "fp32"
+        self.dtype = torch.bfloat16 if weights == "bf16" else torch.float32
+        self.model = (copy.deepcopy(model).to(self.dtype) if weights == "bf16" else model).eval()
+        self.name = "bf16-weights" if weights == "bf16" else "bf16" if bf16 else "torch"
 
     def _autocast(self):
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
 
+    def _in(self, x: torch.Tensor) -> torch.Tensor:
+        return x.to(self.device, self.dtype)
+
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
         with self._autocast():
-            return self.model.spatial.forward_frames(frames.to(self.device)).float()
+            return self.model.spatial.forward_frames(self._in(frames)).float()
 
     def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
         with self._autocast():
-            return self.model.forward_head(self.model.forward_temporal(embeddings.to(self.device))).float()
+            return self.model.forward_head(self.model.forward_temporal(self._in(embeddings))).float()
 
     def clip(self, clip: torch.Tensor) -> torch.Tensor:
         with self._autocast():
-            return self.model(clip.to(self.device)).logits.float()
+            return ClipLogits(self.model)(self._in(clip)).float()
 
 
 class _Embed(nn.Module):
@@ -149,4 +160,6 @@ def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames:
         if torch.device(device).type != "cpu":
             raise ValueError(f"the onnx backend runs on the CPU here; got device {device} (use torch or bf16)")
         return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
+    if name == "bf16-weights":
+        return TorchBackend(model, device, weights="bf16")
     return TorchBackend(model, device, bf16=name == "bf16")
