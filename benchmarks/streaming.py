@@ -55,11 +55,13 @@ def packets_of(path: Path, packet_us: float, max_s: float | None) -> list:
     return [p for p in packets if p.t_end_us <= t0 + max_s * 1e6]
 
 
-#: (name, backend, embedding cache, threads or None for torch's default)
+#: (name, backend, embedding cache, threads or None for torch's default); "+compile": torch.compile
 MODES = (
     ("torch", "torch", True, None),
     ("bf16", "bf16", True, None),
     ("bf16-weights", "bf16-weights", True, None),
+    ("torch+compile", "torch+compile", True, None),
+    ("bf16-weights+compile", "bf16-weights+compile", True, None),
     ("onnx", "onnx", True, None),
     ("onnx-1thread", "onnx", True, 1),
     ("torch-1thread", "torch", True, 1),
@@ -68,6 +70,8 @@ MODES = (
 #: The largest probability difference from ``torch`` that still counts as the same predictions (float32
 #: rounding of another runtime); bf16 is reported beside it and is not the default unless it stays within.
 EXACT_ENOUGH = 1e-4
+#: A live DVS stream on a 2-core CPU: fifteen times faster than real time, p95 latency per decision below this.
+TARGET_RTF, TARGET_P95_MS = 15.0, 20.0
 
 
 def run_mode(trained: TrainedModel, hop_us: float, engine: Backend, cache: bool, packets: list,
@@ -137,8 +141,9 @@ def main() -> None:
     for name, backend, _cache, threads in modes:
         try:
             spec = trained.frames
-            recs[name] = make_backend(backend, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
-                                      in_chans=spec.in_chans, img_size=spec.img_size, threads=threads)
+            base, compiled = backend.removesuffix("+compile"), backend.endswith("+compile")
+            recs[name] = make_backend(base, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
+                                      in_chans=spec.in_chans, img_size=spec.img_size, threads=threads, compile=compiled)
         except ImportError as err:
             print(f"{name}: skipped ({err})")
     if "onnx" in {m[1] for m in modes} and not any(m[1] == "onnx" for m in modes if m[0] in recs):
@@ -179,6 +184,8 @@ def main() -> None:
            for name, backend, cache, threads in modes}
     exact = [n for n in agg if agg[n]["max_prob_diff_vs_torch"] <= EXACT_ENOUGH and agg[n]["cache"]]
     fastest = max(exact, key=lambda n: agg[n]["real_time_factor"]) if exact else None
+    cached = [n for n in agg if agg[n]["cache"]]
+    overall = max(cached, key=lambda n: agg[n]["real_time_factor"]) if cached else None
     spec = trained.frames
     payload = {
         "benchmark": "streaming recogniser on the DVS128 recordings, every backend side by side",
@@ -193,6 +200,10 @@ def main() -> None:
         },
         "modes": agg,
         "fastest_exact_enough": fastest,
+        "fastest": overall,
+        "target": {"real_time_factor": TARGET_RTF, "p95_ms": TARGET_P95_MS,
+                   "met_by": [n for n in agg if agg[n]["real_time_factor"] >= TARGET_RTF
+                              and agg[n]["latency_p95_ms_steady"] < TARGET_P95_MS]},
         "files": per_file,
         "measured_at": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
@@ -203,7 +214,8 @@ def main() -> None:
     for name, a in agg.items():
         print(f"{name:16s} median {a['latency_median_ms']:6.1f} ms  p95 {a['latency_p95_ms_steady']:6.1f} ms (steady)  "
               f"RTF {a['real_time_factor']:6.2f}  max |dp| vs torch {a['max_prob_diff_vs_torch']:.2g}")
-    print(f"fastest within {EXACT_ENOUGH:g} of torch's probabilities: {fastest} -> {out}")
+    print(f"fastest within {EXACT_ENOUGH:g} of torch's probabilities: {fastest}; fastest of all: {overall}; "
+          f"RTF >= {TARGET_RTF:g} with p95 < {TARGET_P95_MS:g} ms: {payload['target']['met_by'] or 'none'} -> {out}")
 
 if __name__ == "__main__":
     main()

@@ -141,6 +141,15 @@ def streaming() -> str | None:
     lines += ["", f"The fastest mode within {cfg['exact_enough']:g} of torch's probabilities: "
               f"**{s['fastest_exact_enough']}**" + (f"; reusing embeddings is {s['cache_speedup_median_latency']:.1f}x "
               "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
+    if s.get("fastest"):
+        f = modes[s["fastest"]]
+        lines.append(f"The fastest of all: **{s['fastest']}**, real-time factor {f['real_time_factor']:.1f}, p95 "
+                     f"{f['latency_p95_ms_steady']:.1f} ms, probabilities within {f['max_prob_diff_vs_torch']:.1g} of "
+                     "torch's.")
+    if "target" in s:
+        t = s["target"]
+        lines.append(f"Target (real-time factor >= {t['real_time_factor']:g}, p95 < {t['p95_ms']:g} ms): "
+                     + (f"met by {', '.join(t['met_by'])}." if t["met_by"] else "**not met** by any mode."))
     return "\n".join(lines)
 
 

@@ -107,6 +107,32 @@ def test_backends_give_the_torch_decisions(trained, recording, cache):
     assert [d.events for d in runs["onnx"]] == [d.events for d in ref]
 
 
+@pytest.mark.slow
+def test_compiled_backends_give_the_same_decisions(trained, recording):
+    """torch.compile (weights frozen) changes nothing beyond float32 / bf16 rounding, and warm_up compiles
+    both embedding shapes (a segment's first clip and a hop), so no decision waits for a compilation."""
+    from torch._dynamo.utils import counters
+
+    runs = {}
+    for backend, compiled in (("torch", False), ("torch", True), ("bf16-weights", True)):
+        rec = StreamingRecognizer(trained, hop_us=200_000, backend=backend, compile=compiled)
+        rec.warm_up()
+        graphs = counters["stats"]["unique_graphs"]
+        runs[rec.backend] = list(rec.run(packets_of(recording.events)))
+        assert counters["stats"]["unique_graphs"] == graphs  # nothing compiled after warm_up
+    ref = runs["torch"]
+    assert set(runs) == {"torch", "torch+compile", "bf16-weights+compile"}
+    np.testing.assert_allclose(probs(runs["torch+compile"]), probs(ref), atol=1e-4)
+    np.testing.assert_allclose(probs(runs["bf16-weights+compile"]), probs(ref), atol=0.05)
+
+
+def test_compile_is_refused_for_onnx(trained, capsys):
+    from eventtransact.streaming.backends import make_backend
+
+    with pytest.raises(ValueError, match="not to onnx"):
+        make_backend("onnx", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32, compile=True)
+
+
 def test_a_backend_is_shared_and_unknown_ones_are_refused(trained, recording):
     from eventtransact.streaming.backends import make_backend
 
@@ -490,6 +516,10 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
     rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--hop-ms", str(bad_hop)])
     err = capsys.readouterr().err
     assert rc == 2 and "multiple of the frame spacing" in err and len(err.splitlines()) <= 3
+    rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--backend", "onnx",
+               "--compile"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--compile applies to the torch backends" in err and len(err.splitlines()) <= 3
 
 
 def test_hop_defaults_to_a_multiple_of_the_models_spacing(trained):

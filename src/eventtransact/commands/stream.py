@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="where the model runs: torch (float32), bf16 (bfloat16 autocast), bf16-weights (a "
                         "bfloat16 copy of the model) or onnx (ONNX Runtime); "
                         f"default {DEFAULT_BACKEND} (benchmarks/streaming.py compares them)")
+    parser.add_argument("--compile", action="store_true",
+                        help="compile a torch backend with torch.compile (TorchInductor, weights frozen): seconds of "
+                        "compilation before the first decision, faster decisions after")
     parser.add_argument("--summary-json", help="also write the summary as JSON to this file")
     return parser
 
@@ -88,6 +91,8 @@ def _check(args: argparse.Namespace) -> None:
     if args.sensor_size and min(args.sensor_size) < 1:
         raise UserError(f"--sensor-size must be two positive numbers (width height), got {args.sensor_size}")
     checks.threads(args.threads)
+    if args.compile and args.backend == "onnx":
+        raise UserError("--compile applies to the torch backends (torch, bf16, bf16-weights), not to --backend onnx")
 
 
 def main(argv: list[str]) -> int:
@@ -109,7 +114,7 @@ def main(argv: list[str]) -> int:
             trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
             cache_embeddings=not args.no_cache, sensor_size=sensor,
             max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
-            backend=args.backend,
+            backend=args.backend, compile=args.compile,
         )
     except ImportError as err:
         raise UserError(f"--backend {args.backend}: {err}") from None

@@ -18,6 +18,7 @@ rounding. ``benchmarks/streaming.py`` measures all of them side by side.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import tempfile
 import warnings
@@ -51,34 +52,50 @@ class Backend:
 
 class TorchBackend(Backend):
     """The VTN's own modules; ``bf16`` wraps each call in bfloat16 autocast, ``weights="bf16"`` runs a
-    bfloat16 copy of the model instead (the trained model is left as it is). Outputs are float32."""
+    bfloat16 copy of the model instead (the trained model is left as it is). Outputs are float32.
 
-    def __init__(self, model: nn.Module, device: torch.device, *, bf16: bool = False, weights: str = "fp32") -> None:
+    ``compile``: the three computations compiled by ``torch.compile`` (TorchInductor) with its *freezing*
+    (weights folded in as constants, oneDNN-prepacked on CPUs): each new input shape compiles once (seconds;
+    :meth:`StreamingRecognizer.warm_up` does the hop's), later calls reuse it. The weights must not change
+    afterwards (inference only).
+    """
+
+    def __init__(self, model: nn.Module, device: torch.device, *, bf16: bool = False, weights: str = "fp32",
+                 compile: bool = False) -> None:
         if weights not in ("fp32", "bf16"):
             raise ValueError(f"weights must be 'fp32' or 'bf16', got {weights!r}")
         self.device = torch.device(device)
         self.bf16 = bool(bf16) and weights == "fp32"
         self.dtype = torch.bfloat16 if weights == "bf16" else torch.float32
         self.model = (copy.deepcopy(model).to(self.dtype) if weights == "bf16" else model).eval()
-        self.name = "bf16-weights" if weights == "bf16" else "bf16" if bf16 else "torch"
+        self.compiled = bool(compile)
+        parts = (_Embed(self.model), _Classify(self.model), ClipLogits(self.model))
+        if self.compiled:
+            parts = tuple(torch.compile(p, dynamic=False) for p in parts)
+        self._embed, self._classify, self._clip = parts
+        self.name = ("bf16-weights" if weights == "bf16" else "bf16" if bf16 else "torch") + ("+compile" if compile else "")
 
-    def _autocast(self):
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16)
-
-    def _in(self, x: torch.Tensor) -> torch.Tensor:
-        return x.to(self.device, self.dtype)
+    def _run(self, part: nn.Module, x: torch.Tensor) -> torch.Tensor:
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16), _freezing(self.compiled):
+            return part(x.to(self.device, self.dtype)).float()
 
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
-        with self._autocast():
-            return self.model.spatial.forward_frames(self._in(frames)).float()
+        return self._run(self._embed, frames)
 
     def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
-        with self._autocast():
-            return self.model.forward_head(self.model.forward_temporal(self._in(embeddings))).float()
+        return self._run(self._classify, embeddings)
 
     def clip(self, clip: torch.Tensor) -> torch.Tensor:
-        with self._autocast():
-            return ClipLogits(self.model)(self._in(clip)).float()
+        return self._run(self._clip, clip)
+
+
+def _freezing(on: bool):
+    """TorchInductor's freezing for the compilations started inside (a no-op context when ``on`` is False)."""
+    if not on:
+        return contextlib.nullcontext()
+    import torch._inductor.config as inductor_config
+
+    return inductor_config.patch(freezing=True)
 
 
 class _Embed(nn.Module):
@@ -152,14 +169,17 @@ class OnnxBackend(Backend):
 
 
 def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
-                 img_size: int, threads: int | None = None) -> Backend:
-    """The backend called ``name`` (one of :data:`BACKENDS`) for ``model`` on ``device``."""
+                 img_size: int, threads: int | None = None, compile: bool = False) -> Backend:
+    """The backend called ``name`` (one of :data:`BACKENDS`) for ``model`` on ``device``; ``compile``: the
+    torch backends compiled with ``torch.compile`` (see :class:`TorchBackend`)."""
     if name not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
     if name == "onnx":
+        if compile:
+            raise ValueError("compile applies to the torch backends (torch, bf16, bf16-weights), not to onnx")
         if torch.device(device).type != "cpu":
             raise ValueError(f"the onnx backend runs on the CPU here; got device {device} (use torch or bf16)")
         return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
     if name == "bf16-weights":
-        return TorchBackend(model, device, weights="bf16")
-    return TorchBackend(model, device, bf16=name == "bf16")
+        return TorchBackend(model, device, weights="bf16", compile=compile)
+    return TorchBackend(model, device, bf16=name == "bf16", compile=compile)

@@ -229,6 +229,7 @@ class StreamingRecognizer:
         device: where the model runs (default: where its parameters are).
         backend: ``torch`` (float32, as trained), ``bf16`` (bfloat16 autocast) or ``onnx`` (ONNX Runtime);
             see :mod:`eventtransact.streaming.backends` (or a backend built for this model, to share one).
+        compile: compile a torch backend with ``torch.compile`` (seconds at :meth:`warm_up`, faster decisions).
     """
 
     def __init__(
@@ -243,6 +244,7 @@ class StreamingRecognizer:
         on_gap: str = "error",
         device: str | torch.device | None = None,
         backend: str | Backend = "torch",
+        compile: bool = False,
     ) -> None:
         spec = trained.frames
         self.trained = trained
@@ -289,7 +291,8 @@ class StreamingRecognizer:
                              "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
         self.engine = backend if isinstance(backend, Backend) else make_backend(
-            backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans), img_size=int(spec.img_size))
+            backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans), img_size=int(spec.img_size),
+            compile=compile)
         self.backend = self.engine.name
         self._buf = np.empty(1 << 15, dtype=EVENT_DTYPE)
         self._head = 0
@@ -312,17 +315,20 @@ class StreamingRecognizer:
 
     def warm_up(self) -> None:
         """Run the binning kernel and the model once on a dummy clip (first calls are slow: JIT loading,
-        allocator), so that the first real decision's latency is a steady one. Changes no state."""
+        allocator, a compiled backend's compilations), so that the first real decision's latency is a steady one.
+        Changes no state."""
         one = make_events([0], [0], [0], [0])  # one event, so that the kernel itself runs
         centers = np.arange(self.n, dtype=np.float64) * self.spacing
         frames = to_frames(one, self.sensor_size, centers, self.rho)
-        x = frames_to_input(frames, self.spec).to(self.device)
-        with torch.inference_mode():
-            if self.cache_embeddings:
-                emb = self.engine.embed(x[: self.hop_frames])
-                self.engine.classify(emb.new_zeros(1, self.n, emb.shape[-1]))
-            else:
-                self.engine.clip(x[None])
+        with torch.inference_mode():  # inputs made as in a decision (a compiled backend guards on that)
+            x = frames_to_input(frames, self.spec).to(self.device)
+            for _ in range(2):  # twice: lazily filled state (the attention-mask cache) settles after one call
+                if self.cache_embeddings:  # a segment's first clip embeds all n frames, later ones a hop's
+                    emb = self.engine.embed(x)
+                    self.engine.embed(x[: self.hop_frames])
+                    self.engine.classify(emb.new_zeros(1, self.n, emb.shape[-1]))
+                else:
+                    self.engine.clip(x[None])
 
     # -- state -------------------------------------------------------------------------------------
     def _new_segment(self) -> None:
