@@ -42,6 +42,7 @@ DATASETS = ("synthetic", "nmnist")
 MODELS = ("vtn_vit_tiny_patch16_224", "vtn_vit_small_patch16_224", "vtn_resnet18", "r3d_18", "r2plus1d_18", "s3d",
           "swin3d_t")
 QUICK_MODELS = ("vtn_resnet18", "r3d_18")
+PAPER_FRAMES, PAPER_SIZE = 16, 224
 QUICK_DATA = ["--data.init_args.sensor_size=[32,32]", "--data.init_args.train_per_class=2",
               "--data.init_args.val_per_class=1", "--data.init_args.test_per_class=1", "--data.init_args.num_workers=0",
               "--data.init_args.batch_size=4", "--trainer.max_epochs=1", "--trainer.limit_train_batches=2",
@@ -60,9 +61,11 @@ def _module(name: str):
 # latency of a trained model
 
 
-def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, warmup: int = 3) -> dict:
+def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, warmup: int = 3,
+                    device: str = "cpu") -> dict:
     """Preprocessing + forward of one clip at batch size 1 on the trained model of ``ckpt`` (float32
-    PyTorch and ONNX Runtime where it runs); the clip is the centred one of ``recording``."""
+    PyTorch, and ONNX Runtime on the CPU where it runs; bf16 autocast on CUDA); the clip is the centred
+    one of ``recording``."""
     import tempfile
 
     import numpy as np
@@ -84,12 +87,12 @@ def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, 
         return make_clip(stream.events[a:b], stream.sensor_size, centers, spec).unsqueeze(0)
 
     out = ms_stats(time_call(preprocess, warmup=warmup, repeats=max(10, repeats)), "preprocess_ms")
-    clip = preprocess()
-    device = torch.device("cpu")
+    dev = torch.device(device)
+    clip, model = preprocess().to(dev), trained.model.to(dev)
     with tempfile.TemporaryDirectory(prefix="acc-lat-") as tmp:
-        for backend in ("fp32", "onnx"):
+        for backend in ("fp32", "onnx") if dev.type == "cpu" else ("fp32", "bf16"):
             try:
-                run = latency.backend_forward(trained.model, clip, backend, device, Path(tmp))
+                run = latency.backend_forward(model, clip, backend, dev, Path(tmp))
                 out.update({f"{backend}_{k}": v for k, v in
                             ms_stats(time_call(run, warmup=warmup, repeats=repeats), "forward_ms").items()})
             except Exception as e:  # noqa: BLE001 - a backend that cannot run a model is recorded, not fatal
@@ -97,6 +100,22 @@ def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, 
     out["total_ms"] = out["preprocess_ms"] + out["fp32_forward_ms"]
     out["params_M"] = sum(p.numel() for p in trained.model.parameters()) / 1e6
     out["input"] = [spec.n_frames, spec.in_chans, spec.img_size, spec.img_size]
+    out["device"] = device
+    return out
+
+
+def paper_size(dataset: str, model: str) -> list[str]:
+    """Overrides for the paper's input (16 frames of 224x224; ViT patches of 16): the data set's frame spacing
+    and window scaled so that a clip spans the same time as with its own frame count."""
+    import yaml
+
+    frames = yaml.safe_load((CONFIGS / f"{dataset}.yaml").read_text())["data"]["init_args"]["frames"]
+    k = frames["n_frames"] / PAPER_FRAMES
+    out = [f"--data.init_args.frames.n_frames={PAPER_FRAMES}", f"--data.init_args.frames.img_size={PAPER_SIZE}",
+           f"--data.init_args.frames.spacing_us={frames['spacing_us'] * k:g}",
+           f"--data.init_args.frames.rho_us={frames['rho_us'] * k:g}"]
+    if model.startswith("vtn_vit"):
+        out.append("--model.model.init_args.backbone_kwargs={patch_size: 16}")
     return out
 
 
@@ -235,6 +254,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--latency-only", action="store_true",
                         help="train nothing: time every finished point of the results file again (run it on an idle "
                              "machine when the trainings shared the CPU) and redraw")
+    parser.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
+                        help="train and time on this device (cuda: Lightning's gpu accelerator; no ONNX column)")
+    parser.add_argument("--paper-size", action="store_true",
+                        help="the paper's input: 16 frames of 224x224 (a GPU's job), each clip spanning the same time")
     parser.add_argument("--merge", nargs="+", default=None, metavar="NAME",
                         help="train nothing: join the results files NAME.json (runs split over processes or machines) "
                              "into --name's file")
@@ -246,7 +269,8 @@ def main(argv: list[str] | None = None) -> dict:
     datasets = args.datasets or (["synthetic"] if args.quick else list(DATASETS))
     models = args.models or list(QUICK_MODELS if args.quick else MODELS)
     seeds = args.seeds if args.seeds is not None else ([0] if args.quick else [0, 1, 2])
-    name = args.name or ("accuracy_latency-quick" if args.quick else "accuracy_latency")
+    name = args.name or ("accuracy_latency" + ("-paper" if args.paper_size else "") + ("-cuda" if args.device == "cuda" else "")
+                         + ("-quick" if args.quick else ""))
     out_json = args.results / f"{name}.json"
     command = "python benchmarks/accuracy_latency.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])
                                                                    if a != "--resume")
@@ -263,7 +287,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.latency_only:
         if "nmnist" in datasets:
             data_root["nmnist"] = args.nmnist_root or args.workdir / "N-MNIST"
-        payload = retime(out_json, data_root, quick=args.quick)
+        payload = retime(out_json, data_root, quick=args.quick, device=args.device)
         return finish(payload, args.results, name, out_json)
     roots = {"synthetic": [f"--data.init_args.root={data_root['synthetic']}"]}
     if "nmnist" in datasets:
@@ -280,17 +304,19 @@ def main(argv: list[str] | None = None) -> dict:
                 fit_args = ["--config", str(CONFIGS / f"{dataset}.yaml"), "--config", str(CONFIGS / "models" / f"{model}.yaml"),
                             f"--trainer.logger.init_args.save_dir={args.workdir / name}",
                             f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
-                            f"--seed_everything={seed}", *roots[dataset], *(QUICK_DATA if args.quick else [])]
+                            f"--seed_everything={seed}", *roots[dataset], *(QUICK_DATA if args.quick else []),
+                            *(["--trainer.accelerator=gpu"] if args.device == "cuda" else []),
+                            *(paper_size(dataset, model) if args.paper_size else [])]
                 run = {"dataset": dataset, "model": model, "seed": seed, **fit_then_test(fit_args, cwd=REPO)}
                 rows.append(run)
                 key = f"{dataset}/{model}"
                 if key not in latencies:
                     ckpt = Path(run["run_dir"]) / "checkpoints" / "best.ckpt"
                     latencies[key] = measure_latency(ckpt, test_recording(dataset, data_root[dataset]), repeats=3 if args.quick else 10,
-                                                     warmup=1 if args.quick else 3)
+                                                     warmup=1 if args.quick else 3, device=args.device)
                 print(f"{tag}: test {100 * run['test_acc']:.1f} %, fit {run['fit_seconds']:.0f} s, latency "
                       f"{latencies[key]['total_ms']:.1f} ms", flush=True)
-                payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
+                payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "device": args.device,
                            "load_average_at_start": load_start, "load_average_at_end": list(os.getloadavg()),
                            "datasets": datasets, "models": models, "seeds": seeds, "rows": rows,
                            "latencies": latencies, "points": summarize(rows, latencies)}
@@ -329,18 +355,24 @@ def merge(files: list[Path], out_json: Path) -> dict:
     return payload
 
 
-def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False) -> dict:
-    """Every point of ``out_json`` timed again on the checkpoint of its lowest seed (the latency does not
-    depend on the weights), with the load average around the timing; the file is rewritten."""
+def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False, device: str = "cpu") -> dict:
+    """Every point of ``out_json`` timed again on the checkpoint of its lowest seed whose run folder is still
+    there (the latency does not depend on the weights), with the load average around the timing; the file is rewritten."""
     if not out_json.is_file():
         raise SystemExit(f"--latency-only: no results file {out_json}; run the trainings first")
     payload = json.loads(out_json.read_text())
     load_start = list(os.getloadavg())
     for key in dict.fromkeys(f"{r['dataset']}/{r['model']}" for r in payload["rows"]):
-        row = min((r for r in payload["rows"] if f"{r['dataset']}/{r['model']}" == key), key=lambda r: r["seed"])
-        ckpt = Path(row["run_dir"]) / "checkpoints" / "best.ckpt"
-        payload["latencies"][key] = measure_latency(ckpt, test_recording(row["dataset"], data_root[row["dataset"]]),
-                                                    repeats=3 if quick else 10, warmup=1 if quick else 3)
+        found = sorted((r["seed"], str(Path(r["run_dir"]) / "checkpoints" / "best.ckpt"), r["dataset"])
+                       for r in payload["rows"] if f"{r['dataset']}/{r['model']}" == key
+                       and (Path(r["run_dir"]) / "checkpoints" / "best.ckpt").is_file())
+        if not found:
+            raise SystemExit(f"--latency-only: no checkpoint of {key} is left (looked for best.ckpt in the run folders "
+                             f"of {out_json}); train it again with the run's command")
+        _, ckpt, dataset = found[0]
+        payload["latencies"][key] = measure_latency(ckpt, test_recording(dataset, data_root[dataset]),
+                                                    repeats=3 if quick else 10, warmup=1 if quick else 3,
+                                                    device=device)
         print(f"{key}: {payload['latencies'][key]['total_ms']:.1f} ms", flush=True)
     payload["latency_timed"] = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_at_start": load_start,
                                 "load_average_at_end": list(os.getloadavg()), "machine": machine_info()}
@@ -352,7 +384,8 @@ def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False) -
 
 def finish(payload: dict, results: Path, name: str, out_json: Path) -> dict:
     """Draw the plot of ``payload`` and print its table."""
-    png = results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured')}-cpu.png"
+    device = payload.get("device", "cpu")
+    png = results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured').replace('-cuda', '')}-{device}.png"
     draw(payload["points"], paper_points(results / "latency-cpu.json"), png,
          f"{payload['machine']['cpu']}, {payload['date']}; {len(payload['seeds'])} seed(s) per point")
     print(markdown(payload) + f"\nwrote {out_json}, {out_json.with_suffix('.md')} and {png}")

@@ -33,7 +33,7 @@ from eventtransact.checkpoint import TrainedModel
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.models import VTN
 from eventtransact.streaming import StreamingRecognizer, iter_packets, open_recording
-from eventtransact.streaming.backends import Backend, make_backend
+from eventtransact.streaming.backends import Backend, make_backend, resolve_backend
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "dvs128_human_actions"
@@ -70,6 +70,8 @@ MODES = (
 #: The largest probability difference from ``torch`` that still counts as the same predictions (float32
 #: rounding of another runtime); bf16 is reported beside it and is not the default unless it stays within.
 EXACT_ENOUGH = 1e-4
+#: Within bf16 rounding of float32 (well under bfloat16's relative step 2^-8): what ``stream``'s default may differ by.
+BF16_ROUNDING = 1e-3
 #: A live DVS stream on a 2-core CPU: fifteen times faster than real time, p95 latency per decision below this.
 TARGET_RTF, TARGET_P95_MS = 15.0, 20.0
 
@@ -185,6 +187,10 @@ def main() -> None:
     exact = [n for n in agg if agg[n]["max_prob_diff_vs_torch"] <= EXACT_ENOUGH and agg[n]["cache"]]
     fastest = max(exact, key=lambda n: agg[n]["real_time_factor"]) if exact else None
     cached = [n for n in agg if agg[n]["cache"]]
+    # the command's default: no compilation (seconds before the first decision), within bf16 rounding
+    plain = [n for n in cached if agg[n]["max_prob_diff_vs_torch"] <= BF16_ROUNDING and "+compile" not in n
+             and agg[n]["threads"] == torch.get_num_threads()]
+    within_bf16 = max(plain, key=lambda n: agg[n]["real_time_factor"]) if plain else None
     overall = max(cached, key=lambda n: agg[n]["real_time_factor"]) if cached else None
     spec = trained.frames
     payload = {
@@ -196,10 +202,12 @@ def main() -> None:
             "spacing_us": spec.spacing_us, "rho_us": spec.rho_us, "hop_ms": args.hop_ms,
             "packet_ms": args.packet_ms, "new_frames_per_decision": int(round(hop_us / spec.spacing_us)),
             "weights": "random", "sensor_size": [128, 128], "quick": args.quick,
-            "max_stream_s_per_file": max_s, "exact_enough": EXACT_ENOUGH,
+            "max_stream_s_per_file": max_s, "exact_enough": EXACT_ENOUGH, "bf16_rounding": BF16_ROUNDING,
         },
         "modes": agg,
         "fastest_exact_enough": fastest,
+        "fastest_within_bf16_rounding": within_bf16,
+        "stream_default": resolve_backend("auto", "cpu"),
         "fastest": overall,
         "target": {"real_time_factor": TARGET_RTF, "p95_ms": TARGET_P95_MS,
                    "met_by": [n for n in agg if agg[n]["real_time_factor"] >= TARGET_RTF
@@ -214,7 +222,8 @@ def main() -> None:
     for name, a in agg.items():
         print(f"{name:16s} median {a['latency_median_ms']:6.1f} ms  p95 {a['latency_p95_ms_steady']:6.1f} ms (steady)  "
               f"RTF {a['real_time_factor']:6.2f}  max |dp| vs torch {a['max_prob_diff_vs_torch']:.2g}")
-    print(f"fastest within {EXACT_ENOUGH:g} of torch's probabilities: {fastest}; fastest of all: {overall}; "
+    print(f"fastest within {EXACT_ENOUGH:g} of torch's probabilities: {fastest}; within bf16 rounding "
+          f"({BF16_ROUNDING:g}), not compiled: {within_bf16}; fastest of all: {overall}; "
           f"RTF >= {TARGET_RTF:g} with p95 < {TARGET_P95_MS:g} ms: {payload['target']['met_by'] or 'none'} -> {out}")
 
 if __name__ == "__main__":

@@ -141,6 +141,13 @@ def streaming() -> str | None:
     lines += ["", f"The fastest mode within {cfg['exact_enough']:g} of torch's probabilities: "
               f"**{s['fastest_exact_enough']}**" + (f"; reusing embeddings is {s['cache_speedup_median_latency']:.1f}x "
               "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
+    bf16 = s.get("fastest_within_bf16_rounding") or _within_bf16(modes, s["machine"].get("torch_threads"))
+    if bf16:
+        b = modes[bf16]
+        lines.append(f"The fastest mode within bf16 rounding (1e-3) that needs no compilation: **{bf16}**, real-time "
+                     f"factor {b['real_time_factor']:.1f}, {modes['torch']['latency_median_ms'] / b['latency_median_ms']:.2f}x "
+                     "torch's median latency; `eventtransact stream` runs it by default (`--backend auto`) where the CPU "
+                     "has bfloat16 units, and float32 `torch` elsewhere." if "torch" in modes else "")
     if s.get("fastest"):
         f = modes[s["fastest"]]
         lines.append(f"The fastest of all: **{s['fastest']}**, real-time factor {f['real_time_factor']:.1f}, p95 "
@@ -151,6 +158,13 @@ def streaming() -> str | None:
         lines.append(f"Target (real-time factor >= {t['real_time_factor']:g}, p95 < {t['p95_ms']:g} ms): "
                      + (f"met by {', '.join(t['met_by'])}." if t["met_by"] else "**not met** by any mode."))
     return "\n".join(lines)
+
+
+def _within_bf16(modes: dict, threads: int | None) -> str | None:
+    """The fastest cached, uncompiled mode within bf16 rounding of torch (files written before the benchmark named it)."""
+    ok = [n for n, m in modes.items() if m["cache"] and "+compile" not in n and m["max_prob_diff_vs_torch"] <= 1e-3
+          and (threads is None or m["threads"] == threads)]
+    return max(ok, key=lambda n: modes[n]["real_time_factor"]) if ok else None
 
 
 def bench() -> str | None:

@@ -133,6 +133,17 @@ def test_compile_is_refused_for_onnx(trained, capsys):
         make_backend("onnx", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32, compile=True)
 
 
+def test_auto_backend_is_bf16_weights_only_where_bf16_is_native(monkeypatch):
+    from eventtransact.streaming import backends
+
+    assert backends.resolve_backend("onnx", "cpu") == "onnx"  # a named backend is kept
+    monkeypatch.setattr(backends, "native_bf16", lambda device: True)
+    assert backends.resolve_backend("auto", "cpu") == "bf16-weights"
+    monkeypatch.setattr(backends, "native_bf16", lambda device: False)
+    assert backends.resolve_backend("auto", "cpu") == "torch"
+    assert backends.native_bf16("meta") is False
+
+
 def test_a_backend_is_shared_and_unknown_ones_are_refused(trained, recording):
     from eventtransact.streaming.backends import make_backend
 
@@ -489,7 +500,8 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
     np.save(tmp_path / "rec.npy", st.events)
     out = tmp_path / "out.jsonl"
     rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"),
-               "--output", str(out), "--hop-ms", "100", "--smooth", "2", "--summary-json", str(tmp_path / "s.json")])
+               "--output", str(out), "--hop-ms", "100", "--smooth", "2", "--summary-json", str(tmp_path / "s.json"),
+               "--backend", "torch"])
     assert rc == 0
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(lines) >= 10
@@ -511,6 +523,16 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
         assert [d["label"] for d in onnx] == [d["label"] for d in lines]
         assert max(abs(a["probs"][c] - b["probs"][c]) for a, b in zip(onnx, lines, strict=True) for c in a["probs"]) < 1e-4
         assert "backend onnx" in capsys.readouterr().err
+    # the default (auto): bf16-weights where the CPU has bfloat16 units, float32 torch elsewhere; named in the summary
+    from eventtransact.streaming.backends import native_bf16
+
+    out_auto = tmp_path / "auto.jsonl"
+    assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--output",
+                 str(out_auto), "--hop-ms", "100", "--smooth", "2"]) == 0
+    auto = [json.loads(line) for line in out_auto.read_text().splitlines()]
+    assert f"backend {'bf16-weights' if native_bf16('cpu') else 'torch'}" in capsys.readouterr().err
+    assert len(auto) == len(lines)
+    assert max(abs(a["probs"][c] - b["probs"][c]) for a, b in zip(auto, lines, strict=True) for c in a["probs"]) < 0.05
     # a bad hop is a clear error, not a traceback
     bad_hop = 1.5 * trained.frames.spacing_us / 1e3
     rc = main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--hop-ms", str(bad_hop)])

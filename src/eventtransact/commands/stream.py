@@ -16,8 +16,9 @@ from typing import TextIO
 from eventtransact.commands import checks
 from eventtransact.commands.errors import UserError
 
-#: The recogniser's default backend (the fastest one whose probabilities stay within float32 rounding).
-DEFAULT_BACKEND = "torch"
+#: The command's default backend: ``bf16-weights`` where the CPU (or GPU) computes in bfloat16 natively, the
+#: fastest one within bf16 rounding of float32 in benchmarks/streaming.py; ``torch`` (float32) elsewhere.
+DEFAULT_BACKEND = "auto"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,10 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--on-gap", choices=("error", "reset"), default="error",
                         help="at an out-of-order event or a gap: stop with an error, or start a new segment")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
-    parser.add_argument("--backend", choices=("torch", "bf16", "bf16-weights", "onnx"), default=DEFAULT_BACKEND,
-                        help="where the model runs: torch (float32), bf16 (bfloat16 autocast), bf16-weights (a "
-                        "bfloat16 copy of the model) or onnx (ONNX Runtime); "
-                        f"default {DEFAULT_BACKEND} (benchmarks/streaming.py compares them)")
+    parser.add_argument("--backend", choices=("auto", "torch", "bf16", "bf16-weights", "onnx"), default=DEFAULT_BACKEND,
+                        help="where the model runs: torch (float32, the model as trained), bf16 (bfloat16 autocast), "
+                        "bf16-weights (a bfloat16 copy of the model) or onnx (ONNX Runtime); default auto: "
+                        "bf16-weights where the CPU has bfloat16 units, torch elsewhere (the summary names the one used; "
+                        "benchmarks/streaming.py compares them)")
     parser.add_argument("--compile", action="store_true",
                         help="compile a torch backend with torch.compile (TorchInductor, weights frozen): seconds of "
                         "compilation before the first decision, faster decisions after")

@@ -29,9 +29,12 @@ from torch import nn
 
 from eventtransact.models.logits import ClipLogits
 
-__all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
 
 BACKENDS = ("torch", "bf16", "bf16-weights", "onnx")
+#: ``auto`` (the recogniser's default): ``bf16-weights`` where the device computes in bfloat16 natively (the
+#: fastest backend within bf16 rounding of float32 in ``benchmarks/streaming.py``), ``torch`` elsewhere.
+AUTO = "auto"
 _ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
 
 
@@ -168,12 +171,34 @@ class OnnxBackend(Backend):
         return self._run("clip", clip)
 
 
+def native_bf16(device: torch.device | str) -> bool:
+    """Whether ``device`` computes in bfloat16 natively (a CPU with AVX-512 BF16 / AMX, or a CUDA GPU with bf16);
+    elsewhere bfloat16 is emulated and slower than float32."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    if device.type != "cpu":
+        return False
+    try:
+        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # an older torch without the query
+        return False
+
+
+def resolve_backend(name: str, device: torch.device | str) -> str:
+    """``name`` with ``auto`` replaced by the backend it stands for on ``device`` (see :data:`AUTO`)."""
+    if name != AUTO:
+        return name
+    return "bf16-weights" if native_bf16(device) else "torch"
+
+
 def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
                  img_size: int, threads: int | None = None, compile: bool = False) -> Backend:
-    """The backend called ``name`` (one of :data:`BACKENDS`) for ``model`` on ``device``; ``compile``: the
-    torch backends compiled with ``torch.compile`` (see :class:`TorchBackend`)."""
+    """The backend called ``name`` (one of :data:`BACKENDS`, or ``auto``: see :data:`AUTO`) for ``model`` on
+    ``device``; ``compile``: the torch backends compiled with ``torch.compile`` (see :class:`TorchBackend`)."""
+    name = resolve_backend(name, device)
     if name not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
+        raise ValueError(f"backend must be one of {BACKENDS} or {AUTO!r}, got {name!r}")
     if name == "onnx":
         if compile:
             raise ValueError("compile applies to the torch backends (torch, bf16, bf16-weights), not to onnx")

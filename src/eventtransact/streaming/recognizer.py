@@ -227,8 +227,10 @@ class StreamingRecognizer:
         max_gap_us: the longest time without events that is not a gap (None: never a gap).
         on_gap: ``"error"`` or ``"reset"`` at an out-of-order event or a gap.
         device: where the model runs (default: where its parameters are).
-        backend: ``torch`` (float32, as trained), ``bf16`` (bfloat16 autocast) or ``onnx`` (ONNX Runtime);
-            see :mod:`eventtransact.streaming.backends` (or a backend built for this model, to share one).
+        backend: ``torch`` (float32, as trained; the default), ``bf16`` (bfloat16 autocast), ``bf16-weights``
+            (a bfloat16 copy of the model), ``onnx`` (ONNX Runtime) or ``auto`` (``bf16-weights`` where the device
+            has bfloat16 units, else ``torch``; ``eventtransact stream``'s default); see
+            :mod:`eventtransact.streaming.backends` (or a backend built for this model, to share one).
         compile: compile a torch backend with ``torch.compile`` (seconds at :meth:`warm_up`, faster decisions).
     """
 
