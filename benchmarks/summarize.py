@@ -146,7 +146,7 @@ def streaming() -> str | None:
         b = modes[bf16]
         lines.append(f"The fastest mode within bf16 rounding (1e-3) that needs no compilation: **{bf16}**, real-time "
                      f"factor {b['real_time_factor']:.1f}, {modes['torch']['latency_median_ms'] / b['latency_median_ms']:.2f}x "
-                     "torch's median latency; `eventtransact stream` runs it by default (`--backend auto`) where the CPU "
+                     "faster per decision than torch (medians); `eventtransact stream` runs it by default (`--backend auto`) where the CPU "
                      "has bfloat16 units, and float32 `torch` elsewhere." if "torch" in modes else "")
     if s.get("fastest"):
         f = modes[s["fastest"]]
@@ -218,6 +218,30 @@ def nmnist_final() -> str | None:
             f"[{100 * lo:+.1f}, {100 * hi:+.1f}] (95 % t interval, {len(seeds)} seeds).")
 
 
+def nmnist_final_m() -> str | None:
+    """The wider encoder (``event_cnn_m``, 25 epochs) on ids 801-1000, paired by seed with ``nmnist_final``."""
+    text = ablation("nmnist_final_m")
+    d, old = _load("nmnist_final_m.json"), _load("nmnist_final.json")
+    if text is None or not old:
+        return text
+    new = {r["seed"]: r["test_acc"] for r in d["rows"]}
+    before = {r["seed"]: r["test_acc"] for r in old["rows"]}
+    seeds = sorted(set(new) & set(before))
+    if len(seeds) < 2:
+        return text
+    import statistics
+
+    from ablation import paired_difference
+
+    p = paired_difference([before[k] for k in seeds], [new[k] for k in seeds])
+    fits = [r["fit_seconds"] for r in d["rows"]]
+    return (text + f"\n\nPaired by seed with the 50-epoch `event_cnn_s` runs above ({len(seeds)} seeds, both tested at "
+            f"their last epoch): {100 * statistics.mean(before[k] for k in seeds):.1f} % -> "
+            f"{100 * statistics.mean(new[k] for k in seeds):.1f} %, difference {100 * p['mean']:+.1f} points "
+            f"[{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] (95 % t interval). Fit {min(fits) / 60:.0f}-"
+            f"{max(fits) / 60:.0f} min per seed on one thread while other trainings shared the CPU.")
+
+
 def accuracy_latency() -> str | None:
     md = RESULTS / "accuracy_latency.md"
     if not md.is_file():
@@ -231,7 +255,7 @@ def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")), ("ACCURACY-LATENCY", accuracy_latency),
               ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))

@@ -486,3 +486,13 @@ def test_ablation_verdicts_and_gradient_norms(tmp_path):
     assert g == {"c": 2.0, "ec": 6.0, "ratio_ec_to_c": 4.0, "steps": 3}
     (run / "metrics.csv").write_text("epoch,step,train/loss\n0,9,1.0\n")
     assert ab.grad_norms(run) is None and ab.grad_norms(tmp_path / "none") is None
+
+
+def test_vit_memorise_prior_and_batch_fit():
+    vm = _load("vit_memorise")
+    assert vm.prior_loss(torch.tensor([0, 0, 1, 1])) == pytest.approx(np.log(2))
+    assert vm.prior_loss(torch.tensor([3, 3, 3])) == pytest.approx(0.0)
+    x, y = torch.rand(2, 2, 2, 16, 16), torch.tensor([0, 1])
+    losses = vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)
+    assert len(losses) == 3 and all(np.isfinite(losses))
+    assert losses == vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)  # seeded: the same run twice
