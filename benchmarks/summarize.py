@@ -242,6 +242,21 @@ def nmnist_final_m() -> str | None:
             f"{max(fits) / 60:.0f} min per seed on one thread while other trainings shared the CPU.")
 
 
+def vit_memorise() -> str | None:
+    d = _load("vit_memorise.json")
+    if not d:
+        return None
+    lines = [f"Measured by `python benchmarks/vit_memorise.py` on {_machine(d['machine'])}, {d['date']}: one batch of "
+             f"{d['clips']} synthetic training clips, {d['steps']} AdamW steps from random weights (seed {d['seed']}); "
+             f"the best constant prediction's loss is {d['prior_loss']:.3f}.", "",
+             "| encoder | learning rate | final loss | lowest loss | below the constant prediction |", "|---|---|---|---|---|"]
+    for r in d["rows"]:
+        name = r["variant"].split(" lr ")[0]
+        lines.append(f"| {name} | {r['lr']:g} | {r['final_loss']:.3f} | {r['min_loss']:.3f} | "
+                     f"{'yes' if r['below_prior'] else 'no'} |")
+    return "\n".join(lines)
+
+
 def accuracy_latency() -> str | None:
     md = RESULTS / "accuracy_latency.md"
     if not md.is_file():
@@ -257,6 +272,7 @@ def main() -> None:
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
               ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")), ("ACCURACY-LATENCY", accuracy_latency),
+              ("VIT-MEMORISE", vit_memorise),
               ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
