@@ -6,8 +6,9 @@ encoders; R3D-18, R(2+1)D-18, S3D and Video Swin-T adapted to 2 channels), for e
 ``eventtransact fit --config DATA --config MODEL`` then ``test`` on the best checkpoint (the test clip
 protocol of the data module: 5 clips per recording, probabilities averaged). Latency, the paper's protocol
 on the trained model at its own input size: preprocessing (slice, bin, normalise, resize one clip from a
-test recording) + forward of that clip at batch size 1, float32 PyTorch and ONNX Runtime, medians after
-warm-up (seed 0's model; latency does not depend on the weights).
+test recording) + forward of that clip at batch size 1, float32 PyTorch and ONNX Runtime (on CUDA: float32
+and bf16 autocast), medians after warm-up (the first trained seed's model; ``--latency-only``: the lowest seed
+whose checkpoint is still there; latency does not depend on the weights).
 
 Each point is rerun alone with its two configs. Writes ``benchmarks/results/accuracy_latency.json`` and
 ``.md`` (rewritten after every run) and ``accuracy_latency_measured-cpu.png``: one panel per data set,
@@ -133,6 +134,7 @@ def summarize(rows: list[dict], latencies: dict) -> list[dict]:
         points.append({"dataset": key[0], "model": key[1], "label": LABELS.get(key[1], key[1]), "seeds": len(accs),
                        "acc_mean": mean, "acc_sd": sd, "accs": accs, "latency_ms": lat.get("total_ms"),
                        "fp32_forward_ms": lat.get("fp32_forward_ms"), "onnx_forward_ms": lat.get("onnx_forward_ms"),
+                       "bf16_forward_ms": lat.get("bf16_forward_ms"),
                        "params_M": lat.get("params_M"),
                        "fit_s_mean": statistics.mean(r["fit_seconds"] for r in rows if (r["dataset"], r["model"]) == key)})
     for p in points:
@@ -144,20 +146,23 @@ def summarize(rows: list[dict], latencies: dict) -> list[dict]:
 
 
 def markdown(payload: dict) -> str:
-    m = payload["machine"]
+    m, dev = payload["machine"], payload.get("device", "cpu")
+    second = "onnx" if dev == "cpu" else "bf16"
     lines = [
         "# Accuracy and latency, both measured",
         "",
         f"{m['cpu']} ({m['cpu_count']} cores), torch {m['torch']}, {payload['date']}; load average "
         f"{payload['load_average_at_start'][0]:.2f} at the start, {payload['load_average_at_end'][0]:.2f} at the end. "
         f"Command: `{payload['command']}`. Test accuracy: mean ± sd over the seeds (best checkpoint on validation); "
-        "latency: preprocessing + float32 forward of one clip, batch size 1, median; ONNX Runtime beside it. "
+        f"latency: preprocessing + float32 forward of one clip, batch size 1, median, on the {dev.upper()}; "
+        f"{'ONNX Runtime' if dev == 'cpu' else 'bf16 autocast'} beside it. "
         "Pareto: no other model of the data set is both faster and more accurate.",
         *([f"Latencies timed again by `--latency-only` on {t['date']}, load average {t['load_average_at_start'][0]:.2f} "
            f"at its start, {t['load_average_at_end'][0]:.2f} at its end (the trainings had shared the CPU)."]
           if (t := payload.get("latency_timed")) else []),
         "",
-        "| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward ONNX ms | params (M) | fit s | Pareto |",
+        f"| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward {second.upper()} ms | "
+        "params (M) | fit s | Pareto |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|:---:|",
     ]
 
@@ -166,7 +171,7 @@ def markdown(payload: dict) -> str:
 
     for p in payload["points"]:
         lines.append(f"| {p['dataset']} | {p['label']} | {p['seeds']} | {p['acc_mean']:.1f} ± {p['acc_sd']:.1f} | "
-                     f"{f(p['latency_ms'])} | {f(p['fp32_forward_ms'])} | {f(p['onnx_forward_ms'])} | "
+                     f"{f(p['latency_ms'])} | {f(p['fp32_forward_ms'])} | {f(p.get(f'{second}_forward_ms'))} | "
                      f"{f(p['params_M'])} | {p['fit_s_mean']:.0f} | {'yes' if p['pareto'] else ''} |")
     return "\n".join(lines) + "\n"
 
@@ -248,7 +253,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--nmnist-root", type=Path, default=None, help="an N-MNIST tree (default: ../shared's subset)")
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "accuracy_latency")
     parser.add_argument("--results", type=Path, default=RESULTS)
-    parser.add_argument("--name", default=None, help="results name (default accuracy_latency[-quick])")
+    parser.add_argument("--name", default=None, help="results name (default accuracy_latency[-paper][-cuda][-quick])")
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--quick", action="store_true", help="tiny synthetic data, 2 models, 1 seed, 1 epoch")
     parser.add_argument("--latency-only", action="store_true",
@@ -329,8 +334,16 @@ def main(argv: list[str] | None = None) -> dict:
 
 def merge(files: list[Path], out_json: Path) -> dict:
     """The rows of several results files of this script in one (a (data set, model, seed) run may appear
-    once only; each point's latency from the first file that timed it), written to ``out_json``."""
+    once only; each point's latency from the first file that timed it, files timed again by ``--latency-only``
+    first), written to ``out_json``. Files of different devices, CPUs or input sizes are refused."""
     payloads = [json.loads(f.read_text()) for f in files]
+    for what, get in (("device", lambda p: p.get("device", "cpu")), ("CPU", lambda p: p["machine"]["cpu"]),
+                      ("command options", lambda p: ("--paper-size" in p["command"], "--quick" in p["command"]))):
+        found = {str(get(p)) for p in payloads}
+        if len(found) > 1:
+            raise SystemExit(f"--merge: the files differ in their {what} ({', '.join(sorted(found))}); "
+                             "only runs of one setting on one kind of machine are one plot")
+    payloads_files = sorted(zip(files, payloads, strict=True), key=lambda fp: "latency_timed" not in fp[1])
     rows, latencies, seen = [], {}, {}
     for f, pay in zip(files, payloads, strict=True):
         for r in pay["rows"]:
@@ -339,10 +352,12 @@ def merge(files: list[Path], out_json: Path) -> dict:
                 raise SystemExit(f"--merge: {key} is in both {seen[key]} and {f}")
             seen[key] = f
             rows.append(r)
+    for _f, pay in payloads_files:  # files timed again on an idle machine first
         for k, v in pay["latencies"].items():
             latencies.setdefault(k, v)
     rows.sort(key=lambda r: (r["dataset"], r["seed"]))
     payload = {"command": " + ".join(p["command"] for p in payloads), "machine": payloads[0]["machine"],
+               "device": payloads[0].get("device", "cpu"),
                "date": max(p["date"] for p in payloads), "merged_from": [str(f.name) for f in files],
                "load_average_at_start": payloads[0]["load_average_at_start"],
                "load_average_at_end": payloads[-1]["load_average_at_end"],
@@ -361,6 +376,11 @@ def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False, d
     if not out_json.is_file():
         raise SystemExit(f"--latency-only: no results file {out_json}; run the trainings first")
     payload = json.loads(out_json.read_text())
+    missing = sorted({r["dataset"] for r in payload["rows"]} - set(data_root))
+    if missing:
+        raise SystemExit(f"--latency-only: {out_json} holds {', '.join(missing)} runs; pass --datasets with them "
+                         f"(and --nmnist-root where the N-MNIST tree is elsewhere)")
+    payload["device"] = device
     load_start = list(os.getloadavg())
     for key in dict.fromkeys(f"{r['dataset']}/{r['model']}" for r in payload["rows"]):
         found = sorted((r["seed"], str(Path(r["run_dir"]) / "checkpoints" / "best.ckpt"), r["dataset"])
@@ -386,7 +406,8 @@ def finish(payload: dict, results: Path, name: str, out_json: Path) -> dict:
     """Draw the plot of ``payload`` and print its table."""
     device = payload.get("device", "cpu")
     png = results / f"{name.replace('accuracy_latency', 'accuracy_latency_measured').replace('-cuda', '')}-{device}.png"
-    draw(payload["points"], paper_points(results / "latency-cpu.json"), png,
+    paper = results / f"latency-{device}.json"
+    draw(payload["points"], paper_points(paper if paper.is_file() else results / "latency-cpu.json"), png,
          f"{payload['machine']['cpu']}, {payload['date']}; {len(payload['seeds'])} seed(s) per point")
     print(markdown(payload) + f"\nwrote {out_json}, {out_json.with_suffix('.md')} and {png}")
     return payload

@@ -141,10 +141,11 @@ def streaming() -> str | None:
     lines += ["", f"The fastest mode within {cfg['exact_enough']:g} of torch's probabilities: "
               f"**{s['fastest_exact_enough']}**" + (f"; reusing embeddings is {s['cache_speedup_median_latency']:.1f}x "
               "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
-    bf16 = s.get("fastest_within_bf16_rounding") or _within_bf16(modes, s["machine"].get("torch_threads"))
-    if bf16:
+    tol = cfg.get("bf16_rounding", 1e-3)
+    bf16 = s.get("fastest_within_bf16_rounding") or _within_bf16(modes, s["machine"].get("torch_threads"), tol)
+    if bf16 and s.get("stream_default", bf16) == bf16:
         b = modes[bf16]
-        lines.append(f"The fastest mode within bf16 rounding (1e-3) that needs no compilation: **{bf16}**, real-time "
+        lines.append(f"The fastest mode within bf16 rounding ({tol:g}) that needs no compilation: **{bf16}**, real-time "
                      f"factor {b['real_time_factor']:.1f}, {modes['torch']['latency_median_ms'] / b['latency_median_ms']:.2f}x "
                      "faster per decision than torch (medians); `eventtransact stream` runs it by default (`--backend auto`) where the CPU "
                      "has bfloat16 units, and float32 `torch` elsewhere." if "torch" in modes else "")
@@ -160,9 +161,9 @@ def streaming() -> str | None:
     return "\n".join(lines)
 
 
-def _within_bf16(modes: dict, threads: int | None) -> str | None:
-    """The fastest cached, uncompiled mode within bf16 rounding of torch (files written before the benchmark named it)."""
-    ok = [n for n, m in modes.items() if m["cache"] and "+compile" not in n and m["max_prob_diff_vs_torch"] <= 1e-3
+def _within_bf16(modes: dict, threads: int | None, tol: float) -> str | None:
+    """The fastest cached, uncompiled mode within ``tol`` of torch (files written before the benchmark named it)."""
+    ok = [n for n, m in modes.items() if m["cache"] and "+compile" not in n and m["max_prob_diff_vs_torch"] <= tol
           and (threads is None or m["threads"] == threads)]
     return max(ok, key=lambda n: modes[n]["real_time_factor"]) if ok else None
 
@@ -224,6 +225,8 @@ def nmnist_final_m() -> str | None:
     d, old = _load("nmnist_final_m.json"), _load("nmnist_final.json")
     if text is None or not old:
         return text
+    if d.get("checkpoint") != "last" or old.get("checkpoint") != "last":
+        return text  # the comparison below is of final epochs
     new = {r["seed"]: r["test_acc"] for r in d["rows"]}
     before = {r["seed"]: r["test_acc"] for r in old["rows"]}
     seeds = sorted(set(new) & set(before))
@@ -239,7 +242,8 @@ def nmnist_final_m() -> str | None:
             f"their last epoch): {100 * statistics.mean(before[k] for k in seeds):.1f} % -> "
             f"{100 * statistics.mean(new[k] for k in seeds):.1f} %, difference {100 * p['mean']:+.1f} points "
             f"[{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] (95 % t interval). Fit {min(fits) / 60:.0f}-"
-            f"{max(fits) / 60:.0f} min per seed on one thread while other trainings shared the CPU.")
+            f"{max(fits) / 60:.0f} min per seed ({d['machine'].get('torch_threads')} torch thread(s); load average "
+            f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
 def vit_memorise() -> str | None:
@@ -249,7 +253,7 @@ def vit_memorise() -> str | None:
     lines = [f"Measured by `python benchmarks/vit_memorise.py` on {_machine(d['machine'])}, {d['date']}: one batch of "
              f"{d['clips']} synthetic training clips, {d['steps']} AdamW steps from random weights (seed {d['seed']}); "
              f"the best constant prediction's loss is {d['prior_loss']:.3f}.", "",
-             "| encoder | learning rate | final loss | lowest loss | below the constant prediction |", "|---|---|---|---|---|"]
+             "| encoder | learning rate | final loss | lowest loss | under 0.9 x the constant prediction's |", "|---|---|---|---|---|"]
     for r in d["rows"]:
         name = r["variant"].split(" lr ")[0]
         lines.append(f"| {name} | {r['lr']:g} | {r['final_loss']:.3f} | {r['min_loss']:.3f} | "

@@ -5,7 +5,8 @@ The VTN with a ViT-Ti spatial encoder (patches of 4 at 32x32) stays at chance on
 optimisation from generalisation: it trains each encoder on ``--clips`` fixed clips of the synthetic
 training set (one batch, no augmentation beyond the data module's, dropout on as in training) for
 ``--steps`` AdamW steps and reports the final cross-entropy beside the loss of the best constant prediction
-(the label prior): an encoder that cannot go below the prior cannot fit even its training batch.
+(the label prior): an encoder that cannot go below the prior cannot fit even its training batch
+(``below_prior``: the final loss under 0.9 times the prior's).
 
 Variants: ``vit`` (timm ``vit_tiny_patch16_224`` with ``patch_size: 4``) at several learning rates,
 ``vit_pre_norm`` (the same with timm's ``pre_norm: true``, a LayerNorm on the patch tokens before the
@@ -64,12 +65,13 @@ def prior_loss(y: torch.Tensor) -> float:
 
 
 def fit_batch(x: torch.Tensor, y: torch.Tensor, backbone: str, kwargs: dict, lr: float, steps: int,
-              seed: int) -> list[float]:
-    """AdamW on the one batch ``(x, y)``; the loss after every step."""
+              seed: int, num_classes: int | None = 7) -> list[float]:
+    """AdamW on the one batch ``(x, y)`` (``num_classes`` outputs; None: the labels' largest + 1); the loss
+    after every step."""
     from eventtransact.models import VTN
 
     torch.manual_seed(seed)
-    model = VTN(backbone, num_classes=7, img_size=x.shape[-1], num_frames=x.shape[1], temporal_depth=2,
+    model = VTN(backbone, num_classes=int(y.max()) + 1 if num_classes is None else num_classes, img_size=x.shape[-1], num_frames=x.shape[1], temporal_depth=2,
                 temporal_heads=4, attention_window=None, head_hidden=256, backbone_kwargs=kwargs).train()
     opt = torch.optim.AdamW(model.parameters(), lr=lr)
     losses = []

@@ -126,7 +126,25 @@ def test_compiled_backends_give_the_same_decisions(trained, recording):
     np.testing.assert_allclose(probs(runs["bf16-weights+compile"]), probs(ref), atol=0.05)
 
 
-def test_compile_is_refused_for_onnx(trained, capsys):
+def test_a_compiled_backend_only_sees_the_warmed_up_shapes(trained):
+    """After skipped hops a decision embeds more than a hop's frames: a compiled backend gets them as padded
+    hop-sized chunks (the shapes warm_up compiled), with the embeddings of a single batch."""
+    from eventtransact.streaming.backends import make_backend
+
+    engine = make_backend("torch", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32)
+    rec = StreamingRecognizer(trained, hop_us=2 * trained.frames.spacing_us, backend=engine)
+    x = torch.rand(3, 2, 32, 32)  # 3 frames: neither n (4) nor a hop (2)
+    with torch.inference_mode():
+        direct = engine.embed(x)
+        seen, embed = [], engine.embed
+        engine.embed = lambda frames: seen.append(frames.shape[0]) or embed(frames)
+        engine.compiled = True
+        chunked = rec._embed(x)
+    assert seen == [2, 2] and chunked.shape == direct.shape
+    torch.testing.assert_close(chunked, direct, atol=1e-5, rtol=1e-5)
+
+
+def test_compile_is_refused_for_onnx(trained):
     from eventtransact.streaming.backends import make_backend
 
     with pytest.raises(ValueError, match="not to onnx"):

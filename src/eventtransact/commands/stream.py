@@ -120,7 +120,13 @@ def main(argv: list[str]) -> int:
         )
     except ImportError as err:
         raise UserError(f"--backend {args.backend}: {err}") from None
-    rec.warm_up()
+    try:
+        rec.warm_up()
+    except Exception as err:  # noqa: BLE001 - a compiler that cannot run here is the user's setting, not a crash
+        if not args.compile:
+            raise
+        raise UserError(f"--compile: torch.compile failed on this machine ({type(err).__name__}: "
+                        f"{str(err).splitlines()[0] if str(err) else ''}); run without --compile") from None
     packets = iter_packets(source.chunks(), args.packet_ms * 1e3)
     pacer = Pacer(args.speed) if args.realtime else None
     to_stdout = args.output == "-" or (args.output is None and not args.display)

@@ -32,7 +32,7 @@ from eventtransact.models.logits import ClipLogits
 __all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
 
 BACKENDS = ("torch", "bf16", "bf16-weights", "onnx")
-#: ``auto`` (the recogniser's default): ``bf16-weights`` where the device computes in bfloat16 natively (the
+#: ``auto`` (``eventtransact stream``'s default): ``bf16-weights`` where the device computes in bfloat16 natively (the
 #: fastest backend within bf16 rounding of float32 in ``benchmarks/streaming.py``), ``torch`` elsewhere.
 AUTO = "auto"
 _ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
@@ -172,16 +172,16 @@ class OnnxBackend(Backend):
 
 
 def native_bf16(device: torch.device | str) -> bool:
-    """Whether ``device`` computes in bfloat16 natively (a CPU with AVX-512 BF16 / AMX, or a CUDA GPU with bf16);
-    elsewhere bfloat16 is emulated and slower than float32."""
+    """Whether ``device`` has bfloat16 arithmetic units: a CPU with AVX-512 BF16 or AMX, a CUDA GPU of compute
+    capability 8 or later (Ampere+). Elsewhere bfloat16 is emulated and slower than float32."""
     device = torch.device(device)
     if device.type == "cuda":
-        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+        return torch.cuda.is_available() and torch.cuda.get_device_capability(device)[0] >= 8
     if device.type != "cpu":
         return False
     try:
-        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):  # an older torch without the query
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except AttributeError:  # an older torch without the queries
         return False
 
 

@@ -585,6 +585,18 @@ class StreamingRecognizer:
         counts = frames.reshape(frames.shape[0], -1).sum(1, dtype=np.float64).astype(np.int64).tolist()
         return frames_to_input(frames, self.spec).to(self.device), counts
 
+    def _embed(self, x: torch.Tensor) -> torch.Tensor:
+        """The spatial encoder on ``m`` new frames, one batch. A compiled backend knows the two shapes
+        :meth:`warm_up` compiled (``n`` and a hop's frames): other counts (after hops were skipped) run as hop-sized
+        chunks, the last padded with empty frames whose embeddings are dropped, so no decision compiles."""
+        m, h = x.shape[0], self.hop_frames
+        if not getattr(self.engine, "compiled", False) or m in (self.n, h):
+            return self.engine.embed(x)
+        pad = (-m) % h
+        if pad:
+            x = torch.cat([x, x.new_zeros((pad, *x.shape[1:]))])
+        return torch.cat([self.engine.embed(chunk) for chunk in x.split(h)])[:m]
+
     def _decide(self, k_last: int) -> Decision:
         start = time.perf_counter()
         k_first = k_last - self.n + 1
@@ -594,7 +606,7 @@ class StreamingRecognizer:
                 missing = [k for k in ks if k not in self._cache]
                 if missing:
                     x, counts = self._frames_input(missing)
-                    new_emb = self.engine.embed(x)  # (m, D), one batch
+                    new_emb = self._embed(x)  # (m, D)
                     self._cache.update((k, (e, c)) for k, e, c in zip(missing, new_emb, counts, strict=True))
                 emb = torch.stack([self._cache[k][0] for k in ks])[None]  # (1, n, D)
                 logits = self.engine.classify(emb)
