@@ -12,7 +12,7 @@ mean difference with a 95 % t interval.
         -- --data.init_args.root=../shared/data/dvs128_human_actions
 
 Writes ``benchmarks/results/<name>.json`` and ``.md``; ``--resume`` keeps finished runs of the same
-command. Overrides of a variant are separated by spaces (``NAME="--a=1 --b=2"``).
+command; ``--merge A B --name C`` joins the results files of one study run in parts (e.g. seeds added later). Overrides of a variant are separated by spaces (``NAME="--a=1 --b=2"``).
 """
 
 from __future__ import annotations
@@ -266,6 +266,43 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
     return payload if payload else json.loads(out_json.read_text())
 
 
+def merge(results: Path, name: str, sources: list[str]) -> Path:
+    """Join the results files ``<source>.json`` (one study split over processes or sessions, e.g. more seeds
+    added later) into ``<name>.json`` and render it. They must share the config, the tested checkpoint, the
+    folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may appear once."""
+    payloads = [json.loads((results / f"{src}.json").read_text()) for src in sources]
+    for key in ("config", "checkpoint", "folds", "overrides"):
+        found = {json.dumps(p.get(key)) for p in payloads}
+        if len(found) > 1:
+            raise SystemExit(f"--merge: the files differ in {key!r} ({', '.join(sorted(found))}): not one study")
+    variants: dict[str, list[str]] = {}
+    for src, p in zip(sources, payloads, strict=True):
+        for v, overrides in p["variants"].items():
+            if variants.setdefault(v, overrides) != overrides:
+                raise SystemExit(f"--merge: variant {v!r} has other overrides in {src}.json ({overrides}) than before "
+                                 f"({variants[v]})")
+    rows, seen = [], {}
+    for src, p in zip(sources, payloads, strict=True):
+        for r in p["rows"]:
+            key = (r["variant"], r["seed"], r.get("fold"))
+            if key in seen:
+                raise SystemExit(f"--merge: run {key} is in both {seen[key]}.json and {src}.json")
+            seen[key] = src
+            rows.append(r)
+    first = payloads[0]
+    notes = list(dict.fromkeys(p["note"] for p in payloads if p.get("note")))
+    payload = {"command": " + ".join(p["command"] for p in payloads), "machine": first["machine"],
+               "date": max(p["date"] for p in payloads), "load_average_at_end": payloads[-1].get("load_average_at_end"),
+               "config": first["config"], "variants": variants, "seeds": sorted({r["seed"] for r in rows}),
+               "folds": first.get("folds"), "checkpoint": first["checkpoint"], "overrides": first.get("overrides", []),
+               "rows": rows, "merged_from": [f"{src}.json" for src in sources],
+               "summary": {"baseline": first["summary"]["baseline"]}}
+    if notes:
+        payload["note"] = "; ".join(notes)
+    write_json(results / f"{name}.json", payload)
+    return render(results, name)
+
+
 def render(results: Path, name: str) -> Path:
     """Write ``<name>.md`` from ``<name>.json`` (the summary is recomputed from the rows)."""
     payload = json.loads((results / f"{name}.json").read_text())
@@ -285,7 +322,7 @@ def render(results: Path, name: str) -> Path:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", type=Path, required=True)
+    parser.add_argument("--config", type=Path, default=None, help="the config (required unless --merge)")
     parser.add_argument("--variant", type=parse_variant, action="append", default=None,
                         help="NAME=OVERRIDES (repeatable; default: the config as it is, named 'config')")
     parser.add_argument("--baseline", default=None, help="the variant the others are paired with (default: the first)")
@@ -298,10 +335,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--results", type=Path, default=RESULTS)
     parser.add_argument("--resume", action="store_true", help="keep the finished runs of the same command")
     parser.add_argument("--render", action="store_true", help="only rewrite <name>.md from <name>.json")
+    parser.add_argument("--merge", nargs="+", default=None, metavar="SOURCE",
+                        help="train nothing: join the results files SOURCE.json (one study run in parts) into --name's")
     parser.add_argument("--retest", action="store_true",
                         help="test the other checkpoint (best/last) of every run of <name>.json that lacks it")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
+    if args.merge:
+        if not args.name:
+            parser.error("--merge needs --name (the joined file's name)")
+        print(merge(args.results, args.name, args.merge).read_text())
+        return
+    if args.config is None:
+        parser.error("--config is required")
     if args.render or args.retest:
         name = args.name or args.config.stem
         print((retest if args.retest else render)(args.results, name).read_text())

@@ -496,3 +496,22 @@ def test_vit_memorise_prior_and_batch_fit():
     losses = vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)
     assert len(losses) == 3 and all(np.isfinite(losses))
     assert losses == vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)  # seeded: the same run twice
+
+
+def test_ablation_merge_joins_parts_of_one_study(tmp_path):
+    ab = _load("ablation")
+    whole = json.loads((BENCH / "results" / "nmnist_lec_dev.json").read_text())
+    for part, seeds in (("a", {0, 1}), ("b", {2})):
+        (tmp_path / f"{part}.json").write_text(json.dumps(
+            {**whole, "command": f"part {part}", "rows": [r for r in whole["rows"] if r["seed"] in seeds]}))
+    ab.merge(tmp_path, "ab", ["a", "b"])
+    joined = json.loads((tmp_path / "ab.json").read_text())
+    assert len(joined["rows"]) == len(whole["rows"]) and joined["seeds"] == [0, 1, 2]
+    assert joined["command"] == "part a + part b" and (tmp_path / "ab.md").is_file()
+    assert joined["summary"]["variants"] == json.loads(json.dumps(
+        ab.summarize(whole["rows"], list(whole["variants"]), whole["summary"]["baseline"], None)))["variants"]
+    with pytest.raises(SystemExit, match="is in both"):
+        ab.merge(tmp_path, "aa", ["a", "a"])
+    (tmp_path / "c.json").write_text(json.dumps({**whole, "checkpoint": "other", "rows": []}))
+    with pytest.raises(SystemExit, match="differ in 'checkpoint'"):
+        ab.merge(tmp_path, "ac", ["a", "c"])
