@@ -246,6 +246,58 @@ def nmnist_final_m() -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
+def dvs128_density() -> str | None:
+    """The density augmentation's LORO run, fold by fold against ``dvs128_loro`` (the same folds and seed)."""
+    text = ablation("dvs128_loro_density")
+    d, base = _load("dvs128_loro_density.json"), _load("dvs128_loro.json")
+    if text is None or not base:
+        return text
+    from ablation import paired_difference
+
+    new = {(r["seed"], r["fold"]): r for r in d["rows"]}
+    old = {(r["seed"], r["fold"]): r for r in base["rows"]}
+    keys = sorted(set(new) & set(old))
+    if len(keys) < 2:
+        return text
+    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seed):", "",
+             "| fold | config: window acc % | density: window acc % | config: recording | density: recording |",
+             "|---|---|---|---|---|"]
+    for k in keys:
+        lines.append(f"| {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
+                     f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | {'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
+    p = paired_difference([old[k]["test_acc"] for k in keys], [new[k]["test_acc"] for k in keys])
+    lines += ["", f"Window accuracy, density minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
+              f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds, one seed)."]
+    return text + "\n" + "\n".join(lines)
+
+
+def nmnist_lec5() -> str | None:
+    """``alpha = 0.03`` against ``alpha = 0`` over 5 seeds: seeds 0-2 of ``nmnist_lec_dev``, seeds 3-4 of
+    ``nmnist_lec_dev_s34`` (run with the earlier config's settings as overrides)."""
+    a, b = _load("nmnist_lec_dev.json"), _load("nmnist_lec_dev_s34.json")
+    if not a or not b:
+        return None
+    from ablation import mean_sd, paired_difference
+
+    rows = a["rows"] + b["rows"]
+    acc = {v: {r["seed"]: r["test_acc"] for r in rows if r["variant"] == v} for v in ("recipe", "lec_a0.03")}
+    seeds = sorted(set(acc["recipe"]) & set(acc["lec_a0.03"]))
+    if len(seeds) < 2:
+        return None
+    p = paired_difference([acc["recipe"][k] for k in seeds], [acc["lec_a0.03"][k] for k in seeds])
+    lines = [f"Seeds 0-2 from the table above, seeds {', '.join(str(k) for k in seeds if k > 2)} by `{b['command']}` "
+             f"({b['date']}; the overrides restore the earlier config's 25 epochs and checkpoint chosen on validation), "
+             f"paired by seed on the development split:", "",
+             "| variant | seeds | test acc % |", "|---|---|---|"]
+    for v in ("recipe", "lec_a0.03"):
+        m, sd = mean_sd([100 * acc[v][k] for k in seeds])
+        lines.append(f"| {v} | {len(seeds)} | {m:.1f} ± {sd:.1f} |")
+    lines += ["", f"`lec_a0.03` minus `recipe`: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
+              f"{100 * p['ci95'][1]:+.1f}] (95 % t interval, {len(seeds)} paired seeds); per seed "
+              + ", ".join(f"{100 * (acc['lec_a0.03'][k] - acc['recipe'][k]):+.1f}" for k in seeds) + "."]
+    return "\n".join(lines)
+
+
 def vit_memorise() -> str | None:
     d = _load("vit_memorise.json")
     if not d:
@@ -275,9 +327,11 @@ def main() -> None:
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
               ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
-              ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")), ("ACCURACY-LATENCY", accuracy_latency),
+              ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
+              ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
               ("VIT-MEMORISE", vit_memorise),
-              ("DVS128", lambda: ablation("dvs128_loro")), ("BINNING", binning), ("STREAMING", streaming),
+              ("DVS128", lambda: ablation("dvs128_loro")),
+              ("DVS128-DENSITY", dvs128_density), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()
