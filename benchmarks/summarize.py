@@ -259,15 +259,22 @@ def dvs128_density() -> str | None:
     keys = sorted(set(new) & set(old))
     if len(keys) < 2:
         return text
-    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seed):", "",
-             "| fold | config: window acc % | density: window acc % | config: recording | density: recording |",
-             "|---|---|---|---|---|"]
+    seeds = sorted({k[0] for k in keys})
+    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seeds):", "",
+             "| seed | fold | config: window acc % | density: window acc % | config: recording | density: recording |",
+             "|---|---|---|---|---|---|"]
     for k in keys:
-        lines.append(f"| {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
+        lines.append(f"| {k[0]} | {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
                      f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | {'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
     p = paired_difference([old[k]["test_acc"] for k in keys], [new[k]["test_acc"] for k in keys])
     lines += ["", f"Window accuracy, density minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
-              f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds, one seed)."]
+              f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds"
+              + (f" of {len(seeds)} seeds, each (seed, fold) a pair" if len(seeds) > 1 else ", one seed") + ")."]
+    if len(seeds) > 1:
+        per_seed = [paired_difference([old[k]["test_acc"] for k in keys if k[0] == sd],
+                                      [new[k]["test_acc"] for k in keys if k[0] == sd])["mean"] for sd in seeds]
+        lines.append("Per seed (mean over its folds): " + ", ".join(f"seed {sd} {100 * m:+.1f}"
+                                                                 for sd, m in zip(seeds, per_seed, strict=True)) + " points.")
     return text + "\n" + "\n".join(lines)
 
 
