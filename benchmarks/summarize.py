@@ -195,6 +195,21 @@ def bench() -> str | None:
     return "\n\n".join(parts) if parts else None
 
 
+def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | None:
+    """"a % -> b %, paired difference d points [lo, hi] (95 % t interval, n seeds)" over the seeds in both."""
+    import statistics
+
+    from ablation import paired_difference
+
+    seeds = sorted(set(before) & set(after))
+    if len(seeds) < 2:
+        return None
+    p = paired_difference([before[k] for k in seeds], [after[k] for k in seeds])
+    return (f"{100 * statistics.mean(before[k] for k in seeds):.1f} % -> {100 * statistics.mean(after[k] for k in seeds):.1f} %, "
+            f"paired difference {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] "
+            f"(95 % t interval, {len(seeds)} seeds)")
+
+
 def nmnist_final() -> str | None:
     """The N-MNIST recipe on ids 801-1000, and its paired difference from the earlier 25-epoch recipe (the same
     seeds, both tested at their last epoch)."""
@@ -204,19 +219,11 @@ def nmnist_final() -> str | None:
         return text
     new = {r["seed"]: r["test_acc"] for r in d["rows"]}
     before = {r["seed"]: r.get("also_last", {}).get("test_acc") for r in old["rows"] if r["variant"] == "recipe"}
-    seeds = sorted(k for k in new if before.get(k) is not None)
-    if len(seeds) < 2:
+    paired = _paired_by_seed({k: v for k, v in before.items() if v is not None}, new)
+    if paired is None:
         return text
-    import statistics
-
-    from ablation import paired_difference
-
-    p = paired_difference([before[k] for k in seeds], [new[k] for k in seeds])
-    mean, (lo, hi) = p["mean"], p["ci95"]
     return (text + f"\n\nAgainst the earlier recipe (25 epochs; `benchmarks/results/nmnist_ablation.md`, the same "
-            f"seeds and split, its last epoch tested too): {100 * statistics.mean(before[k] for k in seeds):.1f} % -> "
-            f"{100 * statistics.mean(new[k] for k in seeds):.1f} %, paired difference {100 * mean:+.1f} points "
-            f"[{100 * lo:+.1f}, {100 * hi:+.1f}] (95 % t interval, {len(seeds)} seeds).")
+            f"seeds and split, its last epoch tested too): {paired}.")
 
 
 def nmnist_final_m() -> str | None:
@@ -227,21 +234,12 @@ def nmnist_final_m() -> str | None:
         return text
     if d.get("checkpoint") != "last" or old.get("checkpoint") != "last":
         return text  # the comparison below is of final epochs
-    new = {r["seed"]: r["test_acc"] for r in d["rows"]}
-    before = {r["seed"]: r["test_acc"] for r in old["rows"]}
-    seeds = sorted(set(new) & set(before))
-    if len(seeds) < 2:
+    paired = _paired_by_seed({r["seed"]: r["test_acc"] for r in old["rows"]}, {r["seed"]: r["test_acc"] for r in d["rows"]})
+    if paired is None:
         return text
-    import statistics
-
-    from ablation import paired_difference
-
-    p = paired_difference([before[k] for k in seeds], [new[k] for k in seeds])
     fits = [r["fit_seconds"] for r in d["rows"]]
-    return (text + f"\n\nPaired by seed with the 50-epoch `event_cnn_s` runs above ({len(seeds)} seeds, both tested at "
-            f"their last epoch): {100 * statistics.mean(before[k] for k in seeds):.1f} % -> "
-            f"{100 * statistics.mean(new[k] for k in seeds):.1f} %, difference {100 * p['mean']:+.1f} points "
-            f"[{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] (95 % t interval). Fit {min(fits) / 60:.0f}-"
+    return (text + f"\n\nPaired by seed with the 50-epoch `event_cnn_s` runs above (both tested at their last epoch): "
+            f"{paired}. Fit {min(fits) / 60:.0f}-"
             f"{max(fits) / 60:.0f} min per seed ({d['machine'].get('torch_threads')} torch thread(s); load average "
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
