@@ -195,6 +195,13 @@ def bench() -> str | None:
     return "\n\n".join(parts) if parts else None
 
 
+def _against(name: str, base: str) -> tuple[str | None, dict | None, dict | None]:
+    """The ablation block of ``name``, its results and those of ``base`` (None where either is missing)."""
+    text = ablation(name)
+    d, other = _load(f"{name}.json"), _load(f"{base}.json")
+    return (text, d, other) if text is not None and other else (text, d, None)
+
+
 def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | None:
     """"a % -> b %, paired difference d points [lo, hi] (95 % t interval, n seeds)" over the seeds in both."""
     import statistics
@@ -213,9 +220,8 @@ def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | 
 def nmnist_final() -> str | None:
     """The N-MNIST recipe on ids 801-1000, and its paired difference from the earlier 25-epoch recipe (the same
     seeds, both tested at their last epoch)."""
-    text = ablation("nmnist_final")
-    d, old = _load("nmnist_final.json"), _load("nmnist_ablation.json")
-    if text is None or not old:
+    text, d, old = _against("nmnist_final", "nmnist_ablation")
+    if old is None:
         return text
     new = {r["seed"]: r["test_acc"] for r in d["rows"]}
     before = {r["seed"]: r.get("also_last", {}).get("test_acc") for r in old["rows"] if r["variant"] == "recipe"}
@@ -228,9 +234,8 @@ def nmnist_final() -> str | None:
 
 def nmnist_final_m() -> str | None:
     """The wider encoder (``event_cnn_m``, 25 epochs) on ids 801-1000, paired by seed with ``nmnist_final``."""
-    text = ablation("nmnist_final_m")
-    d, old = _load("nmnist_final_m.json"), _load("nmnist_final.json")
-    if text is None or not old:
+    text, d, old = _against("nmnist_final_m", "nmnist_final")
+    if old is None:
         return text
     if d.get("checkpoint") != "last" or old.get("checkpoint") != "last":
         return text  # the comparison below is of final epochs
@@ -246,9 +251,8 @@ def nmnist_final_m() -> str | None:
 
 def dvs128_density() -> str | None:
     """The density augmentation's LORO run, fold by fold against ``dvs128_loro`` (the same folds and seed)."""
-    text = ablation("dvs128_loro_density")
-    d, base = _load("dvs128_loro_density.json"), _load("dvs128_loro.json")
-    if text is None or not base:
+    text, d, base = _against("dvs128_loro_density", "dvs128_loro")
+    if base is None:
         return text
     from ablation import paired_difference
 
