@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import re
+import statistics
 from pathlib import Path
 
 from _support import read_confusion
@@ -280,30 +281,59 @@ def dvs128_density() -> str | None:
     return text + "\n" + "\n".join(lines)
 
 
-def nmnist_lec5() -> str | None:
-    """``alpha = 0.03`` against ``alpha = 0`` over 5 seeds: seeds 0-2 of ``nmnist_lec_dev``, seeds 3-4 of
-    ``nmnist_lec_dev_s34`` (run with the earlier config's settings as overrides)."""
-    a, b = _load("nmnist_lec_dev.json"), _load("nmnist_lec_dev_s34.json")
-    if not a or not b:
-        return None
-    from ablation import mean_sd, paired_difference
+#: The results files of the 5-seed L_EC study on the development split (all with the earlier config's 25 epochs
+#: and checkpoint chosen on validation): the recipe and ``alpha = 0.03`` of seeds 0-2, then of seeds 3-4, then the
+#: other knobs over seeds 0-4.
+LEC5_FILES = ("nmnist_lec_dev", "nmnist_lec_dev_s34", "nmnist_lec_more_a", "nmnist_lec_more_b")
 
-    rows = a["rows"] + b["rows"]
-    acc = {v: {r["seed"]: r["test_acc"] for r in rows if r["variant"] == v} for v in ("recipe", "lec_a0.03")}
-    seeds = sorted(set(acc["recipe"]) & set(acc["lec_a0.03"]))
-    if len(seeds) < 2:
+
+def nmnist_lec5() -> str | None:
+    """Every L_EC variant run with 5 seeds against ``alpha = 0`` (``recipe``), paired by seed: the recipe and
+    ``alpha = 0.03`` from ``nmnist_lec_dev`` (seeds 0-2) and ``nmnist_lec_dev_s34`` (seeds 3-4, the earlier
+    config's settings as overrides), the other knobs from ``nmnist_lec_more_*`` (the same overrides)."""
+    loaded = {name: _load(f"{name}.json") for name in LEC5_FILES}
+    files = {name: d for name, d in loaded.items() if d}
+    if "nmnist_lec_dev" not in files or "nmnist_lec_dev_s34" not in files:
         return None
-    p = paired_difference([acc["recipe"][k] for k in seeds], [acc["lec_a0.03"][k] for k in seeds])
-    lines = [f"Seeds 0-2 from the table above, seeds {', '.join(str(k) for k in seeds if k > 2)} by `{b['command']}` "
-             f"({b['date']}; the overrides restore the earlier config's 25 epochs and checkpoint chosen on validation), "
-             f"paired by seed on the development split:", "",
-             "| variant | seeds | test acc % |", "|---|---|---|"]
-    for v in ("recipe", "lec_a0.03"):
-        m, sd = mean_sd([100 * acc[v][k] for k in seeds])
-        lines.append(f"| {v} | {len(seeds)} | {m:.1f} ± {sd:.1f} |")
-    lines += ["", f"`lec_a0.03` minus `recipe`: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
-              f"{100 * p['ci95'][1]:+.1f}] (95 % t interval, {len(seeds)} paired seeds); per seed "
-              + ", ".join(f"{100 * (acc['lec_a0.03'][k] - acc['recipe'][k]):+.1f}" for k in seeds) + "."]
+    from ablation import mean_sd, paired_difference, verdict
+
+    rows = [r for d in files.values() for r in d["rows"]]
+    acc: dict[str, dict[int, float]] = {}
+    for r in rows:
+        acc.setdefault(r["variant"], {})[r["seed"]] = r["test_acc"]
+    ratios = {}
+    for r in rows:
+        if r.get("grad_norms"):
+            ratios.setdefault(r["variant"], []).append(r["grad_norms"]["ratio_ec_to_c"])
+    base = acc.get("recipe", {})
+    variants = [v for v in acc if v != "recipe" and len(set(acc[v]) & set(base)) >= 5]
+    if not variants:
+        return None
+    seeds = sorted(base)
+    commands = "; ".join(f"`{d['command']}`" for d in files.values())
+    lines = [f"Paired by seed on the development split (train ids 1-640, test 641-800), seeds {seeds[0]}-{seeds[-1]}, "
+             f"each run tested at the epoch chosen on validation, as the earlier config did; measured by {commands} "
+             f"(the overrides restore the earlier config's 25 epochs and checkpoint chosen on validation). "
+             f"The twin view's settings, weights and loss forms of each variant: `benchmarks/nmnist_ablation.py`.", "",
+             "| variant | seeds | test acc % | minus `recipe` (95 % interval) | per seed | \\|d(alpha L_EC)/dF\\| / \\|dL_C/dF\\| |",
+             "|---|---|---|---|---|---|"]
+    m, sd = mean_sd([100 * base[k] for k in seeds])
+    lines.append(f"| recipe (alpha 0) | {len(seeds)} | {m:.1f} ± {sd:.1f} | | | |")
+    verdicts = []
+    for v in variants:
+        common = sorted(set(acc[v]) & set(base))
+        p = paired_difference([base[k] for k in common], [acc[v][k] for k in common])
+        m, sd = mean_sd([100 * acc[v][k] for k in common])
+        ratio = f"{statistics.median(ratios[v]):.2g}" if ratios.get(v) else ""
+        lines.append(f"| {v} | {len(common)} | {m:.1f} ± {sd:.1f} | {100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, "
+                     f"{100 * p['ci95'][1]:+.1f}] | " + ", ".join(f"{100 * (acc[v][k] - base[k]):+.1f}" for k in common)
+                     + f" | {ratio} |")
+        verdicts.append(f"- `{v}` against `recipe`: {verdict(p)} (test acc, {len(common)} paired seeds).")
+    better = [v for v in variants if paired_difference([base[k] for k in sorted(set(acc[v]) & set(base))],
+                                                       [acc[v][k] for k in sorted(set(acc[v]) & set(base))])["ci95"][0] > 0]
+    lines += ["", *verdicts, "",
+              ("Variants better than `alpha = 0` by more than their interval: " + ", ".join(f"`{v}`" for v in better) + "."
+               if better else "No variant beats `alpha = 0` by more than its interval.")]
     return "\n".join(lines)
 
 
@@ -314,11 +344,13 @@ def vit_memorise() -> str | None:
     lines = [f"Measured by `python benchmarks/vit_memorise.py` on {_machine(d['machine'])}, {d['date']}: one batch of "
              f"{d['clips']} synthetic training clips, {d['steps']} AdamW steps from random weights (seed {d['seed']}); "
              f"the best constant prediction's loss is {d['prior_loss']:.3f}.", "",
-             "| encoder | learning rate | final loss | lowest loss | under 0.9 x the constant prediction's |", "|---|---|---|---|---|"]
+             "| encoder | learning rate | final loss | lowest loss | under 0.9 x the constant prediction's | "
+             "frame-dependent share of the embeddings at init |", "|---|---|---|---|---|---|"]
     for r in d["rows"]:
         name = r["variant"].split(" lr ")[0]
+        share = f"{100 * r['input_share_at_init']:.2f} %" if "input_share_at_init" in r else ""
         lines.append(f"| {name} | {r['lr']:g} | {r['final_loss']:.3f} | {r['min_loss']:.3f} | "
-                     f"{'yes' if r['below_prior'] else 'no'} |")
+                     f"{'yes' if r['below_prior'] else 'no'} | {share} |")
     return "\n".join(lines)
 
 

@@ -10,7 +10,9 @@ training set (one batch, no augmentation beyond the data module's, dropout on as
 
 Variants: ``vit`` (timm ``vit_tiny_patch16_224`` with ``patch_size: 4``) at several learning rates,
 ``vit_pre_norm`` (the same with timm's ``pre_norm: true``, a LayerNorm on the patch tokens before the
-blocks, as CLIP's ViTs) and ``event_cnn_s`` (the control). Random weights only (nothing is downloaded).
+blocks, as CLIP's ViTs), ``event_cnn_s`` and ``resnet18`` (the controls). For each encoder it also reports, at
+initialisation, how much of the frame embeddings depends on the frame (``input_share_at_init``: the variance
+over the clips' frames as a share of the embeddings' second moment). Random weights only (nothing is downloaded).
 
 Usage: ``python benchmarks/vit_memorise.py [--steps 80] [--clips 8]``; writes
 ``benchmarks/results/vit_memorise.json``. Minutes on one CPU thread.
@@ -37,6 +39,7 @@ VARIANTS = (
     ("vit lr 1e-4", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-4),
     ("vit_pre_norm lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4, "pre_norm": True}, 1e-3),
     ("event_cnn_s lr 1e-3", "event_cnn_s", {}, 1e-3),
+    ("resnet18 lr 1e-3", "resnet18", {}, 1e-3),
 )
 
 
@@ -64,15 +67,27 @@ def prior_loss(y: torch.Tensor) -> float:
     return -sum(c / len(y) * math.log(c / len(y)) for c in counts.values())
 
 
+def input_share(embeddings: torch.Tensor) -> float:
+    """How much of the frame embeddings ``(N, D)`` depends on the frame: the variance over the frames (summed over
+    the dimensions) as a share of their second moment. Near 0: every frame gets nearly the same embedding."""
+    centred = embeddings - embeddings.mean(0)
+    return float(centred.pow(2).sum() / embeddings.pow(2).sum().clamp_min(1e-30))
+
+
+def build(backbone: str, kwargs: dict, x: torch.Tensor, num_classes: int, seed: int):
+    """The VTN of this benchmark (small temporal part, full attention) with random weights from ``seed``."""
+    from eventtransact.models import VTN
+
+    torch.manual_seed(seed)
+    return VTN(backbone, num_classes=num_classes, img_size=x.shape[-1], num_frames=x.shape[1], temporal_depth=2,
+               temporal_heads=4, attention_window=None, head_hidden=256, backbone_kwargs=kwargs)
+
+
 def fit_batch(x: torch.Tensor, y: torch.Tensor, backbone: str, kwargs: dict, lr: float, steps: int,
               seed: int, num_classes: int | None = 7) -> list[float]:
     """AdamW on the one batch ``(x, y)`` (``num_classes`` outputs; None: the labels' largest + 1); the loss
     after every step."""
-    from eventtransact.models import VTN
-
-    torch.manual_seed(seed)
-    model = VTN(backbone, num_classes=int(y.max()) + 1 if num_classes is None else num_classes, img_size=x.shape[-1], num_frames=x.shape[1], temporal_depth=2,
-                temporal_heads=4, attention_window=None, head_hidden=256, backbone_kwargs=kwargs).train()
+    model = build(backbone, kwargs, x, int(y.max()) + 1 if num_classes is None else num_classes, seed).train()
     opt = torch.optim.AdamW(model.parameters(), lr=lr)
     losses = []
     for _ in range(steps):
@@ -98,12 +113,16 @@ def main() -> None:
           f"label-prior loss {prior:.3f}", flush=True)
     rows = []
     for name, backbone, kwargs, lr in VARIANTS:
+        with torch.no_grad():
+            share = input_share(build(backbone, kwargs, x, 7, args.seed).eval().forward_features(x).flatten(0, 1))
         start = time.perf_counter()
         losses = fit_batch(x, y, backbone, kwargs, lr, args.steps, args.seed)
         rows.append({"variant": name, "backbone": backbone, "backbone_kwargs": kwargs, "lr": lr,
                      "final_loss": losses[-1], "min_loss": min(losses), "below_prior": losses[-1] < 0.9 * prior,
+                     "input_share_at_init": share,
                      "losses": losses, "seconds": time.perf_counter() - start})
-        print(f"{name:24s} final loss {losses[-1]:.3f} (min {min(losses):.3f}; prior {prior:.3f})", flush=True)
+        print(f"{name:24s} final loss {losses[-1]:.3f} (min {min(losses):.3f}; prior {prior:.3f}); frame-dependent "
+              f"share of the embeddings at init {100 * share:.2f} %", flush=True)
     write_json(args.out, {"what": f"one batch of {args.clips} synthetic clips, {args.steps} AdamW steps from random "
                                   "weights; final cross-entropy against the label prior's",
                           "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "steps": args.steps,

@@ -341,6 +341,31 @@ def test_summarize_renders_the_accuracy_blocks(tmp_path, monkeypatch):
     assert summarize.ablation("missing") is None
 
 
+def test_summarize_pairs_the_lec_study_by_seed_across_files(tmp_path, monkeypatch):
+    summarize = _load("summarize")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+
+    def rows(variant, accs, seeds, ratio=None):
+        return [{"variant": variant, "seed": s, "test_acc": a, "grad_norms": ratio and {"ratio_ec_to_c": ratio}}
+                for s, a in zip(seeds, accs, strict=True)]
+
+    files = {"nmnist_lec_dev": rows("recipe", [0.90, 0.92, 0.94], [0, 1, 2]) + rows("lec_a0.03", [0.80, 0.82, 0.84], [0, 1, 2], 0.5),
+             "nmnist_lec_dev_s34": rows("recipe", [0.90, 0.92], [3, 4]) + rows("lec_a0.03", [0.80, 0.82], [3, 4], 0.7),
+             "nmnist_lec_more_a": rows("lec_warmup", [0.91, 0.94, 0.95, 0.91, 0.93], range(5), 2.0)
+             + rows("lec_short", [0.5, 0.5], [0, 1])}  # fewer than 5 seeds: left out
+    for name, rs in files.items():
+        (tmp_path / f"{name}.json").write_text(json.dumps({"command": f"run {name}", "rows": rs}))
+    block = summarize.nmnist_lec5()
+    assert "| recipe (alpha 0) | 5 | 91.6 ± 1.7 |" in block
+    assert "| lec_a0.03 | 5 | 81.6 ± 1.7 | -10.0 [-10.0, -10.0] | -10.0, -10.0, -10.0, -10.0, -10.0 | 0.5 |" in block
+    assert "| lec_warmup | 5 | 92.8 ± 1.8 | +1.2 [" in block and "lec_short" not in block
+    assert "`lec_warmup` against `recipe`: better by 1.2 points" in block
+    assert "Variants better than `alpha = 0` by more than their interval: `lec_warmup`." in block
+    assert "`run nmnist_lec_more_a`" in block
+    (tmp_path / "nmnist_lec_dev_s34.json").unlink()
+    assert summarize.nmnist_lec5() is None
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "nmnist_small").is_dir(),
                     reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
@@ -496,6 +521,16 @@ def test_vit_memorise_prior_and_batch_fit():
     losses = vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)
     assert len(losses) == 3 and all(np.isfinite(losses))
     assert losses == vm.fit_batch(x, y, "event_cnn_s", {}, 1e-3, 3, seed=0)  # seeded: the same run twice
+
+
+def test_vit_memorise_input_share():
+    vm = _load("vit_memorise")
+    same = torch.ones(5, 3)
+    assert vm.input_share(same) == pytest.approx(0.0)
+    centred = torch.tensor([[1.0, -1.0], [-1.0, 1.0]])  # mean 0: all of it depends on the frame
+    assert vm.input_share(centred) == pytest.approx(1.0)
+    mixed = torch.tensor([[3.0], [1.0]])  # mean 2, deviations +-1: 2 / (9 + 1)
+    assert vm.input_share(mixed) == pytest.approx(0.2)
 
 
 def test_ablation_merge_joins_parts_of_one_study(tmp_path):
