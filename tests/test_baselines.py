@@ -117,6 +117,24 @@ def test_s3d_global_pool_equals_the_fixed_pool_at_the_native_size():
     assert torch.allclose(nn.AdaptiveAvgPool3d(1)(feats), nn.AvgPool3d((2, 7, 7), stride=1)(feats))
 
 
+@pytest.mark.parametrize("name", ["r3d_18", "r2plus1d_18", "s3d"])
+def test_batch_norm_statistics_follow_a_short_training(name):
+    """Evaluation uses BatchNorm's running statistics: after 30 training batches they must have reached the data's
+    (torchvision's S3D momentum of 0.001 would leave them near their initial mean 0, and the evaluated model would
+    see other activations than the trained one)."""
+    torch.manual_seed(0)
+    frames, size = SMALL_CLIP[name]
+    model = build_baseline(name, 3).train()
+    bn = next(m for m in model.modules() if isinstance(m, nn.BatchNorm3d))
+    seen = []
+    bn.register_forward_hook(lambda _m, inputs, _out: seen.append(inputs[0].mean((0, 2, 3, 4))))
+    with torch.no_grad():
+        for _ in range(30):
+            model(torch.rand(2, frames, 2, size, size) + 2.0)  # positive inputs: the stem's outputs have a mean
+    batch_mean = torch.stack(seen).mean(0)
+    assert bn.running_mean.norm() > 0.9 * batch_mean.norm()
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="unknown baseline"):
         build_baseline("i3d", 11)

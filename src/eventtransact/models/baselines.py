@@ -8,7 +8,11 @@ R(2+1)D-18, S3D and Video Swin (``swin3d_t``, ``swin3d_b`` - the 88 M-parameter 
   with the original's kernel, stride and padding, initialised as the model initialises that layer;
 * the classifier has ``num_classes`` outputs;
 * S3D's fixed ``AvgPool3d((2, 7, 7))`` becomes a global average pool: the same at 16 x 224 x 224 (the
-  features are 2 x 7 x 7 there), and it lets smaller clips through.
+  features are 2 x 7 x 7 there), and it lets smaller clips through;
+* S3D's BatchNorm momentum, 0.001 in torchvision (set for long Kinetics trainings), becomes PyTorch's
+  default 0.1 (:data:`S3D_BN_MOMENTUM`): at 0.001 the running statistics that evaluation uses have moved a
+  quarter of the way from their initial values after 300 steps, so a model trained for a few hundred steps
+  predicts one class in eval mode while it fits its training data.
 
 torchvision's video models take ``(B, C, T, H, W)``; our clips are ``(B, n, C, H, W)``.
 :class:`VideoBaseline` wraps a model and does the permutation, so that it is a drop-in for the VTN's
@@ -61,9 +65,16 @@ def _stem_resnet(model: nn.Module, in_chans: int) -> None:  # r3d_18, r2plus1d_1
     _replace_conv(model.stem, "0", in_chans, _kaiming_fan_out)
 
 
+#: S3D's BatchNorm momentum here (torchvision: 0.001); see the module docstring.
+S3D_BN_MOMENTUM = 0.1
+
+
 def _stem_s3d(model: nn.Module, in_chans: int) -> None:  # features[0] = TemporalSeparableConv; [0][0] spatial conv
     _replace_conv(model.features[0][0], "0", in_chans, _kaiming_fan_out)
     model.avgpool = nn.AdaptiveAvgPool3d(1)
+    for m in model.modules():
+        if isinstance(m, nn.BatchNorm3d):
+            m.momentum = S3D_BN_MOMENTUM
 
 
 def _stem_swin(model: nn.Module, in_chans: int) -> None:  # patch_embed.proj
