@@ -160,6 +160,8 @@ def markdown(payload: dict) -> str:
         *([f"Latencies timed again by `--latency-only` on {t['date']}, load average {t['load_average_at_start'][0]:.2f} "
            f"at its start, {t['load_average_at_end'][0]:.2f} at its end (the trainings had shared the CPU)."]
           if (t := payload.get("latency_timed")) else []),
+        *([f"Runs replaced by a later file's (`--supersede`): {'; '.join(payload['superseded'])}."]
+          if payload.get("superseded") else []),
         "",
         f"| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward {second.upper()} ms | "
         "params (M) | fit s | Pareto |",
@@ -266,10 +268,15 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--merge", nargs="+", default=None, metavar="NAME",
                         help="train nothing: join the results files NAME.json (runs split over processes or machines) "
                              "into --name's file")
+    parser.add_argument("--supersede", action="store_true",
+                        help="with --merge: a run in a later file replaces the same (data set, model, seed) of an "
+                             "earlier one (a model trained again after a fix); the replaced runs are listed")
     args = parser.parse_args(argv)
+    if args.supersede and not args.merge:
+        parser.error("--supersede goes with --merge")
     if args.merge:
         out_json = args.results / f"{args.name or 'accuracy_latency'}.json"
-        payload = merge([args.results / f"{n}.json" for n in args.merge], out_json)
+        payload = merge([args.results / f"{n}.json" for n in args.merge], out_json, supersede=args.supersede)
         return finish(payload, args.results, out_json.stem, out_json)
     datasets = args.datasets or (["synthetic"] if args.quick else list(DATASETS))
     models = args.models or list(QUICK_MODELS if args.quick else MODELS)
@@ -332,10 +339,11 @@ def main(argv: list[str] | None = None) -> dict:
     return finish(payload, args.results, name, out_json)
 
 
-def merge(files: list[Path], out_json: Path) -> dict:
+def merge(files: list[Path], out_json: Path, supersede: bool = False) -> dict:
     """The rows of several results files of this script in one (a (data set, model, seed) run may appear
-    once only; each point's latency from the first file that timed it, files timed again by ``--latency-only``
-    first), written to ``out_json``. Files of different devices, CPUs or input sizes are refused."""
+    once only, or with ``supersede`` the run of the later file replaces the earlier one's, listed under
+    ``superseded``; each point's latency from the first file that timed it, files timed again by
+    ``--latency-only`` first), written to ``out_json``. Files of different devices, CPUs or input sizes are refused."""
     payloads = [json.loads(f.read_text()) for f in files]
     for what, get in (("device", lambda p: p.get("device", "cpu")), ("CPU", lambda p: p["machine"]["cpu"]),
                       ("command options", lambda p: ("--paper-size" in p["command"], "--quick" in p["command"]))):
@@ -344,14 +352,18 @@ def merge(files: list[Path], out_json: Path) -> dict:
             raise SystemExit(f"--merge: the files differ in their {what} ({', '.join(sorted(found))}); "
                              "only runs of one setting on one kind of machine are one plot")
     payloads_files = sorted(zip(files, payloads, strict=True), key=lambda fp: "latency_timed" not in fp[1])
-    rows, latencies, seen = [], {}, {}
+    by_key, latencies, seen, superseded = {}, {}, {}, []
     for f, pay in zip(files, payloads, strict=True):
         for r in pay["rows"]:
             key = (r["dataset"], r["model"], r["seed"])
             if key in seen:
-                raise SystemExit(f"--merge: {key} is in both {seen[key]} and {f}")
+                if not supersede or seen[key] == f:
+                    raise SystemExit(f"--merge: {key} is in both {seen[key]} and {f}"
+                                     + ("" if supersede else " (--supersede: the later file's run replaces it)"))
+                superseded.append(f"{'/'.join(map(str, key))}: {seen[key].name} replaced by {f.name}")
             seen[key] = f
-            rows.append(r)
+            by_key[key] = r
+    rows = list(by_key.values())
     for _f, pay in payloads_files:  # files timed again on an idle machine first
         for k, v in pay["latencies"].items():
             latencies.setdefault(k, v)
@@ -359,6 +371,9 @@ def merge(files: list[Path], out_json: Path) -> dict:
     payload = {"command": " + ".join(p["command"] for p in payloads), "machine": payloads[0]["machine"],
                "device": payloads[0].get("device", "cpu"),
                "date": max(p["date"] for p in payloads), "merged_from": [str(f.name) for f in files],
+               **({"superseded": superseded} if superseded else {}),
+               **({"latency_timed": timed[0]} if (timed := [p["latency_timed"] for _f, p in payloads_files
+                                                              if "latency_timed" in p]) else {}),
                "load_average_at_start": payloads[0]["load_average_at_start"],
                "load_average_at_end": payloads[-1]["load_average_at_end"],
                "datasets": list(dict.fromkeys(r["dataset"] for r in rows)),

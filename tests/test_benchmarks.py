@@ -496,6 +496,13 @@ def test_accuracy_latency_merge(tmp_path):
     assert json.loads((tmp_path / "joined.json").read_text())["merged_from"] == ["one.json", "two.json"]
     with pytest.raises(SystemExit, match="in both"):
         al.main(["--merge", "one", "one", "--name", "bad", "--results", str(tmp_path)])
+    with pytest.raises(SystemExit, match="--supersede"):  # the error names the way out
+        al.main(["--merge", "one", "two", "one", "--name", "bad", "--results", str(tmp_path)])
+    results("fixed", [1], 0.9)  # model a and b of seed 1 trained again
+    payload = al.main(["--merge", "one", "two", "fixed", "--supersede", "--name", "re", "--results", str(tmp_path)])
+    assert payload["points"][0]["accs"] == pytest.approx([50, 90, 80]) and len(payload["rows"]) == 6
+    assert payload["superseded"] == ["d/a/1: one.json replaced by fixed.json", "d/b/1: one.json replaced by fixed.json"]
+    assert "replaced by a later file's" in (tmp_path / "re.md").read_text()
 
 
 def test_ablation_verdicts_and_gradient_norms(tmp_path):
