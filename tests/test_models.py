@@ -19,6 +19,7 @@ from eventtransact.models import (
     VTNOutput,
     longformer_attention_mask,
 )
+from eventtransact.models.vtn import coordinate_channels
 
 VIT = "vit_tiny_patch16_224"
 IMG = 32
@@ -61,6 +62,48 @@ def test_forward_shapes_and_split(backbone: str, embed_dim: int, in_chans: int) 
         torch.testing.assert_close(frames, out.frame_embeddings)
         torch.testing.assert_close(model.forward_head(model.forward_temporal(frames)), out.logits)
         assert model.project(out.frame_embeddings).shape == (2, 3, 128)
+
+
+def test_coordinate_channels_by_hand() -> None:
+    grid = coordinate_channels(torch.zeros(2, 2, 3, 5, dtype=torch.bfloat16))
+    assert grid.shape == (2, 2, 3, 5) and grid.dtype == torch.bfloat16
+    torch.testing.assert_close(grid[0, 0, 0], torch.tensor([-1.0, -0.5, 0.0, 0.5, 1.0], dtype=torch.bfloat16))  # x
+    torch.testing.assert_close(grid[1, 1, :, 4], torch.tensor([-1.0, 0.0, 1.0], dtype=torch.bfloat16))  # y
+    assert coordinate_channels(torch.zeros(1, 2, 1, 1)).flatten().tolist() == [-1.0, -1.0]  # one pixel: no division by 0
+
+
+@pytest.mark.parametrize("backbone", [VIT, "resnet18", "event_cnn_s"])
+def test_coord_channels_reach_the_backbone(backbone: str) -> None:
+    torch.manual_seed(0)
+    model = tiny_vtn(backbone, coord_channels=True).eval()
+    seen = []
+    first = next(m for m in model.spatial.model.modules() if isinstance(m, torch.nn.Conv2d))
+    assert first.in_channels == 4
+    first.register_forward_hook(lambda _m, inputs, _out: seen.append(inputs[0]))
+    clip = torch.rand(2, 4, 2, IMG, IMG)
+    out = model(clip)
+    assert out.logits.shape == (2, 5) and out.frame_embeddings.shape[:2] == (2, 4)
+    frames = seen[0]
+    assert frames.shape == (8, 4, IMG, IMG) and torch.equal(frames[:, :2], clip.flatten(0, 1))
+    assert torch.equal(frames[:, 2:], coordinate_channels(frames[:, :2]))
+    assert VTN(**model.config).spatial.coord_channels  # stored with the model, rebuilt from its config
+
+
+def test_coord_channels_tell_where_a_pooling_encoder_cannot() -> None:
+    """A blob on the left and the same blob on the right: a conv net with global average pooling and no padding
+    effects (the blob far from the borders) gives both the same embedding; with the coordinate channels it cannot."""
+    torch.manual_seed(0)
+    left, right = torch.zeros(1, 2, IMG, IMG), torch.zeros(1, 2, IMG, IMG)
+    left[..., 12:16, 8:12] = 1.0
+    right[..., 12:16, 20:24] = 1.0
+    for coords, differ in ((False, False), (True, True)):
+        enc = SpatialEncoder("event_cnn_s", img_size=IMG, coord_channels=coords).eval()
+        for m in enc.modules():  # biases of BatchNorm off: empty regions embed as 0, only the blob counts
+            if isinstance(m, torch.nn.BatchNorm2d):
+                torch.nn.init.zeros_(m.bias)
+        with torch.no_grad():
+            a, b = enc.forward_frames(left), enc.forward_frames(right)
+        assert (not torch.allclose(a, b, atol=1e-6)) == differ
 
 
 def test_bad_input_shapes() -> None:

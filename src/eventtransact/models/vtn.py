@@ -28,7 +28,7 @@ from .heads import ClassificationHead, ProjectionHead
 from .hub import create_pretrained, resolve_pretrained, weights_report
 from .temporal import LongformerTemporalEncoder
 
-__all__ = ["VTN", "LoadReport", "SpatialEncoder", "VTNOutput", "load_pretrained_weights"]
+__all__ = ["VTN", "LoadReport", "SpatialEncoder", "VTNOutput", "coordinate_channels", "load_pretrained_weights"]
 
 log = logging.getLogger(__name__)
 
@@ -244,6 +244,19 @@ def _hub_report(model: nn.Module, backbone: str, pretrained: bool | str) -> Load
     return LoadReport(**weights_report(model, path, _classifier_prefixes(model)))
 
 
+def coordinate_channels(frames: Tensor) -> Tensor:
+    """The two CoordConv channels for frames ``(N, C, H, W)``: ``(N, 2, H, W)``, x then y of each pixel centre,
+    from -1 (left, top) to 1 (right, bottom), in the frames' dtype and device."""
+    n, _, h, w = frames.shape
+
+    def axis(size: int) -> Tensor:  # linspace(-1, 1, size), written with arange so that it exports to ONNX in float
+        return torch.arange(size, device=frames.device, dtype=frames.dtype) * (2.0 / max(size - 1, 1)) - 1.0
+
+    ys, xs = axis(h), axis(w)
+    grid = torch.stack([xs.expand(h, w), ys[:, None].expand(h, w)])  # (2, H, W)
+    return grid.expand(n, 2, h, w)
+
+
 class SpatialEncoder(nn.Module):
     """F: a timm image model (classifier removed) applied to every frame of a clip.
 
@@ -263,6 +276,10 @@ class SpatialEncoder(nn.Module):
             no dropout), i.e. it is a fixed feature extractor.
         grad_checkpointing: timm's activation checkpointing (``set_grad_checkpointing``).
         model_kwargs: extra ``timm.create_model`` arguments, e.g. ``{"drop_path_rate": 0.1}``.
+        coord_channels: append two fixed channels to every frame, the pixel's x and y in [-1, 1] (CoordConv,
+            Liu et al. 2018); the backbone takes ``in_chans + 2`` channels. An encoder that ends in global
+            pooling (CNNs, a ViT's [CLS] token at initialisation) otherwise says little about *where* in the
+            frame something moved, which tells apart e.g. clockwise from counter-clockwise gestures.
     """
 
     def __init__(
@@ -276,6 +293,7 @@ class SpatialEncoder(nn.Module):
         model_kwargs: dict[str, Any] | None = None,
         pretrained_strict: bool = True,
         pretrained: bool | str = False,
+        coord_channels: bool = False,
     ) -> None:
         super().__init__()
         if pretrained and pretrained_path is not None:
@@ -288,8 +306,9 @@ class SpatialEncoder(nn.Module):
                 f"pretrained weights not found: {Path(pretrained_path).expanduser()} "
                 "(give a local .pth/.bin/.safetensors file)"
             )
+        self.coord_channels = bool(coord_channels)
         self.model, self.takes_img_size = _create_timm_model(
-            name, in_chans, img_size, pretrained=pretrained, **(model_kwargs or {})
+            name, in_chans + 2 * self.coord_channels, img_size, pretrained=pretrained, **(model_kwargs or {})
         )
         self.name = name
         self.in_chans = in_chans
@@ -324,6 +343,8 @@ class SpatialEncoder(nn.Module):
         """Embed independent frames: ``(N, C, H, W)`` -> ``(N, D)``."""
         if frames.ndim != 4 or frames.shape[1] != self.in_chans:
             raise ValueError(f"expected frames (N, {self.in_chans}, H, W), got {tuple(frames.shape)}")
+        if self.coord_channels:
+            frames = torch.cat([frames, coordinate_channels(frames)], dim=1)
         out = self.model(frames)
         if out.ndim != 2:
             raise RuntimeError(
@@ -373,6 +394,7 @@ class VTN(nn.Module):
         pretrained_strict: ``pretrained_strict`` of :class:`SpatialEncoder` (default: refuse a file that does
             not fit the backbone).
         backbone_kwargs: extra ``timm.create_model`` arguments.
+        coord_channels: the spatial encoder also sees each pixel's x and y (see :class:`SpatialEncoder`).
     """
 
     def __init__(
@@ -397,6 +419,7 @@ class VTN(nn.Module):
         backbone_kwargs: dict[str, Any] | None = None,
         pretrained_strict: bool = True,
         pretrained: bool | str = False,
+        coord_channels: bool = False,
     ) -> None:
         super().__init__()
         #: The constructor arguments, stored in checkpoints so a trained model can be rebuilt.
@@ -415,6 +438,7 @@ class VTN(nn.Module):
             model_kwargs=backbone_kwargs,
             pretrained_strict=pretrained_strict,
             pretrained=pretrained,
+            coord_channels=coord_channels,
         )
         self.embed_dim = self.spatial.embed_dim
         self.temporal_dim = self.embed_dim if temporal_dim is None else temporal_dim
