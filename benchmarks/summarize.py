@@ -284,7 +284,8 @@ def dvs128_density() -> str | None:
 #: The results files of the 5-seed L_EC study on the development split (all with the earlier config's 25 epochs
 #: and checkpoint chosen on validation): the recipe and ``alpha = 0.03`` of seeds 0-2, then of seeds 3-4, then the
 #: other knobs over seeds 0-4.
-LEC5_FILES = ("nmnist_lec_dev", "nmnist_lec_dev_s34", "nmnist_lec_more_a", "nmnist_lec_more_b")
+LEC5_FILES = ("nmnist_lec_dev", "nmnist_lec_dev_s34", "nmnist_lec_more_a", "nmnist_lec_more_b", "nmnist_lec_more_c",
+              "nmnist_lec_more_d")
 
 
 def nmnist_lec5() -> str | None:

@@ -55,7 +55,25 @@ def naive_loss(
         return frames
 
     n = z.shape[1]
-    if negatives == "batch":
+    if negatives == "other_clips":  # anchor frame (c, t): positive its twin, negatives every frame of the other clips
+        zs, zas = z.tolist(), z_aug.tolist()
+
+        def direction(anchors: list, others: list) -> list[list[float]]:
+            out = []
+            for c, clip in enumerate(anchors):
+                rest = [f for d in range(len(anchors)) if d != c for f in anchors[d] + others[d]]
+                losses = []
+                for t, a in enumerate(clip):
+                    numerator = h(a, others[c][t])
+                    denominator = sum(h(a, f) for f in rest) + (numerator if positive_in_denominator else 0.0)
+                    losses.append(-math.log(numerator / denominator))
+                out.append(losses)
+            return out
+
+        clips = direction(zs, zas)
+        if symmetric:
+            clips = [[(x + y) / 2 for x, y in zip(a, b, strict=True)] for a, b in zip(clips, direction(zas, zs), strict=True)]
+    elif negatives == "batch":
         flat = frame_losses([f for c in z.tolist() for f in c], [f for c in z_aug.tolist() for f in c])
         clips = [flat[i : i + n] for i in range(0, len(flat), n)]
     else:
@@ -70,7 +88,7 @@ def naive_loss(
 SHAPES = [(1, 2, 3), (2, 5, 4), (3, 4, 16)]
 OPTIONS = [
     dict(positive_in_denominator=p, symmetric=s, reduction_over_frames=r, negatives=g)
-    for p, s, r, g in itertools.product([False, True], [False, True], ["sum", "mean"], ["clip", "batch"])
+    for p, s, r, g in itertools.product([False, True], [False, True], ["sum", "mean"], ["clip", "batch", "other_clips"])
 ]
 
 
@@ -93,6 +111,24 @@ def test_matches_naive_every_option(options: dict) -> None:
     z, z_aug = torch.randn(2, 2, 2, 6, generator=gen, dtype=torch.float64).unbind(0)
     got = event_contrastive_loss(z, z_aug, 0.2, **options).item()
     assert math.isclose(got, naive_loss(z, z_aug, 0.2, **options), rel_tol=1e-5, abs_tol=1e-5)
+
+
+def test_other_clips_never_pushes_frames_of_one_clip_apart() -> None:
+    """With other clips' frames as the only negatives, making the frames of one clip alike costs nothing: the loss
+    of a batch whose clips have identical frames (each its own direction) is lower than Eq. 2's pull allows."""
+    directions = torch.eye(4)[:2]  # two clips, orthogonal
+    z = directions[:, None, :].expand(2, 3, 4).clone()  # every frame of a clip the same
+    loss = event_contrastive_loss(z, z.clone(), 0.1, **LOSS_VARIANTS["released_other_clips"])
+    # per anchor: positive exp(10), negatives 6 frames at cos 0 (exp(0) = 1): -log(e^10 / (e^10 + 6))
+    assert math.isclose(loss.item(), -math.log(math.exp(10) / (math.exp(10) + 6)), abs_tol=1e-6)  # float32
+    clip_neg = event_contrastive_loss(z, z.clone(), 0.1, **LOSS_VARIANTS["released"])  # same-clip frames as negatives
+    assert clip_neg.item() > 1.0  # there the identical frames are negatives at cos 1: a large loss
+    one = torch.randn(1, 3, 4)
+    assert event_contrastive_loss(one, one, 0.1, **LOSS_VARIANTS["released_other_clips"]).item() == 0.0
+    with pytest.raises(ValueError, match="at least 2 clips"):
+        event_contrastive_loss(one, one, 0.1, negatives="other_clips")
+    with pytest.raises(ValueError, match="negatives must be one of"):
+        event_contrastive_loss(one, one, 0.1, negatives="everything")
 
 
 def test_paper_default_is_eq2() -> None:

@@ -22,7 +22,8 @@ __all__ = ["LOSS_VARIANTS", "EventContrastiveLoss", "event_contrastive_loss"]
 
 Reduction = Literal["sum", "mean"]
 
-Negatives = Literal["clip", "batch"]
+Negatives = Literal["clip", "batch", "other_clips"]
+NEGATIVES: tuple[str, ...] = ("clip", "batch", "other_clips")
 
 LOSS_VARIANTS: dict[str, dict[str, bool | str]] = {
     # Eq. 2 as printed in the paper (the default)
@@ -34,6 +35,10 @@ LOSS_VARIANTS: dict[str, dict[str, bool | str]] = {
     # NT-Xent with the frames of every clip in the batch as negatives (SimCLR's batch negatives)
     "released_batch": dict(positive_in_denominator=True, symmetric=True, reduction_over_frames="mean",
                            negatives="batch"),
+    # NT-Xent whose negatives are the frames of the *other* clips of the batch only: a frame is pulled to its twin
+    # and pushed from other clips, never from the other frames of its own clip (which a classifier wants alike)
+    "released_other_clips": dict(positive_in_denominator=True, symmetric=True, reduction_over_frames="mean",
+                                 negatives="other_clips"),
 }
 
 
@@ -42,7 +47,18 @@ def _anchor_loss(anchor: Tensor, other: Tensor, tau: float, positive_in_denomina
     """Per-frame ``-log(h(a_t, o_t) / denominator)`` for anchors ``a`` (B, n, D) unit vectors -> (B, n).
 
     ``negatives="batch"``: the denominator runs over the frames of every clip of the batch (both views),
-    not only the anchor's own clip."""
+    not only the anchor's own clip; ``"other_clips"``: over the frames of the batch's other clips only (both
+    views), with the positive where ``positive_in_denominator``."""
+    if negatives == "other_clips":
+        B, n = anchor.shape[:2]
+        a, o = anchor.reshape(B * n, -1), other.reshape(B * n, -1)
+        clip = torch.arange(B, device=anchor.device).repeat_interleave(n)
+        own = clip[:, None] == clip[None, :]  # (Bn, Bn): the anchor's own clip, itself included
+        eye = torch.eye(B * n, dtype=torch.bool, device=anchor.device)
+        cross = a @ o.T / tau
+        terms = torch.cat([(a @ a.T / tau).masked_fill(own, float("-inf")),
+                           cross.masked_fill(own & ~eye if positive_in_denominator else own, float("-inf"))], dim=-1)
+        return (torch.logsumexp(terms, dim=-1) - cross.diagonal()).view(B, n)
     if negatives == "batch":
         B, n = anchor.shape[:2]
         flat = _anchor_loss(anchor.reshape(1, B * n, -1), other.reshape(1, B * n, -1), tau, positive_in_denominator)
@@ -84,7 +100,9 @@ def event_contrastive_loss(
             average the two directions.
         reduction_over_frames: ``"sum"`` over anchor frames (Eq. 2) or ``"mean"``.
         negatives: ``"clip"``: the other frames of the anchor's own clip and twin (Eq. 2); ``"batch"``:
-            the frames of every clip in the batch and their twins.
+            the frames of every clip in the batch and their twins; ``"other_clips"``: the frames of the
+            batch's other clips and their twins (not the anchor's own clip; a batch of one clip then has no
+            negatives: the loss is 0 with the positive in the denominator, undefined without).
 
     Returns:
         A scalar: the per-clip loss averaged over the batch. Computed in float32.
@@ -101,8 +119,10 @@ def event_contrastive_loss(
         raise ValueError(f"tau must be > 0, got {tau}")
     if reduction_over_frames not in ("sum", "mean"):
         raise ValueError(f"reduction_over_frames must be 'sum' or 'mean', got {reduction_over_frames!r}")
-    if negatives not in ("clip", "batch"):
-        raise ValueError(f"negatives must be 'clip' or 'batch', got {negatives!r}")
+    if negatives not in NEGATIVES:
+        raise ValueError(f"negatives must be one of {NEGATIVES}, got {negatives!r}")
+    if negatives == "other_clips" and z.shape[0] < 2 and not positive_in_denominator:
+        raise ValueError("negatives='other_clips' needs at least 2 clips in the batch (or the positive in the denominator)")
     with torch.autocast(device_type=z.device.type, enabled=False):
         a = F.normalize(z.float(), dim=-1)
         b = F.normalize(z_aug.float(), dim=-1)

@@ -29,7 +29,9 @@ class EventTransAct(L.LightningModule):
         model: the VTN (its projection head P makes the ``z`` of ``L_EC``).
         alpha: weight of ``L_EC`` (paper: 1); 0 turns it off and the twin view is not used.
         tau: temperature of ``L_EC`` (paper: 0.1).
-        loss_variant: ``paper`` (Eq. 2 as written) or ``released`` (the authors' code: NT-Xent style).
+        loss_variant: ``paper`` (Eq. 2 as written), ``released`` (the authors' code: NT-Xent style), or another
+            preset of :data:`eventtransact.losses.LOSS_VARIANTS` (``paper_mean``, ``released_batch``,
+            ``released_other_clips``).
         optimizer: a callable that takes the parameters (LightningCLI ``OptimizerCallable``).
         warmup_epochs: linear warm-up epochs of the default warm-up + cosine schedule (paper: 10).
         scheduler: a callable that takes the optimizer and replaces the default schedule
