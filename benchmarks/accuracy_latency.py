@@ -193,7 +193,9 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
+    import math
+
+    from matplotlib.ticker import FuncFormatter, NullFormatter
 
     datasets = list(dict.fromkeys(p["dataset"] for p in points))
     panels = datasets + (["DVS128 Gesture (paper, reported)"] if paper else [])
@@ -219,9 +221,12 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
                             textcoords="offset points", fontsize=7.5)
             ax.set_title("paper's accuracy (reported), latency measured here at 224 px", fontsize=9)
         ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # decade labels only
         lo, hi = ax.get_xlim()
-        ax.set_xlim(lo / 1.5, hi * 2.5)  # room for the labels on the right
+        lo, hi = lo / 1.5, hi * 2.5  # room for the labels on the right
+        ax.set_xlim(lo, hi)
+        # decade labels only, unless no power of 10 lies inside the range: then label the minor ticks (2, 3, ... x 10^k)
+        has_decade = math.floor(math.log10(hi)) > math.floor(math.log10(lo))
+        ax.xaxis.set_minor_formatter(NullFormatter() if has_decade else FuncFormatter(lambda v, _pos: f"{v:g}"))
         ax.set_xlabel("preprocessing + forward, one clip, batch 1 (ms, log)")
         ax.set_ylabel("test accuracy (%)")
         ax.grid(True, which="both", alpha=0.3)

@@ -17,7 +17,9 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``epochs50``: 50 epochs instead of 25;
 * ``affine``: the events themselves moved (``domain: events``): crops keeping 80-100 % of the area
   (a zoom of up to 1.12x), rotations up to 10 degrees, besides the shifts;
-* ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (48-96-192-256);
+* ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (64-128-256 channels, two convolutions per stage);
+* ``coords``: two coordinate channels (each pixel's x and y) beside the polarities (``coord_channels``), so that
+  the pooled frame embedding keeps where the strokes are;
 * ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
 * ``no_smoothing``: label smoothing off;
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
@@ -59,6 +61,7 @@ VARIANTS = {
     "affine": ["--data.init_args.spatial.domain=events", "--data.init_args.spatial.scale=[0.8,1.0]",
                "--data.init_args.spatial.rotate=10"],
     "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],
+    "coords": ["--model.model.init_args.coord_channels=true"],
     "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],

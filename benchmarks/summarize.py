@@ -250,6 +250,20 @@ def nmnist_final_m() -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
+def nmnist_coords() -> str | None:
+    """The coordinate channels on the development split, paired by seed with ``epochs50`` of ``nmnist_dev`` tested at
+    its final epoch (the recipe of ``configs/nmnist.yaml``: 50 epochs, the last kept)."""
+    text, d, dev = _against("nmnist_dev_coords", "nmnist_dev")
+    if dev is None or d.get("checkpoint") != "last":
+        return text
+    before = {r["seed"]: r["also_last"]["test_acc"] for r in dev["rows"] if r["variant"] == "epochs50" and "also_last" in r}
+    paired = _paired_by_seed(before, {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == "coords"})
+    if paired is None:
+        return text
+    return (text + "\n\nPaired by seed with `epochs50` of the development table above tested at its final epoch (the "
+            f"recipe of `configs/nmnist.yaml`: 50 epochs, the last kept; the same split and seeds): {paired}.")
+
+
 def dvs128_density() -> str | None:
     """The density augmentation's LORO run, fold by fold against ``dvs128_loro`` (the same folds and seed)."""
     text, d, base = _against("dvs128_loro_density", "dvs128_loro")
@@ -369,6 +383,7 @@ def main() -> None:
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
               ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-COORDS", nmnist_coords),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
               ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
               ("VIT-MEMORISE", vit_memorise),
