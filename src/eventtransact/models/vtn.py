@@ -279,7 +279,8 @@ class SpatialEncoder(nn.Module):
         coord_channels: append two fixed channels to every frame, the pixel's x and y in [-1, 1] (CoordConv,
             Liu et al. 2018); the backbone takes ``in_chans + 2`` channels. An encoder that ends in global
             pooling (CNNs, a ViT's [CLS] token at initialisation) otherwise says little about *where* in the
-            frame something moved, which tells apart e.g. clockwise from counter-clockwise gestures.
+            frame something moved. Pretrained weights have their first layer adapted to ``in_chans + 2``
+            channels as to any other count.
     """
 
     def __init__(
