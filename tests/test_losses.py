@@ -152,6 +152,8 @@ def test_paper_default_is_eq2() -> None:
     seed=st.integers(0, 2**16),
 )
 def test_matches_naive_property(b: int, n: int, d: int, tau: float, options: dict, seed: int) -> None:
+    if options["negatives"] == "other_clips" and not options["positive_in_denominator"]:
+        b = max(b, 2)  # one clip has no other clips: no negatives and no positive in the denominator (refused)
     gen = torch.Generator().manual_seed(seed)
     z = torch.randn(b, n, d, generator=gen, dtype=torch.float64) + 0.1  # away from the zero vector
     z_aug = torch.randn(b, n, d, generator=gen, dtype=torch.float64) + 0.1
