@@ -264,9 +264,9 @@ def nmnist_coords() -> str | None:
             f"recipe of `configs/nmnist.yaml`: 50 epochs, the last kept; the same split and seeds): {paired}.")
 
 
-def dvs128_density() -> str | None:
-    """The density augmentation's LORO run, fold by fold against ``dvs128_loro`` (the same folds and seed)."""
-    text, d, base = _against("dvs128_loro_density", "dvs128_loro")
+def dvs128_variant(name: str, label: str) -> str | None:
+    """A variant's LORO run (results ``name``), fold by fold against ``dvs128_loro`` (the same folds and seeds)."""
+    text, d, base = _against(name, "dvs128_loro")
     if base is None:
         return text
     from ablation import paired_difference
@@ -278,13 +278,13 @@ def dvs128_density() -> str | None:
         return text
     seeds = sorted({k[0] for k in keys})
     lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seeds):", "",
-             "| seed | fold | config: window acc % | density: window acc % | config: recording | density: recording |",
+             f"| seed | fold | config: window acc % | {label}: window acc % | config: recording | {label}: recording |",
              "|---|---|---|---|---|---|"]
     for k in keys:
         lines.append(f"| {k[0]} | {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
                      f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | {'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
     p = paired_difference([old[k]["test_acc"] for k in keys], [new[k]["test_acc"] for k in keys])
-    lines += ["", f"Window accuracy, density minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
+    lines += ["", f"Window accuracy, {label} minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
               f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds"
               + (f" of {len(seeds)} seeds, each (seed, fold) a pair" if len(seeds) > 1 else ", one seed") + ")."]
     if len(seeds) > 1:
@@ -388,7 +388,8 @@ def main() -> None:
               ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
               ("VIT-MEMORISE", vit_memorise),
               ("DVS128", lambda: ablation("dvs128_loro")),
-              ("DVS128-DENSITY", dvs128_density), ("BINNING", binning), ("STREAMING", streaming),
+              ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
+              ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()
