@@ -192,9 +192,9 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import math
 
+    import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
     datasets = list(dict.fromkeys(p["dataset"] for p in points))

@@ -314,10 +314,9 @@ def nmnist_lec5() -> str | None:
 
     rows = [r for d in files.values() for r in d["rows"]]
     acc: dict[str, dict[int, float]] = {}
+    ratios: dict[str, list[float]] = {}
     for r in rows:
         acc.setdefault(r["variant"], {})[r["seed"]] = r["test_acc"]
-    ratios = {}
-    for r in rows:
         if r.get("grad_norms"):
             ratios.setdefault(r["variant"], []).append(r["grad_norms"]["ratio_ec_to_c"])
     base = acc.get("recipe", {})
@@ -334,7 +333,7 @@ def nmnist_lec5() -> str | None:
              "|---|---|---|---|---|---|"]
     m, sd = mean_sd([100 * base[k] for k in seeds])
     lines.append(f"| recipe (alpha 0) | {len(seeds)} | {m:.1f} ± {sd:.1f} | | | |")
-    verdicts = []
+    verdicts, better = [], []
     for v in variants:
         common = sorted(set(acc[v]) & set(base))
         p = paired_difference([base[k] for k in common], [acc[v][k] for k in common])
@@ -344,8 +343,8 @@ def nmnist_lec5() -> str | None:
                      f"{100 * p['ci95'][1]:+.1f}] | " + ", ".join(f"{100 * (acc[v][k] - base[k]):+.1f}" for k in common)
                      + f" | {ratio} |")
         verdicts.append(f"- `{v}` against `recipe`: {verdict(p)} (test acc, {len(common)} paired seeds).")
-    better = [v for v in variants if paired_difference([base[k] for k in sorted(set(acc[v]) & set(base))],
-                                                       [acc[v][k] for k in sorted(set(acc[v]) & set(base))])["ci95"][0] > 0]
+        if p["ci95"][0] > 0:
+            better.append(v)
     lines += ["", *verdicts, "",
               ("Variants better than `alpha = 0` by more than their interval: " + ", ".join(f"`{v}`" for v in better) + "."
                if better else "No variant beats `alpha = 0` by more than its interval.")]

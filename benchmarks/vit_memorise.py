@@ -84,10 +84,12 @@ def build(backbone: str, kwargs: dict, x: torch.Tensor, num_classes: int, seed: 
 
 
 def fit_batch(x: torch.Tensor, y: torch.Tensor, backbone: str, kwargs: dict, lr: float, steps: int,
-              seed: int, num_classes: int | None = 7) -> list[float]:
+              seed: int, num_classes: int | None = 7, model: torch.nn.Module | None = None) -> list[float]:
     """AdamW on the one batch ``(x, y)`` (``num_classes`` outputs; None: the labels' largest + 1); the loss
-    after every step."""
-    model = build(backbone, kwargs, x, int(y.max()) + 1 if num_classes is None else num_classes, seed).train()
+    after every step. ``model``: the VTN :func:`build` made with ``seed`` (built here when None)."""
+    if model is None:
+        model = build(backbone, kwargs, x, int(y.max()) + 1 if num_classes is None else num_classes, seed)
+    model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=lr)
     losses = []
     for _ in range(steps):
@@ -113,10 +115,11 @@ def main() -> None:
           f"label-prior loss {prior:.3f}", flush=True)
     rows = []
     for name, backbone, kwargs, lr in VARIANTS:
+        model = build(backbone, kwargs, x, 7, args.seed).eval()
         with torch.no_grad():
-            share = input_share(build(backbone, kwargs, x, 7, args.seed).eval().forward_features(x).flatten(0, 1))
+            share = input_share(model.forward_features(x).flatten(0, 1))
         start = time.perf_counter()
-        losses = fit_batch(x, y, backbone, kwargs, lr, args.steps, args.seed)
+        losses = fit_batch(x, y, backbone, kwargs, lr, args.steps, args.seed, model=model)
         rows.append({"variant": name, "backbone": backbone, "backbone_kwargs": kwargs, "lr": lr,
                      "final_loss": losses[-1], "min_loss": min(losses), "below_prior": losses[-1] < 0.9 * prior,
                      "input_share_at_init": share,

@@ -69,7 +69,7 @@ def _stem_resnet(model: nn.Module, in_chans: int) -> None:  # r3d_18, r2plus1d_1
 S3D_BN_MOMENTUM = 0.1
 
 
-def _stem_s3d(model: nn.Module, in_chans: int) -> None:  # features[0] = TemporalSeparableConv; [0][0] spatial conv
+def _adapt_s3d(model: nn.Module, in_chans: int) -> None:  # features[0] = TemporalSeparableConv; [0][0] spatial conv
     _replace_conv(model.features[0][0], "0", in_chans, _kaiming_fan_out)
     model.avgpool = nn.AdaptiveAvgPool3d(1)
     for m in model.modules():
@@ -81,11 +81,12 @@ def _stem_swin(model: nn.Module, in_chans: int) -> None:  # patch_embed.proj
     _replace_conv(model.patch_embed, "proj", in_chans, _torch_default)
 
 
-#: name -> (torchvision builder, stem adapter). Each builder takes ``weights`` and ``num_classes``.
+#: name -> (torchvision builder, adapter: the stem, and S3D's pooling and BatchNorm momentum). Each builder
+#: takes ``weights`` and ``num_classes``.
 BASELINES: dict[str, tuple[Callable[..., nn.Module], Callable[[nn.Module, int], None]]] = {
     "r3d_18": (tv_video.r3d_18, _stem_resnet),
     "r2plus1d_18": (tv_video.r2plus1d_18, _stem_resnet),
-    "s3d": (tv_video.s3d, _stem_s3d),
+    "s3d": (tv_video.s3d, _adapt_s3d),
     "swin3d_t": (tv_video.swin3d_t, _stem_swin),
     "swin3d_b": (tv_video.swin3d_b, _stem_swin),
 }
