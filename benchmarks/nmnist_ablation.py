@@ -20,6 +20,7 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (64-128-256 channels, two convolutions per stage);
 * ``coords``: two coordinate channels (each pixel's x and y) beside the polarities (``coord_channels``), so that
   the pooled frame embedding keeps where the strokes are;
+* ``frame_norm``: the frame embeddings standardised before the temporal encoder (``frame_norm: batch``);
 * ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
 * ``no_smoothing``: label smoothing off;
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
@@ -62,6 +63,7 @@ VARIANTS = {
                "--data.init_args.spatial.rotate=10"],
     "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],
     "coords": ["--model.model.init_args.coord_channels=true"],
+    "frame_norm": ["--model.model.init_args.frame_norm=batch"],
     "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],

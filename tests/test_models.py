@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import timm
 import torch
@@ -104,6 +106,63 @@ def test_coord_channels_tell_where_a_pooling_encoder_cannot() -> None:
         with torch.no_grad():
             a, b = enc.forward_frames(left), enc.forward_frames(right)
         assert (not torch.allclose(a, b, atol=1e-6)) == differ
+
+
+@pytest.mark.parametrize("backbone", [VIT, "event_cnn_s"])
+def test_frame_norm_standardises_the_frame_embeddings(backbone: str) -> None:
+    """``frame_norm: batch``: E sees each embedding dimension with mean 0 and variance 1 over the batch's frames
+    in training; in evaluation a clip's logits do not depend on the other clips of the batch, and the streaming
+    split (cached embeddings -> forward_temporal) gives the same logits as forward."""
+    torch.manual_seed(0)
+    model = tiny_vtn(backbone, frame_norm="batch")
+    seen = []
+    model.temporal_proj.register_forward_hook(lambda _m, inputs, _out: seen.append(inputs[0]))
+    clips = torch.rand(3, 4, 2, IMG, IMG)
+    raw = model.forward_features(clips).flatten(0, 1)  # (B * n, D)
+    model.train()(clips)
+    normed = seen[-1].flatten(0, 1)  # what E got: BatchNorm's initial affine is the identity
+    eps = model.frame_norm.norm.eps
+    expected = (raw - raw.mean(0)) / (raw.var(0, unbiased=False) + eps).sqrt()
+    torch.testing.assert_close(normed, expected, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(normed.mean(0), torch.zeros(model.embed_dim), atol=1e-4, rtol=0)
+    model.eval()
+    with torch.no_grad():
+        together = model(clips).logits
+        alone = torch.cat([model(clip[None]).logits for clip in clips])
+        torch.testing.assert_close(together, alone, atol=1e-5, rtol=1e-4)
+        embeddings = model.forward_features(clips)
+        torch.testing.assert_close(model.forward_head(model.forward_temporal(embeddings)), together)
+    assert VTN(**model.config).config["frame_norm"] == "batch"  # stored with the model, rebuilt from its config
+
+
+def test_frame_norm_lets_a_random_vit_fit_a_batch_it_cannot_fit_without() -> None:
+    """The failure it mends: a ViT from random weights gives every frame nearly the same embedding (over 99 % of
+    their second moment is shared), and the VTN then cannot fit even a few clips told apart only by where a blob
+    is; with the embeddings standardised it can."""
+    torch.manual_seed(0)
+    clips = torch.zeros(4, 4, 2, IMG, IMG)
+    for label in range(4):  # class = where the blob is, the same blob in every class
+        row, col = divmod(label, 2)
+        clips[label, :, :, 4 + 16 * row : 12 + 16 * row, 4 + 16 * col : 12 + 16 * col] = 1.0
+    labels = torch.arange(4)
+    losses = {}
+    for frame_norm in (None, "batch"):
+        torch.manual_seed(1)
+        model = tiny_vtn(VIT, num_classes=4, frame_norm=frame_norm, dropout=0.0, head_dropout=0.0,
+                         backbone_kwargs={"patch_size": 8, "depth": 2})
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+        for _ in range(30):
+            loss = F.cross_entropy(model(clips).logits, labels)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        losses[frame_norm] = loss.item()
+    assert losses["batch"] < 0.1 < 0.5 * math.log(4) < losses[None], losses
+
+
+def test_frame_norm_rejects_unknown_values() -> None:
+    with pytest.raises(ValueError, match=r"frame_norm='layer'.*None, 'batch'"):
+        tiny_vtn(frame_norm="layer")
 
 
 def test_bad_input_shapes() -> None:

@@ -148,3 +148,39 @@ def test_alpha_ramps_over_its_warm_up_epochs():
     assert module._alpha_now(0) == 0.0  # epoch 0, no trainer: one batch per epoch
     with pytest.raises(ValueError, match="alpha_warmup_epochs"):
         EventTransAct(model, alpha=1.0, alpha_warmup_epochs=-1)
+
+
+def test_frame_norm_statistics_follow_the_weights(tmp_path):
+    """``frame_norm: batch``: the module adds :class:`FrameNormCalibration`, so the checkpoint written at an epoch's
+    end holds the plain mean of the frame embeddings under the final weights, not a running average that lags
+    behind them (ViT embeddings drift by several standard deviations within an epoch)."""
+    import lightning as L
+
+    from eventtransact.callbacks import FrameNormCalibration
+    from eventtransact.checkpoint import load_trained
+
+    torch.manual_seed(0)
+    dm = SyntheticGesturesDataModule(
+        root=str(tmp_path), sensor_size=(32, 32), train_per_class=2, val_per_class=1, test_per_class=1,
+        frames=FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32), batch_size=7, num_workers=0,
+        make_twin=False,
+    )
+    model = VTN("vit_tiny_patch16_224", num_classes=7, img_size=32, num_frames=4, attention_window=4,
+                backbone_kwargs={"patch_size": 8, "depth": 2}, frame_norm="batch")
+    module = EventTransAct(model, alpha=0.0, optimizer=lambda p: torch.optim.AdamW(p, lr=1e-2))
+    assert [type(c) for c in module.configure_callbacks()] == [FrameNormCalibration]
+    trainer = L.Trainer(max_epochs=2, accelerator="cpu", logger=False, enable_progress_bar=False,
+                        enable_model_summary=False, default_root_dir=tmp_path, limit_val_batches=0,
+                        callbacks=[L.pytorch.callbacks.ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)])
+    trainer.fit(module, datamodule=dm)
+    norm = model.frame_norm.norm
+    assert int(norm.num_batches_tracked) == 2  # recomputed over both training batches after the last step
+    dm.setup("fit")
+    with torch.no_grad():
+        model.eval()
+        emb = torch.cat([model.forward_features(b["clip"]).flatten(0, 1) for b in dm.train_dataloader()])
+    # the training set's clips are drawn afresh (random windows), so the mean is close, not equal
+    spread = emb.std(0)
+    assert ((norm.running_mean - emb.mean(0)).abs() / spread).median() < 0.5
+    saved = load_trained(tmp_path / "ckpt" / "last.ckpt").model.frame_norm.norm
+    torch.testing.assert_close(saved.running_mean, norm.running_mean)

@@ -1,4 +1,4 @@
-"""Callbacks: a run's checkpoints, and telling the user where a run's files are."""
+"""Callbacks: a run's checkpoints, telling the user where a run's files are, and the frame norm's statistics."""
 
 from __future__ import annotations
 
@@ -52,6 +52,40 @@ class RunCheckpoint(ModelCheckpoint):
         ):
             return
         self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
+
+class FrameNormCalibration(L.Callback):
+    """Recomputes a VTN's frame-norm statistics (:func:`eventtransact.models.recalibrate_frame_norm`) over
+    ``batches`` training batches whenever training has moved the weights since the last time: before each
+    validation and at each training epoch's end (before the checkpoints are written), so that validation,
+    test and every checkpoint use statistics of the weights they hold. Added by the module when its VTN has
+    ``frame_norm``."""
+
+    def __init__(self, batches: int = 16) -> None:
+        if batches < 1:
+            raise ValueError(f"batches={batches}: need at least one training batch to compute the statistics from")
+        self.batches = batches
+        self._step = -1  # the global step the statistics belong to
+
+    def _calibrate(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.sanity_checking or trainer.global_step == self._step or trainer.state.fn != TrainerFn.FITTING:
+            return
+        from itertools import islice
+
+        from eventtransact.models import recalibrate_frame_norm
+
+        loader = trainer.train_dataloader
+        if loader is None:
+            return
+        clips = (batch["clip"].to(pl_module.device) for batch in islice(iter(loader), self.batches))
+        recalibrate_frame_norm(pl_module.model, clips)
+        self._step = trainer.global_step
+
+    def on_validation_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._calibrate(trainer, pl_module)
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._calibrate(trainer, pl_module)
 
 
 class RunFolder(L.Callback):

@@ -110,6 +110,15 @@ class EventTransAct(L.LightningModule):
         else:
             checkpoint["model_config"] = {"class": type(self.model).__name__, **self.model.config}
 
+    def configure_callbacks(self) -> list[L.Callback]:
+        """A VTN with ``frame_norm`` gets its statistics recomputed before validation and at each epoch's end."""
+        from eventtransact.callbacks import FrameNormCalibration
+        from eventtransact.models import FrameNorm
+
+        if any(isinstance(m, FrameNorm) for m in self.model.modules()):
+            return [FrameNormCalibration()]
+        return []
+
     # -- steps ---------------------------------------------------------------------------------
     def forward(self, clip: torch.Tensor) -> torch.Tensor:
         """Clip ``(B, n, C, H, W)`` -> logits ``(B, num_classes)``."""

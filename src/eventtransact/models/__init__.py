@@ -5,13 +5,22 @@ from .baselines import BASELINES, VideoBaseline, VideoClassifier, build_baseline
 from .heads import ClassificationHead, ProjectionHead
 from .logits import ClipLogits
 from .temporal import LongformerTemporalEncoder, TemporalBlock, longformer_attention_mask
-from .vtn import VTN, LoadReport, SpatialEncoder, VTNOutput, load_pretrained_weights
+from .vtn import (
+    VTN,
+    FrameNorm,
+    LoadReport,
+    SpatialEncoder,
+    VTNOutput,
+    load_pretrained_weights,
+    recalibrate_frame_norm,
+)
 
 __all__ = [
     "BASELINES",
     "VTN",
     "ClassificationHead",
     "ClipLogits",
+    "FrameNorm",
     "LoadReport",
     "LongformerTemporalEncoder",
     "ProjectionHead",
@@ -24,4 +33,5 @@ __all__ = [
     "count_parameters",
     "load_pretrained_weights",
     "longformer_attention_mask",
+    "recalibrate_frame_norm",
 ]

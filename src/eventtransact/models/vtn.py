@@ -16,6 +16,7 @@ import inspect
 import logging
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Any, NamedTuple
 
 import timm
@@ -28,7 +29,10 @@ from .heads import ClassificationHead, ProjectionHead
 from .hub import create_pretrained, resolve_pretrained, weights_report
 from .temporal import LongformerTemporalEncoder
 
-__all__ = ["VTN", "LoadReport", "SpatialEncoder", "VTNOutput", "coordinate_channels", "load_pretrained_weights"]
+__all__ = [
+    "FRAME_NORMS", "VTN", "FrameNorm", "LoadReport", "SpatialEncoder", "VTNOutput", "coordinate_channels",
+    "load_pretrained_weights", "recalibrate_frame_norm",
+]
 
 log = logging.getLogger(__name__)
 
@@ -364,6 +368,56 @@ class SpatialEncoder(nn.Module):
 # --------------------------------------------------------------------------------------------------
 # the VTN
 
+#: Values of ``VTN(frame_norm=...)``.
+FRAME_NORMS = (None, "batch")
+
+
+class FrameNorm(nn.Module):
+    """BatchNorm of frame embeddings ``(B, n, D)``: each of the D dimensions over the B x n frames."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.norm = nn.BatchNorm1d(dim)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.norm(x.flatten(0, -2)).reshape(x.shape)
+
+
+@torch.no_grad()
+def recalibrate_frame_norm(model: VTN, clips: Iterable[Tensor]) -> int:
+    """Recompute the running statistics of ``model``'s :class:`FrameNorm` as the plain mean and variance of the
+    frame embeddings of ``clips`` (each ``(B, n, C, H, W)``) under the current weights ("precise BatchNorm").
+
+    Training moves the part of the embeddings that every frame shares (BatchNorm removes it, so nothing holds
+    it still) faster than the running averages follow: a ViT's drifted by several standard deviations within an
+    epoch, and evaluation with them was at chance while the same model with the batch's statistics was not.
+    The rest of the model runs in evaluation mode; its modes are restored. Returns the frames seen (0: the
+    model has no frame norm, nothing changed)."""
+    norms = [m.norm for m in model.modules() if isinstance(m, FrameNorm)]
+    if not norms:
+        return 0
+    modes = {m: m.training for m in model.modules()}
+    momenta = [n.momentum for n in norms]
+    before = [{k: v.clone() for k, v in n.state_dict().items()} for n in norms]
+    model.eval()
+    frames = 0
+    try:
+        for n in norms:
+            n.reset_running_stats()
+            n.momentum = None  # cumulative average over the calls
+            n.train()
+        for clip in clips:
+            model.forward_temporal(model.forward_features(clip))
+            frames += clip.shape[0] * clip.shape[1]
+    finally:
+        for n, momentum, state in zip(norms, momenta, before, strict=True):
+            n.momentum = momentum
+            if not frames:  # no clips (or an error before the first): keep the statistics it had
+                n.load_state_dict(state)
+        for m, mode in modes.items():
+            m.training = mode
+    return frames
+
 
 class VTNOutput(NamedTuple):
     """What :meth:`VTN.forward` returns."""
@@ -396,6 +450,13 @@ class VTN(nn.Module):
             not fit the backbone).
         backbone_kwargs: extra ``timm.create_model`` arguments.
         coord_channels: the spatial encoder also sees each pixel's x and y (see :class:`SpatialEncoder`).
+        frame_norm: ``"batch"``: standardise the frame embeddings before E, each dimension over the batch's
+            frames (BatchNorm, its running statistics in evaluation, so a frame's result does not depend on
+            the others then). A randomly initialised encoder gives nearly the same embedding to every frame
+            (a ViT: over 99 % of their second moment is shared; a CNN: small embeddings beside E's position
+            table), which E cannot read; standardised, only what varies between frames is left. Training
+            recomputes the statistics at each epoch's end (:func:`recalibrate_frame_norm`). ``None``
+            (default): the embeddings as they are (the paper's VTN).
     """
 
     def __init__(
@@ -421,8 +482,11 @@ class VTN(nn.Module):
         pretrained_strict: bool = True,
         pretrained: bool | str = False,
         coord_channels: bool = False,
+        frame_norm: str | None = None,
     ) -> None:
         super().__init__()
+        if frame_norm not in FRAME_NORMS:
+            raise ValueError(f"frame_norm={frame_norm!r}: expected one of {FRAME_NORMS}")
         #: The constructor arguments, stored in checkpoints so a trained model can be rebuilt.
         self.config: dict[str, Any] = {
             k: v for k, v in locals().items() if k not in ("self", "__class__")
@@ -442,6 +506,7 @@ class VTN(nn.Module):
             coord_channels=coord_channels,
         )
         self.embed_dim = self.spatial.embed_dim
+        self.frame_norm: nn.Module = FrameNorm(self.embed_dim) if frame_norm == "batch" else nn.Identity()
         self.temporal_dim = self.embed_dim if temporal_dim is None else temporal_dim
         self.temporal_proj: nn.Module = (
             nn.Identity()
@@ -479,7 +544,7 @@ class VTN(nn.Module):
 
     def forward_temporal(self, frame_embeddings: Tensor, positions: Tensor | None = None) -> Tensor:
         """E on (possibly cached) frame embeddings ``(B, n, D)`` -> [CLS] output ``(B, temporal_dim)``."""
-        return self.temporal(self.temporal_proj(frame_embeddings), positions=positions)
+        return self.temporal(self.temporal_proj(self.frame_norm(frame_embeddings)), positions=positions)
 
     def forward_head(self, cls: Tensor) -> Tensor:
         """G: [CLS] output ``(B, temporal_dim)`` -> logits ``(B, num_classes)``."""
