@@ -21,6 +21,8 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``coords``: two coordinate channels (each pixel's x and y) beside the polarities (``coord_channels``), so that
   the pooled frame embedding keeps where the strokes are;
 * ``frame_norm``: the frame embeddings standardised before the temporal encoder (``frame_norm: batch``);
+* ``all_train``: no validation split: every ``Train`` recording trains (the recipe keeps its final epoch, so
+  the split only draws a curve);
 * ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
 * ``no_smoothing``: label smoothing off;
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
@@ -64,6 +66,7 @@ VARIANTS = {
     "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],
     "coords": ["--model.model.init_args.coord_channels=true"],
     "frame_norm": ["--model.model.init_args.frame_norm=batch"],
+    "all_train": ["--data.init_args.val_fraction=0", "--trainer.limit_val_batches=0"],
     "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],

@@ -250,14 +250,14 @@ def nmnist_final_m() -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
-def nmnist_coords() -> str | None:
-    """The coordinate channels on the development split, paired by seed with ``epochs50`` of ``nmnist_dev`` tested at
-    its final epoch (the recipe of ``configs/nmnist.yaml``: 50 epochs, the last kept)."""
-    text, d, dev = _against("nmnist_dev_coords", "nmnist_dev")
+def nmnist_dev_variant(name: str, variant: str) -> str | None:
+    """A change on the development split (results ``name``, variant ``variant``), paired by seed with ``epochs50``
+    of ``nmnist_dev`` tested at its final epoch (the recipe of ``configs/nmnist.yaml``: 50 epochs, the last kept)."""
+    text, d, dev = _against(name, "nmnist_dev")
     if dev is None or d.get("checkpoint") != "last":
         return text
     before = {r["seed"]: r["also_last"]["test_acc"] for r in dev["rows"] if r["variant"] == "epochs50" and "also_last" in r}
-    paired = _paired_by_seed(before, {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == "coords"})
+    paired = _paired_by_seed(before, {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == variant})
     if paired is None:
         return text
     return (text + "\n\nPaired by seed with `epochs50` of the development table above tested at its final epoch (the "
@@ -382,7 +382,9 @@ def main() -> None:
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
               ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
-              ("NMNIST-COORDS", nmnist_coords),
+              ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
+              ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
+              ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
               ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
               ("VIT-MEMORISE", vit_memorise),

@@ -73,6 +73,30 @@ def test_exported_logits_equal_pytorch(trained, tmp_path, fmt):
         exported(np.zeros((1, 3, 2, 32, 32), np.float32))
 
 
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_a_vtn_with_frame_norm_exports_with_its_statistics(tmp_path, fmt):
+    """``frame_norm: batch`` exports as a fixed per-dimension affine map (its running statistics): the exported
+    logits equal PyTorch's in evaluation at any batch size."""
+    if fmt == "onnx":
+        _onnxruntime_or_skip()
+    torch.manual_seed(0)
+    model = VTN("vit_tiny_patch16_224", num_classes=3, img_size=32, num_frames=4, attention_window=2,
+                backbone_kwargs={"patch_size": 8, "depth": 1}, proj_dim=None, frame_norm="batch").eval()
+    norm = model.frame_norm.norm
+    norm.running_mean.normal_()
+    norm.running_var.uniform_(0.5, 2.0)
+    trained = TrainedModel(model, ("a", "b", "c"), SPEC, (32, 32), "<memory>")
+    path = tmp_path / ("vtn.onnx" if fmt == "onnx" else "vtn.pt")
+    report = export_model(trained, fmt, path, repeats=1)
+    assert report.max_abs_diff is not None and report.max_abs_diff < 1e-4
+    exported = ExportedModel(path)
+    for b in (1, 3):
+        x = torch.rand((b, 4, 2, 32, 32), generator=torch.Generator().manual_seed(b))
+        with torch.no_grad():
+            ref = model(x).logits.numpy()
+        np.testing.assert_allclose(exported(x.numpy()), ref, atol=1e-4, rtol=1e-4)
+
+
 def test_exported_model_predicts_a_recording_like_the_test_loop(trained, tmp_path):
     export_model(trained, "torchscript", tmp_path / "vtn.pt", verify=False)
     st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)
