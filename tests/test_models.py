@@ -160,6 +160,16 @@ def test_frame_norm_lets_a_random_vit_fit_a_batch_it_cannot_fit_without() -> Non
     assert losses["batch"] < 0.1 < 0.5 * math.log(4) < losses[None], losses
 
 
+def test_temporal_pos_std_sets_the_scale_of_the_position_table() -> None:
+    torch.manual_seed(0)
+    default, wide = tiny_vtn(num_frames=64), tiny_vtn(num_frames=64, temporal_pos_std=1.0, frame_norm="batch")
+    assert default.temporal.pos_embed.std().item() == pytest.approx(0.02, rel=0.1)
+    assert wide.temporal.pos_embed.std().item() == pytest.approx(0.88, rel=0.1)  # 1.0 truncated at +-2
+    assert VTN(**wide.config).temporal.pos_std == 1.0
+    with pytest.raises(ValueError, match="pos_std must be > 0"):
+        tiny_vtn(temporal_pos_std=0.0)
+
+
 def test_frame_norm_rejects_unknown_values() -> None:
     with pytest.raises(ValueError, match=r"frame_norm='layer'.*None, 'batch'"):
         tiny_vtn(frame_norm="layer")

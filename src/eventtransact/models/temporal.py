@@ -111,6 +111,10 @@ class LongformerTemporalEncoder(nn.Module):
         max_frames: longest clip; the positional table has ``max_frames + 1`` rows, row 0 for [CLS].
         mlp_ratio: MLP hidden width as a multiple of D.
         dropout: dropout on attention weights, residual branches and after the positional embedding.
+        pos_std: standard deviation of the positional table's (and [CLS] token's) initial values. Frame order
+            reaches the blocks only through this table, so it must not be drowned by the frame embeddings: with
+            standardised embeddings (the VTN's ``frame_norm``, about 1 per dimension) 1.0 puts the two on one
+            scale; the default 0.02 (ViT's) is 50 times smaller.
     """
 
     def __init__(
@@ -122,8 +126,11 @@ class LongformerTemporalEncoder(nn.Module):
         max_frames: int = 16,
         mlp_ratio: float = 4.0,
         dropout: float = 0.1,
+        pos_std: float = 0.02,
     ) -> None:
         super().__init__()
+        if not pos_std > 0:
+            raise ValueError(f"pos_std must be > 0, got {pos_std}")
         if embed_dim % num_heads:
             raise ValueError(
                 f"embed_dim {embed_dim} is not divisible by num_heads {num_heads}; choose another number "
@@ -135,6 +142,7 @@ class LongformerTemporalEncoder(nn.Module):
         self.embed_dim = embed_dim
         self.window = window
         self.max_frames = max_frames
+        self.pos_std = pos_std
         self.cls_token = nn.Parameter(torch.zeros(1, 1, embed_dim))
         self.pos_embed = nn.Parameter(torch.zeros(1, max_frames + 1, embed_dim))  # row 0: [CLS]
         self.pos_drop = nn.Dropout(dropout)
@@ -146,8 +154,8 @@ class LongformerTemporalEncoder(nn.Module):
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
-        nn.init.trunc_normal_(self.cls_token, std=0.02)
-        nn.init.trunc_normal_(self.pos_embed, std=0.02)
+        nn.init.trunc_normal_(self.cls_token, std=self.pos_std)  # truncated at +-2 (absolute), as timm's
+        nn.init.trunc_normal_(self.pos_embed, std=self.pos_std)
         for m in self.blocks.modules():
             if isinstance(m, nn.Linear):
                 nn.init.trunc_normal_(m.weight, std=0.02)

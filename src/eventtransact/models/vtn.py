@@ -457,6 +457,9 @@ class VTN(nn.Module):
             table), which E cannot read; standardised, only what varies between frames is left. Training
             recomputes the statistics at each epoch's end (:func:`recalibrate_frame_norm`). ``None``
             (default): the embeddings as they are (the paper's VTN).
+        temporal_pos_std: initial scale of E's position table (``pos_std`` of
+            :class:`LongformerTemporalEncoder`); 1.0 with ``frame_norm: batch`` puts frame order on the scale of
+            the standardised embeddings.
     """
 
     def __init__(
@@ -483,6 +486,7 @@ class VTN(nn.Module):
         pretrained: bool | str = False,
         coord_channels: bool = False,
         frame_norm: str | None = None,
+        temporal_pos_std: float = 0.02,
     ) -> None:
         super().__init__()
         if frame_norm not in FRAME_NORMS:
@@ -525,6 +529,7 @@ class VTN(nn.Module):
             window=attention_window,
             max_frames=num_frames,
             dropout=dropout,
+            pos_std=temporal_pos_std,
         )
         self.head = ClassificationHead(
             self.temporal_dim, num_classes, hidden_dim=head_hidden, dropout=head_dropout
