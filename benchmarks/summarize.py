@@ -368,6 +368,11 @@ def vit_memorise() -> str | None:
     return "\n".join(lines)
 
 
+def order_sensitivity() -> str | None:
+    md = RESULTS / "order_sensitivity.md"
+    return md.read_text().strip() if md.is_file() else None
+
+
 def accuracy_latency() -> str | None:
     md = RESULTS / "accuracy_latency.md"
     if not md.is_file():
@@ -387,7 +392,7 @@ def main() -> None:
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
               ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
-              ("VIT-MEMORISE", vit_memorise),
+              ("VIT-MEMORISE", vit_memorise), ("ORDER", order_sensitivity),
               ("DVS128", lambda: ablation("dvs128_loro")),
               ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
               ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")), ("BINNING", binning), ("STREAMING", streaming),
