@@ -10,7 +10,8 @@ training set (one batch, no augmentation beyond the data module's, dropout on as
 
 Variants: ``vit`` (timm ``vit_tiny_patch16_224`` with ``patch_size: 4``) at several learning rates,
 ``vit_pre_norm`` (the same with timm's ``pre_norm: true``, a LayerNorm on the patch tokens before the
-blocks, as CLIP's ViTs), ``event_cnn_s`` and ``resnet18`` (the controls). For each encoder it also reports, at
+blocks, as CLIP's ViTs), ``vit_frame_norm`` (the VTN's ``frame_norm: batch``: the frame embeddings standardised
+over the batch's frames before the temporal encoder), ``event_cnn_s`` and ``resnet18`` (the controls). For each encoder it also reports, at
 initialisation, how much of the frame embeddings depends on the frame (``input_share_at_init``: the variance
 over the clips' frames as a share of the embeddings' second moment). Random weights only (nothing is downloaded).
 
@@ -33,13 +34,14 @@ from _support import machine_info, write_json
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
 
-#: (name, backbone, backbone_kwargs, learning rate)
+#: (name, backbone, backbone_kwargs, learning rate, other VTN arguments)
 VARIANTS = (
-    ("vit lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-3),
-    ("vit lr 1e-4", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-4),
-    ("vit_pre_norm lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4, "pre_norm": True}, 1e-3),
-    ("event_cnn_s lr 1e-3", "event_cnn_s", {}, 1e-3),
-    ("resnet18 lr 1e-3", "resnet18", {}, 1e-3),
+    ("vit lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-3, {}),
+    ("vit lr 1e-4", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-4, {}),
+    ("vit_pre_norm lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4, "pre_norm": True}, 1e-3, {}),
+    ("vit_frame_norm lr 1e-3", "vit_tiny_patch16_224", {"patch_size": 4}, 1e-3, {"frame_norm": "batch"}),
+    ("event_cnn_s lr 1e-3", "event_cnn_s", {}, 1e-3, {}),
+    ("resnet18 lr 1e-3", "resnet18", {}, 1e-3, {}),
 )
 
 
@@ -74,13 +76,14 @@ def input_share(embeddings: torch.Tensor) -> float:
     return float(centred.pow(2).sum() / embeddings.pow(2).sum().clamp_min(1e-30))
 
 
-def build(backbone: str, kwargs: dict, x: torch.Tensor, num_classes: int, seed: int):
-    """The VTN of this benchmark (small temporal part, full attention) with random weights from ``seed``."""
+def build(backbone: str, kwargs: dict, x: torch.Tensor, num_classes: int, seed: int, **vtn: object):
+    """The VTN of this benchmark (small temporal part, full attention) with random weights from ``seed``; ``vtn``:
+    other VTN arguments (e.g. ``frame_norm``)."""
     from eventtransact.models import VTN
 
     torch.manual_seed(seed)
     return VTN(backbone, num_classes=num_classes, img_size=x.shape[-1], num_frames=x.shape[1], temporal_depth=2,
-               temporal_heads=4, attention_window=None, head_hidden=256, backbone_kwargs=kwargs)
+               temporal_heads=4, attention_window=None, head_hidden=256, backbone_kwargs=kwargs, **vtn)
 
 
 def fit_batch(x: torch.Tensor, y: torch.Tensor, backbone: str, kwargs: dict, lr: float, steps: int,
@@ -114,13 +117,13 @@ def main() -> None:
     print(f"{args.clips} clips {tuple(x.shape)}, {100 * float((x != 0).float().mean()):.0f} % non-zero; "
           f"label-prior loss {prior:.3f}", flush=True)
     rows = []
-    for name, backbone, kwargs, lr in VARIANTS:
-        model = build(backbone, kwargs, x, 7, args.seed).eval()
+    for name, backbone, kwargs, lr, vtn in VARIANTS:
+        model = build(backbone, kwargs, x, 7, args.seed, **vtn).eval()
         with torch.no_grad():
             share = input_share(model.forward_features(x).flatten(0, 1))
         start = time.perf_counter()
         losses = fit_batch(x, y, backbone, kwargs, lr, args.steps, args.seed, model=model)
-        rows.append({"variant": name, "backbone": backbone, "backbone_kwargs": kwargs, "lr": lr,
+        rows.append({"variant": name, "backbone": backbone, "backbone_kwargs": kwargs, "vtn_kwargs": vtn, "lr": lr,
                      "final_loss": losses[-1], "min_loss": min(losses), "below_prior": losses[-1] < 0.9 * prior,
                      "input_share_at_init": share,
                      "losses": losses, "seconds": time.perf_counter() - start})
