@@ -395,7 +395,8 @@ def main() -> None:
               ("VIT-MEMORISE", vit_memorise), ("ORDER", order_sensitivity),
               ("DVS128", lambda: ablation("dvs128_loro")),
               ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
-              ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")), ("BINNING", binning), ("STREAMING", streaming),
+              ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")),
+              ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()
