@@ -190,6 +190,31 @@ def paper_points(latency_json: Path) -> list[dict]:
     return plot.join(rows, json.loads(latency_json.read_text()))[0]
 
 
+def label_heights(points: list[dict], gap: float, char_decades: float = 0.012) -> list[float]:
+    """The accuracy at which each point's label (written to the right of its marker) is drawn: its own, moved down
+    where a label placed before it (from the top) would overlap it, i.e. their texts share some latency (a label
+    is ``char_decades`` of a decade long per character) and lie less than ``gap`` apart."""
+    import math
+
+    order = sorted(range(len(points)), key=lambda i: -points[i]["acc_mean"])
+    placed: list[tuple[float, float, float]] = []  # (start, end in log10 latency, label height)
+    heights = [0.0] * len(points)
+    for i in order:
+        p = points[i]
+        x0 = math.log10(p["latency_ms"])
+        x1 = x0 + char_decades * len(p["label"])
+        h = p["acc_mean"]
+        moved = True
+        while moved:
+            moved = False
+            for a, b, ph in placed:
+                if a < x1 and x0 < b and abs(h - ph) < 0.999 * gap:  # (a label put at ph - gap is clear of ph)
+                    h, moved = ph - gap, True
+        placed.append((x0, x1, h))
+        heights[i] = h
+    return heights
+
+
 def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
     import matplotlib
 
@@ -205,11 +230,15 @@ def draw(points: list[dict], paper: list[dict], out: Path, title: str) -> Path:
     for ax, name in zip(axes[0], panels, strict=True):
         if name in datasets:
             pts = [p for p in points if p["dataset"] == name and p["latency_ms"] is not None]
-            for p in pts:
+            span = max((p["acc_mean"] + p["acc_sd"] for p in pts), default=1) - min(
+                (p["acc_mean"] - p["acc_sd"] for p in pts), default=0)
+            for p, h in zip(pts, label_heights(pts, gap=0.05 * span), strict=True):
                 ax.errorbar(p["latency_ms"], p["acc_mean"], yerr=p["acc_sd"], fmt="o", ms=7, capsize=3,
                             color="tab:red" if p["pareto"] else "tab:blue")
-                ax.annotate(p["label"], (p["latency_ms"], p["acc_mean"]), xytext=(6, -3), textcoords="offset points",
-                            fontsize=7.5)
+                moved = abs(h - p["acc_mean"]) > 1e-9
+                ax.annotate(p["label"], (p["latency_ms"], p["acc_mean"]), xytext=(p["latency_ms"] * 1.06, h),
+                            textcoords="data", fontsize=7.5, va="center",
+                            arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.5"} if moved else None)
             front = sorted((p for p in pts if p["pareto"]), key=lambda p: p["latency_ms"])
             if len(front) > 1:
                 ax.plot([p["latency_ms"] for p in front], [p["acc_mean"] for p in front], "--", color="tab:red",

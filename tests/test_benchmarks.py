@@ -557,3 +557,16 @@ def test_ablation_merge_joins_parts_of_one_study(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps({**whole, "checkpoint": "other", "rows": []}))
     with pytest.raises(SystemExit, match="differ in 'checkpoint'"):
         ab.merge(tmp_path, "ac", ["a", "c"])
+
+
+def test_accuracy_latency_labels_do_not_overlap():
+    al = _load("accuracy_latency")
+    pts = [{"latency_ms": 15.0, "acc_mean": 65.0, "label": "VTN ResNet-18"},
+           {"latency_ms": 17.0, "acc_mean": 64.0, "label": "VTN ResNet-18 + frame norm"},
+           {"latency_ms": 18.0, "acc_mean": 64.5, "label": "VTN ResNet-18 + xy"},
+           {"latency_ms": 90.0, "acc_mean": 64.0, "label": "far away"}]
+    h = al.label_heights(pts, gap=2.0)
+    assert h[0] == 65.0 and h[3] == 64.0  # the top one and the one clear of the others stay at their points
+    close = sorted(h[:3])
+    assert all(b - a >= 2.0 * 0.999 for a, b in zip(close, close[1:], strict=False))  # the texts sharing latency: apart
+    assert al.label_heights([pts[0], dict(pts[0])], gap=2.0) == [65.0, 63.0]  # equal points: no endless loop
