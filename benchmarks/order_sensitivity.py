@@ -31,15 +31,9 @@ def test_clips(root: Path):
     and its label."""
     import torch
 
-    from eventtransact.data import SyntheticGesturesDataModule
-    from eventtransact.data.transforms import FrameSpec
+    from vit_memorise import synthetic_split
 
-    dm = SyntheticGesturesDataModule(
-        root=str(root), sensor_size=(64, 64), train_per_class=30, val_per_class=6, test_per_class=15, batch_size=8,
-        num_workers=0, frames=FrameSpec(n_frames=8, spacing_us=100_000, rho_us=100_000, img_size=32, in_chans=2,
-                                        normalize="log1p"))
-    dm.setup("test")
-    ds = dm.datasets["test"]
+    ds = synthetic_split(root, "test")
     items = [ds[i] for i in range(len(ds))]
     clips = [torch.as_tensor(it["clip"]).reshape(-1, 8, 2, 32, 32) for it in items]  # (k, n, C, H, W) each
     labels = [torch.full((len(c),), int(it["label"])) for c, it in zip(clips, items, strict=True)]

@@ -45,9 +45,9 @@ VARIANTS = (
 )
 
 
-def training_clips(root: Path, n: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """``n`` clips (spread over the classes) of the synthetic training set of
-    ``configs/accuracy_latency/synthetic.yaml`` (8 frames of 32x32), and their labels."""
+def synthetic_split(root: Path, split: str):
+    """The ``split`` ("train", "val" or "test") of the synthetic data set of ``configs/accuracy_latency/synthetic.yaml``
+    (8 frames of 32x32; recordings made under ``root`` on first use)."""
     from eventtransact.data import SyntheticGesturesDataModule
     from eventtransact.data.transforms import FrameSpec
 
@@ -55,8 +55,14 @@ def training_clips(root: Path, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         root=str(root), sensor_size=(64, 64), train_per_class=30, val_per_class=6, test_per_class=15, batch_size=8,
         num_workers=0, frames=FrameSpec(n_frames=8, spacing_us=100_000, rho_us=100_000, img_size=32, in_chans=2,
                                         normalize="log1p"))
-    dm.setup("fit")
-    ds = dm.datasets["train"]
+    dm.setup("fit" if split in ("train", "val") else "test")
+    return dm.datasets[split]
+
+
+def training_clips(root: Path, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``n`` clips (spread over the classes) of the synthetic training set of
+    ``configs/accuracy_latency/synthetic.yaml`` (8 frames of 32x32), and their labels."""
+    ds = synthetic_split(root, "train")
     step = max(1, len(ds) // n)
     items = [ds[i] for i in range(0, step * n, step)]
     return (torch.stack([torch.as_tensor(it["clip"]) for it in items]),
