@@ -393,27 +393,25 @@ def recalibrate_frame_norm(model: VTN, clips: Iterable[Tensor]) -> int:
     epoch, and evaluation with them was at chance while the same model with the batch's statistics was not.
     The rest of the model runs in evaluation mode; its modes are restored. Returns the frames seen (0: the
     model has no frame norm, nothing changed)."""
-    norms = [m.norm for m in model.modules() if isinstance(m, FrameNorm)]
-    if not norms:
+    frame_norm = getattr(model, "frame_norm", None)
+    if not isinstance(frame_norm, FrameNorm):
         return 0
+    norm = frame_norm.norm
     modes = {m: m.training for m in model.modules()}
-    momenta = [n.momentum for n in norms]
-    before = [{k: v.clone() for k, v in n.state_dict().items()} for n in norms]
+    momentum, before = norm.momentum, {k: v.clone() for k, v in norm.state_dict().items()}
     model.eval()
     frames = 0
     try:
-        for n in norms:
-            n.reset_running_stats()
-            n.momentum = None  # cumulative average over the calls
-            n.train()
-        for clip in clips:
-            model.forward_temporal(model.forward_features(clip))
+        norm.reset_running_stats()
+        norm.momentum = None  # cumulative average over the calls
+        norm.train()
+        for clip in clips:  # only F and the norm: E and the heads do not touch the statistics
+            frame_norm(model.forward_features(clip))
             frames += clip.shape[0] * clip.shape[1]
     finally:
-        for n, momentum, state in zip(norms, momenta, before, strict=True):
-            n.momentum = momentum
-            if not frames:  # no clips (or an error before the first): keep the statistics it had
-                n.load_state_dict(state)
+        norm.momentum = momentum
+        if not frames:  # no clips (or an error before the first): keep the statistics it had
+            norm.load_state_dict(before)
         for m, mode in modes.items():
             m.training = mode
     return frames
