@@ -230,3 +230,69 @@ def test_spatial_on_events_gives_count_frames():
         SpatialAugment(rotate=5)
     with pytest.raises(ValueError, match="domain must be one of"):
         SpatialAugment(domain="pixels")
+
+
+def test_added_noise_has_the_rate_and_keeps_time_order():
+    from eventtransact.data.augment import add_noise
+
+    rng = np.random.default_rng(0)
+    ev = synthetic_stream(1, 2_000).events  # 2 s on 32 x 24
+    noisy = add_noise(ev, 2.0, (32, 24), (0.0, 2_000_000.0), rng)
+    added = noisy.shape[0] - ev.shape[0]
+    assert abs(added - 2.0 * 32 * 24 * 2.0) < 5 * np.sqrt(2.0 * 32 * 24 * 2.0)  # Poisson mean 3072
+    assert np.all(np.diff(noisy["t"]) >= 0) and noisy["x"].max() < 32 and noisy["y"].max() < 24
+    assert noisy["t"].min() >= 0 and noisy["t"].max() < 2_000_000 and set(np.unique(noisy["p"])) <= {0, 1}
+    assert add_noise(ev, 0.0, (32, 24), (0.0, 1e6), rng) is ev
+    with pytest.raises(ValueError, match="noise rate"):
+        add_noise(ev, -1.0, (32, 24), (0.0, 1e6), rng)
+
+
+def test_polarity_flip_and_noise_are_drawn_only_when_asked():
+    from eventtransact.data.augment import flip_polarity
+
+    ev = synthetic_stream(2, 500).events
+    flipped = flip_polarity(ev)
+    assert np.array_equal(flipped["p"], 1 - ev["p"]) and np.array_equal(flipped["t"], ev["t"])
+    on = EventAugment(rho_prob=0.0, drop_prob=0.0, noise_prob=1.0, noise_hz=(0.5, 0.5), polarity_flip_prob=1.0)
+    params = on.sample(np.random.default_rng(0))
+    assert params["noise_hz"] == 0.5 and params["flip_polarity"] is True
+    out = EventAugment.apply(ev, params, (32, 24), (0.0, 2e6), np.random.default_rng(1))
+    assert out.shape[0] > ev.shape[0]
+    # off (the defaults): the same draws as before these options existed, so older runs replay unchanged
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    got = EventAugment(rho_prob=1.0, drop_prob=1.0).sample(a)
+    scale = float(np.exp(b.uniform(np.log(0.25), np.log(4.0)))) if b.random() < 1.0 else 1.0
+    drop = b.uniform(0.05, 0.3) if b.random() < 1.0 else 0.0
+    b.random(), b.random()  # the time and area drop draws
+    assert got == {"rho_scale": scale, "drop": drop, "time_drop": 0.0, "area_drop": 0.0, "noise_hz": 0.0}
+    assert a.random() == b.random()
+    with pytest.raises(ValueError, match="noise_prob"):
+        EventAugment(noise_prob=1.5)
+    with pytest.raises(ValueError, match="noise_hz"):
+        EventAugment(noise_hz=(1.0, 0.5))
+
+
+def test_spatial_scale_above_one_zooms_out():
+    aug = SpatialAugment(scale=(4.0, 4.0))
+    x0, y0, w, h = aug.sample(np.random.default_rng(0), (32, 24))["box"]
+    assert (w, h) == (64, 48) and -32 <= x0 <= 0 and -24 <= y0 <= 0
+    from eventtransact.data.augment import warp_events
+
+    # the sensor's centre lands inside the box; a zoom-out never loses an event
+    moved, outside = warp_events(synthetic_stream(3, 1_000).events, (32, 24), (x0, y0, w, h))
+    assert outside == 0 and moved["x"].max() < 32 and moved["y"].max() < 24
+    with pytest.raises(ValueError, match="scale"):
+        SpatialAugment(scale=(0.5, 20.0))
+
+
+def test_denoise_option_filters_every_split_and_is_validated():
+    from eventtransact.events.filters import background_activity_filter
+
+    dm = TinyModule(frames=SPEC, batch_size=2, denoise_us=5_000, make_twin=False)
+    ds = dm.make_dataset("test")
+    ev = synthetic_stream(0).events
+    assert np.array_equal(ds.event_transform(ev), background_activity_filter(ev, (32, 24), 5_000))
+    assert dm.hparams["denoise_us"] == 5_000
+    assert TinyModule(frames=SPEC).make_dataset("train").event_transform is None
+    with pytest.raises(ValueError, match="denoise_us must be > 0"):
+        TinyModule(frames=SPEC, denoise_us=0)

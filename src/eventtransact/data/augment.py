@@ -1,4 +1,5 @@
-"""Event-specific augmentations as pure functions: event drop (random, by time span, by area).
+"""Event-specific augmentations as pure functions: event drop (random, by time span, by area), added
+background-activity noise, and the spatial warp.
 
 Each takes the events and an explicit ``numpy.random.Generator`` and returns a new array; none
 touches global random state.
@@ -50,6 +51,36 @@ def drop_area(
     x, y = events["x"], events["y"]
     inside = (x >= x0) & (x < x0 + bw) & (y >= y0) & (y < y0 + bh)
     return events[~inside]
+
+
+def add_noise(
+    events: np.ndarray, rate_hz: float, sensor_size: tuple[int, int], t_range: tuple[float, float],
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Add background-activity noise: ``rate_hz`` events per pixel per second on average, each at a
+    uniform pixel, time in ``t_range`` = [t0, t1) microseconds and polarity; the result stays sorted by
+    time (a recording's noise level then says nothing about its class)."""
+    if not rate_hz >= 0.0:
+        raise ValueError(f"noise rate must be >= 0 events per pixel per second, got {rate_hz}")
+    width, height = sensor_size
+    t0, t1 = float(t_range[0]), float(t_range[1])
+    n = int(rng.poisson(rate_hz * width * height * max(0.0, t1 - t0) * 1e-6)) if rate_hz > 0 else 0
+    if n == 0:
+        return events
+    noise = np.empty(n, dtype=events.dtype)
+    noise["x"] = rng.integers(0, width, n)
+    noise["y"] = rng.integers(0, height, n)
+    noise["t"] = np.sort(rng.integers(int(np.ceil(t0)), max(int(np.ceil(t0)) + 1, int(np.ceil(t1))), n))
+    noise["p"] = rng.integers(0, 2, n)
+    merged = np.concatenate([events, noise])
+    return merged[np.argsort(merged["t"], kind="stable")]
+
+
+def flip_polarity(events: np.ndarray) -> np.ndarray:
+    """A copy with ON and OFF swapped (polarities 0 and 1)."""
+    out = events.copy()
+    out["p"] = 1 - out["p"]
+    return out
 
 
 def warp_events(

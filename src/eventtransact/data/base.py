@@ -24,6 +24,7 @@ from eventtransact.data.dataset import (
 )
 from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
+from eventtransact.events.filters import Chain, Denoise
 
 SPLITS = ("train", "val", "test")
 
@@ -47,6 +48,10 @@ class EventDataModule(L.LightningDataModule):
         event_transform: a callable applied to each sample's events before binning, taking and returning a
             structured event array (e.g. ``tonic.transforms.Denoise(filter_time=10000)``); not stored in
             checkpoints.
+        denoise_us: run the background-activity filter (:mod:`eventtransact.events.filters`) on every
+            recording before binning: an event is kept when a neighbouring pixel fired in the ``denoise_us``
+            microseconds before it (``None``: off). Stored in checkpoints; ``eventtransact stream`` runs
+            the same filter on the live events.
 
     A validation or test split without a sample of every class is a
     :class:`~eventtransact.data.splits.SplitWarning` at setup (the default checkpoint monitor,
@@ -73,6 +78,7 @@ class EventDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         balanced: bool = False,
         event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
+        denoise_us: float | None = None,
     ) -> None:
         super().__init__()
         # stored in checkpoints: how clips were made (a transform object is not: checkpoints hold plain data)
@@ -97,6 +103,9 @@ class EventDataModule(L.LightningDataModule):
         self.seed = seed
         self.pin_memory = pin_memory
         self.balanced = balanced
+        if denoise_us is not None and not denoise_us > 0:
+            raise ValueError(f"denoise_us must be > 0 microseconds or null (no filter), got {denoise_us}")
+        self.denoise_us = denoise_us
         self.datasets: dict[str, ClipDataset] = {}
 
     # -- what a data set module provides -------------------------------------------------------
@@ -146,8 +155,14 @@ class EventDataModule(L.LightningDataModule):
             view_aug=self.view_aug,
             spatial=self.spatial,
             n_clips=self.test_clips if split == "test" else self.val_clips,
-            event_transform=self.event_transform,
+            event_transform=self._events_before_binning(),
         )
+
+    def _events_before_binning(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The background-activity filter (``denoise_us``), then the user's ``event_transform``."""
+        if self.denoise_us is None:
+            return self.event_transform
+        return Chain(Denoise(self.sensor_size, self.denoise_us), self.event_transform)
 
     def _world(self) -> tuple[int, int]:
         trainer = getattr(self, "trainer", None)

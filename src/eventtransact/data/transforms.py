@@ -15,7 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from eventtransact.data.augment import drop_area, drop_random, drop_time_span
+from eventtransact.data.augment import add_noise, drop_area, drop_random, drop_time_span, flip_polarity
 from eventtransact.events import to_frames
 
 NORMALIZATIONS = ("log1p", "clip", "binary", "none")
@@ -73,7 +73,10 @@ class EventAugment:
     ``rho_scale``: with probability ``rho_prob`` the window becomes ``rho * s``, ``s`` drawn
     log-uniformly from the range (coarser or finer frames). ``drop_prob``: drop a uniformly drawn
     fraction in ``drop_fraction`` of the events; ``time_drop_prob`` / ``area_drop_prob``: drop the
-    events of one random time span / box covering a fraction drawn from the given range.
+    events of one random time span / box covering a fraction drawn from the given range;
+    ``noise_prob``: add background-activity noise at a rate (events per pixel per second) drawn
+    uniformly from ``noise_hz``; ``polarity_flip_prob``: swap ON and OFF for every event of the view
+    (tonic's ``RandomFlipPolarity``: a scene brighter or darker than its background gives the other sign).
     """
 
     rho_prob: float = 1.0
@@ -84,9 +87,14 @@ class EventAugment:
     time_drop_fraction: tuple[float, float] = (0.05, 0.2)
     area_drop_prob: float = 0.0
     area_drop_fraction: tuple[float, float] = (0.05, 0.2)
+    noise_prob: float = 0.0
+    noise_hz: tuple[float, float] = (0.0, 1.0)
+    polarity_flip_prob: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("rho_prob", "drop_prob", "time_drop_prob", "area_drop_prob"):
+        _check_range("noise_hz", self.noise_hz, 0.0, 1e3)
+        for name in ("rho_prob", "drop_prob", "time_drop_prob", "area_drop_prob", "noise_prob",
+                     "polarity_flip_prob"):
             _check_prob(name, getattr(self, name))
         _check_range("rho_scale", self.rho_scale, 1e-3, 1e3)
         if self.rho_scale[0] <= 0:
@@ -101,24 +109,31 @@ class EventAugment:
         drop = rng.uniform(*self.drop_fraction) if rng.random() < self.drop_prob else 0.0
         tdrop = rng.uniform(*self.time_drop_fraction) if rng.random() < self.time_drop_prob else 0.0
         adrop = rng.uniform(*self.area_drop_fraction) if rng.random() < self.area_drop_prob else 0.0
-        return {"rho_scale": scale, "drop": drop, "time_drop": tdrop, "area_drop": adrop}
+        out = {"rho_scale": scale, "drop": drop, "time_drop": tdrop, "area_drop": adrop, "noise_hz": 0.0}
+        if self.noise_prob > 0 and rng.random() < self.noise_prob:  # no draw when off: older streams unchanged
+            out["noise_hz"] = float(rng.uniform(*self.noise_hz))
+        if self.polarity_flip_prob > 0 and rng.random() < self.polarity_flip_prob:
+            out["flip_polarity"] = True
+        return out
 
     @staticmethod
     def apply(
         events: np.ndarray, params: dict, sensor_size: tuple[int, int], t_range: tuple[float, float],
         rng: np.random.Generator,
     ) -> np.ndarray:
-        """Apply drawn drop parameters to ``events`` (the window scale is applied when binning)."""
+        """Apply drawn drop and noise parameters to ``events`` (the window scale is applied when binning)."""
         events = drop_random(events, params["drop"], rng)
         events = drop_time_span(events, params["time_drop"], rng, t_range)
-        return drop_area(events, params["area_drop"], sensor_size, rng)
+        events = drop_area(events, params["area_drop"], sensor_size, rng)
+        events = add_noise(events, params.get("noise_hz", 0.0), sensor_size, t_range, rng)
+        return flip_polarity(events) if params.get("flip_polarity", False) else events
 
 
 #: The paper's twin-view augmentation: a random window and random event drop.
 DEFAULT_TWIN = EventAugment()
 
 #: The parameters of a view without augmentation (as :meth:`EventAugment.sample` returns them).
-NO_AUGMENT: dict = {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0}
+NO_AUGMENT: dict = {"rho_scale": 1.0, "drop": 0.0, "time_drop": 0.0, "area_drop": 0.0, "noise_hz": 0.0}
 
 
 SPATIAL_DOMAINS = ("frames", "events")
@@ -128,7 +143,8 @@ SPATIAL_DOMAINS = ("frames", "events")
 class SpatialAugment:
     """Random crop/scale, translation and rotation applied identically to every frame of a clip (and both views).
 
-    ``scale``: fraction of the sensor's area kept by the crop; ``translate``: the largest shift as a
+    ``scale``: the crop box's area as a fraction of the sensor's (below 1 zooms in; above 1 zooms out, the
+    sensor's events then fill part of the frame); ``translate``: the largest shift as a
     fraction of the sensor size (the crop may then reach outside; outside is empty); ``rotate``: the
     largest rotation in degrees (``domain: events`` only). ``hflip_prob`` is 0 by default: DVS Gesture labels
     depend on handedness, so a flip can change the class.
@@ -146,7 +162,7 @@ class SpatialAugment:
     domain: str = "frames"
 
     def __post_init__(self) -> None:
-        _check_range("scale", self.scale, 1e-3, 1.0)
+        _check_range("scale", self.scale, 1e-3, 16.0)
         if not 0.0 <= self.translate <= 0.5:
             raise ValueError(f"translate must be in [0, 0.5], got {self.translate}")
         _check_prob("hflip_prob", self.hflip_prob)
@@ -166,8 +182,9 @@ class SpatialAugment:
         width, height = sensor_size
         side = math.sqrt(rng.uniform(*self.scale))
         w, h = max(1, round(width * side)), max(1, round(height * side))
-        x0 = rng.uniform(0, width - w) + rng.uniform(-self.translate, self.translate) * width
-        y0 = rng.uniform(0, height - h) + rng.uniform(-self.translate, self.translate) * height
+        # a box larger than the sensor (scale > 1) zooms out: the sensor lands anywhere inside it
+        x0 = rng.uniform(*sorted((0.0, width - w))) + rng.uniform(-self.translate, self.translate) * width
+        y0 = rng.uniform(*sorted((0.0, height - h))) + rng.uniform(-self.translate, self.translate) * height
         out = {"box": (int(round(x0)), int(round(y0)), int(w), int(h)), "flip": bool(rng.random() < self.hflip_prob)}
         if self.rotate:
             out["angle"] = float(rng.uniform(-self.rotate, self.rotate))
