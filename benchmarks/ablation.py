@@ -150,6 +150,9 @@ def markdown(payload: dict) -> str:
     """The tables: one row per variant (mean ± sd over seeds, in %), then the paired differences."""
     s, keys = payload["summary"], payload["summary"]["metrics"]
     unit = "mean over folds, then " if payload.get("folds") else ""
+    if payload.get("only_folds"):
+        unit = (f"mean over folds {', '.join(map(str, payload['only_folds']))} of {payload['folds']} only "
+                "(not every recording is tested), then ")
     lines = [f"| variant | seeds | {' | '.join(METRICS[k] + ' %' for k in keys)} | fit s (mean) |",
              "|---|---|" + "---|" * len(keys) + "---|"]
     for v, e in s["variants"].items():
@@ -231,8 +234,10 @@ def retest(results: Path, name: str) -> Path:
 
 def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
             extra: list[str], workdir: Path, results: Path, ckpt: str, resume: bool, command: str,
-            baseline: str | None = None) -> dict:
-    """Every (variant, seed, fold); the JSON is rewritten after each run so an interruption keeps them."""
+            baseline: str | None = None, only_folds: list[int] | None = None) -> dict:
+    """Every (variant, seed, fold); the JSON is rewritten after each run so an interruption keeps them.
+    ``only_folds``: run these folds of the ``folds`` only (a study of the folds where a recipe fails); the
+    figures are then means over those folds, which the tables say."""
     out_json = results / f"{name}.json"
     rows: list[dict] = []
     if resume and out_json.is_file():
@@ -243,7 +248,7 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
     done = {(r["variant"], r["seed"], r.get("fold")) for r in rows}
     payload: dict = {}
     for seed in seeds:
-        for fold in (range(folds) if folds else [None]):
+        for fold in (only_folds or range(folds)) if folds else [None]:
             for variant, overrides in variants.items():
                 if (variant, seed, fold) in done:
                     continue
@@ -260,6 +265,8 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
                            "load_average_at_end": list(os.getloadavg()), "config": str(config.relative_to(REPO))
                            if config.is_relative_to(REPO) else str(config), "variants": variants, "seeds": seeds,
                            "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
+                if only_folds:
+                    payload["only_folds"] = sorted(only_folds)
                 payload["summary"] = summarize(rows, list(variants), baseline or next(iter(variants)), folds)
                 write_json(out_json, payload)
     render(results, name)
@@ -271,7 +278,7 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
     added later) into ``<name>.json`` and render it. They must share the config, the tested checkpoint, the
     folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may appear once."""
     payloads = [json.loads((results / f"{src}.json").read_text()) for src in sources]
-    for key in ("config", "checkpoint", "folds", "overrides"):
+    for key in ("config", "checkpoint", "folds", "only_folds", "overrides"):
         found = {json.dumps(p.get(key)) for p in payloads}
         if len(found) > 1:
             raise SystemExit(f"--merge: the files differ in {key!r} ({', '.join(sorted(found))}): not one study")
@@ -299,6 +306,8 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
                "summary": {"baseline": first["summary"]["baseline"]}}
     if notes:
         payload["note"] = "; ".join(notes)
+    if first.get("only_folds"):
+        payload["only_folds"] = first["only_folds"]
     write_json(results / f"{name}.json", payload)
     return render(results, name)
 
@@ -328,6 +337,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--baseline", default=None, help="the variant the others are paired with (default: the first)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--folds", type=int, default=None, help="k-fold cross-validation by recording")
+    parser.add_argument("--only-folds", type=int, nargs="+", default=None, metavar="F",
+                        help="with --folds: run only these folds (0-based), e.g. where a recipe fails")
     parser.add_argument("--checkpoint", choices=["best", "last"], default="best",
                         help="test the checkpoint chosen on validation (best) or the final epoch (last)")
     parser.add_argument("--name", default=None, help="results file name (default: the config's stem)")
@@ -352,6 +363,8 @@ def main(argv: list[str] | None = None) -> None:
         name = args.name or args.config.stem
         print((retest if args.retest else render)(args.results, name).read_text())
         return
+    if args.only_folds and (not args.folds or any(not 0 <= f < args.folds for f in args.only_folds)):
+        parser.error(f"--only-folds needs --folds K and folds in 0..K-1, got {args.only_folds} with --folds {args.folds}")
     variants = dict(args.variant or [("config", [])])
     if args.baseline is not None and args.baseline not in variants:
         parser.error(f"--baseline {args.baseline!r} is not one of the variants {list(variants)}")
@@ -360,7 +373,8 @@ def main(argv: list[str] | None = None) -> None:
                                                                                    __import__("sys").argv[1:]))
     command = command.replace(" --resume", "")
     payload = run_all(args.config.resolve(), variants, args.seeds, args.folds, name, args.extra,
-                      args.workdir / name, args.results, args.checkpoint, args.resume, command, args.baseline)
+                      args.workdir / name, args.results, args.checkpoint, args.resume, command, args.baseline,
+                      args.only_folds)
     print((args.results / f"{name}.md").read_text())
     del payload
 

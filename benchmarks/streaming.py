@@ -5,7 +5,7 @@ The configuration: a VTN with a ViT-Ti spatial encoder at 128x128, ``n = 16`` fr
 depend on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jAER AEDAT 2.0, read in
 chunks) is cut into 10 ms packets once and fed to every mode side by side in one process, recording by
 recording: the backends ``torch`` (float32), ``bf16`` (autocast), ``bf16-weights`` (a bfloat16 copy of the
-model) and ``onnx`` (ONNX Runtime) with the
+model), ``onnx`` (ONNX Runtime), ``openvino`` and ``openvino-bf16`` (OpenVINO in float32 / bfloat16) with the
 embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
 decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
 time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
@@ -64,6 +64,8 @@ MODES = (
     ("bf16-weights+compile", "bf16-weights+compile", True, None),
     ("onnx", "onnx", True, None),
     ("onnx-1thread", "onnx", True, 1),
+    ("openvino", "openvino", True, None),
+    ("openvino-bf16", "openvino-bf16", True, None),
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
@@ -146,7 +148,7 @@ def main() -> None:
             base, compiled = backend.removesuffix("+compile"), backend.endswith("+compile")
             recs[name] = make_backend(base, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
                                       in_chans=spec.in_chans, img_size=spec.img_size, threads=threads, compile=compiled)
-        except ImportError as err:
+        except (ImportError, ValueError) as err:  # a runtime not installed, or bf16 on a CPU without it
             print(f"{name}: skipped ({err})")
     if "onnx" in {m[1] for m in modes} and not any(m[1] == "onnx" for m in modes if m[0] in recs):
         print("note: ONNX Runtime is not installed; the onnx rows are missing")

@@ -107,6 +107,39 @@ def test_backends_give_the_torch_decisions(trained, recording, cache):
     assert [d.events for d in runs["onnx"]] == [d.events for d in ref]
 
 
+def test_openvino_backends_give_the_torch_decisions(trained, recording):
+    """OpenVINO in float32 matches torch to float32 rounding; in bfloat16 (where the CPU has bf16 units) to bf16
+    rounding, with the same events counted in every decision."""
+    pytest.importorskip("openvino")
+    from eventtransact.streaming.backends import native_bf16
+
+    runs = {}
+    for backend in ("torch", "openvino", "openvino-bf16"):
+        if backend == "openvino-bf16" and not native_bf16("cpu"):
+            continue
+        rec = StreamingRecognizer(trained, hop_us=200_000, backend=backend)
+        rec.warm_up()
+        runs[backend] = list(rec.run(packets_of(recording.events)))
+        assert rec.summary().backend == backend
+    ref = runs["torch"]
+    assert len(ref) > 5 and all([d.t_us for d in r] == [d.t_us for d in ref] for r in runs.values())
+    np.testing.assert_allclose(probs(runs["openvino"]), probs(ref), atol=1e-5)
+    assert [d.events for d in runs["openvino"]] == [d.events for d in ref]
+    if "openvino-bf16" in runs:
+        np.testing.assert_allclose(probs(runs["openvino-bf16"]), probs(ref), atol=0.05)
+
+
+def test_openvino_bf16_is_refused_without_bf16_units(trained, monkeypatch):
+    ov = pytest.importorskip("openvino")
+    from eventtransact.streaming.backends import make_backend
+
+    monkeypatch.setattr(ov.Core, "get_property", lambda self, device, key: ["FP32", "INT8"])
+    with pytest.raises(ValueError, match="needs a CPU with bfloat16 units"):
+        make_backend("openvino-bf16", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32)
+    with pytest.raises(ValueError, match="not to openvino"):
+        make_backend("openvino", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32, compile=True)
+
+
 @pytest.mark.slow
 def test_compiled_backends_give_the_same_decisions(trained, recording):
     """torch.compile (weights frozen) changes nothing beyond float32 / bf16 rounding, and warm_up compiles

@@ -54,9 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--on-gap", choices=("error", "reset"), default="error",
                         help="at an out-of-order event or a gap: stop with an error, or start a new segment")
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
-    parser.add_argument("--backend", choices=("auto", "torch", "bf16", "bf16-weights", "onnx"), default=DEFAULT_BACKEND,
+    parser.add_argument("--backend", choices=("auto", "torch", "bf16", "bf16-weights", "onnx", "openvino", "openvino-bf16"),
+                        default=DEFAULT_BACKEND,
                         help="where the model runs: torch (float32, the model as trained), bf16 (bfloat16 autocast), "
-                        "bf16-weights (a bfloat16 copy of the model) or onnx (ONNX Runtime); default auto: "
+                        "bf16-weights (a bfloat16 copy of the model), onnx (ONNX Runtime), openvino or openvino-bf16 "
+                        "(OpenVINO in float32 or bfloat16; the openvino extra); default auto: "
                         "bf16-weights where the CPU has bfloat16 units, torch elsewhere (the summary names the one used; "
                         "benchmarks/streaming.py compares them)")
     parser.add_argument("--compile", action="store_true",
@@ -93,8 +95,8 @@ def _check(args: argparse.Namespace) -> None:
     if args.sensor_size and min(args.sensor_size) < 1:
         raise UserError(f"--sensor-size must be two positive numbers (width height), got {args.sensor_size}")
     checks.threads(args.threads)
-    if args.compile and args.backend == "onnx":
-        raise UserError("--compile applies to the torch backends (torch, bf16, bf16-weights), not to --backend onnx")
+    if args.compile and args.backend in ("onnx", "openvino", "openvino-bf16"):
+        raise UserError(f"--compile applies to the torch backends (torch, bf16, bf16-weights), not to --backend {args.backend}")
 
 
 def main(argv: list[str]) -> int:

@@ -1,4 +1,4 @@
-"""Where a recogniser's model runs: PyTorch in float32, PyTorch under bfloat16 autocast, or ONNX Runtime.
+"""Where a recogniser's model runs: PyTorch in float32, PyTorch under bfloat16 autocast, ONNX Runtime or OpenVINO.
 
 A backend offers the three computations the streaming recogniser needs, all on float32 tensors in and out:
 
@@ -13,7 +13,8 @@ cast at each call, which is what autocast spends most of its time on with a smal
 its outputs differ from float32 a little more than autocast's. ``onnx`` exports
 the two parts once (float32, torch's TorchScript-based exporter, into a temporary folder) and runs them
 with ONNX Runtime (needs ``onnxruntime``, the ``export`` extra); outputs equal PyTorch's to float32
-rounding. ``benchmarks/streaming.py`` measures all of them side by side.
+rounding. ``openvino`` and ``openvino-bf16`` compile the same exported parts with OpenVINO (the ``openvino``
+extra) in float32 or, on CPUs with bf16 matrix units, in bfloat16. ``benchmarks/streaming.py`` measures all of them side by side.
 """
 
 from __future__ import annotations
@@ -29,13 +30,14 @@ from torch import nn
 
 from eventtransact.models.logits import ClipLogits
 
-__all__ = ["BACKENDS", "Backend", "OnnxBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
+__all__ = ["BACKENDS", "Backend", "OnnxBackend", "OpenVinoBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
 
-BACKENDS = ("torch", "bf16", "bf16-weights", "onnx")
+BACKENDS = ("torch", "bf16", "bf16-weights", "onnx", "openvino", "openvino-bf16")
 #: ``auto`` (``eventtransact stream``'s default): ``bf16-weights`` where the device computes in bfloat16 natively (the
 #: fastest backend within bf16 rounding of float32 in ``benchmarks/streaming.py``), ``torch`` elsewhere.
 AUTO = "auto"
 _ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
+_OV_HINT = "the openvino backends need OpenVINO: pip install openvino (or the package's 'openvino' extra)"
 
 
 class Backend:
@@ -119,7 +121,45 @@ class _Classify(nn.Module):
         return self.vtn.forward_head(self.vtn.forward_temporal(embeddings))
 
 
-class OnnxBackend(Backend):
+def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: int, img_size: int,
+                  opset: int = 17) -> dict[str, Path]:
+    """The model as ONNX files in ``folder``: ``clip`` (the whole model) and, for a VTN, ``embed`` (the spatial
+    encoder, dynamic batch) and ``classify`` (the temporal part and head); float32, input ``x``, output ``y``."""
+    model = model.eval()
+    parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
+    if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
+        frames = torch.zeros(2, in_chans, img_size, img_size)
+        with torch.no_grad():
+            dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])
+        parts["embed"] = (_Embed(model), frames, {"x": {0: "m"}, "y": {0: "m"}})
+        parts["classify"] = (_Classify(model), torch.zeros(1, n_frames, dim), None)
+    paths = {}
+    for name, (module, example, axes) in parts.items():
+        paths[name] = folder / f"{name}.onnx"
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # tracer warnings about shape checks turned into constants
+            torch.onnx.export(module.eval(), (example,), str(paths[name]), dynamo=False, input_names=["x"],
+                              output_names=["y"], dynamic_axes=axes, opset_version=opset)
+    return paths
+
+
+class _ExportedBackend(Backend):
+    """The three computations as exported ONNX parts run by some runtime (:meth:`_run` per part)."""
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        return self._run("embed", frames)
+
+    def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
+        return self._run("classify", embeddings)
+
+    def clip(self, clip: torch.Tensor) -> torch.Tensor:
+        return self._run("clip", clip)
+
+    def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+
+class OnnxBackend(_ExportedBackend):
     """The spatial encoder and the temporal part exported to ONNX once and run with ONNX Runtime.
 
     ``n_frames``, ``in_chans`` and ``img_size`` fix the exported shapes (the encoder's batch stays
@@ -134,41 +174,55 @@ class OnnxBackend(Backend):
             import onnxruntime as ort
         except ImportError as err:
             raise ImportError(_ORT_HINT) from err
-        model = model.eval()
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-onnx-")
-        folder = Path(self._dir.name)
-        parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
-        if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
-            frames = torch.zeros(2, in_chans, img_size, img_size)
-            with torch.no_grad():
-                dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])
-            parts["embed"] = (_Embed(model), frames, {"x": {0: "m"}, "y": {0: "m"}})
-            parts["classify"] = (_Classify(model), torch.zeros(1, n_frames, dim), None)
+        paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
+                              img_size=img_size, opset=opset)
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads or torch.get_num_threads())
         options.inter_op_num_threads = 1
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        self._sessions = {}
-        for name, (module, example, axes) in parts.items():
-            path = folder / f"{name}.onnx"
-            with torch.no_grad(), warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # tracer warnings about shape checks turned into constants
-                torch.onnx.export(module.eval(), (example,), str(path), dynamo=False, input_names=["x"],
-                                  output_names=["y"], dynamic_axes=axes, opset_version=opset)
-            self._sessions[name] = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        self._sessions = {name: ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+                          for name, path in paths.items()}
 
     def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
         out = self._sessions[name].run(None, {"x": x.detach().to("cpu", torch.float32).contiguous().numpy()})[0]
         return torch.from_numpy(out)
 
-    def embed(self, frames: torch.Tensor) -> torch.Tensor:
-        return self._run("embed", frames)
 
-    def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
-        return self._run("classify", embeddings)
+class OpenVinoBackend(_ExportedBackend):
+    """The same exported parts compiled by OpenVINO for the CPU (needs ``openvino``, the ``openvino`` extra).
 
-    def clip(self, clip: torch.Tensor) -> torch.Tensor:
-        return self._run("clip", clip)
+    ``precision``: ``f32`` (outputs equal PyTorch's to float32 rounding) or ``bf16`` (OpenVINO's bfloat16
+    inference on CPUs with bf16 matrix units: AMX or AVX-512 BF16; outputs differ by bf16 rounding; refused
+    elsewhere, where OpenVINO would silently compute in float32). Tuned for latency (one request at a time);
+    ``threads``: its inference threads (default: ``torch.get_num_threads()``).
+    """
+
+    def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
+                 threads: int | None = None, opset: int = 17) -> None:
+        if precision not in ("f32", "bf16"):
+            raise ValueError(f"precision must be 'f32' or 'bf16', got {precision!r}")
+        try:
+            import openvino as ov
+        except ImportError as err:
+            raise ImportError(_OV_HINT) from err
+        core = ov.Core()
+        if precision == "bf16" and "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+            raise ValueError("the openvino-bf16 backend needs a CPU with bfloat16 units (AMX or AVX-512 BF16); "
+                             "use openvino (float32) here")
+        self.name = "openvino" + ("-bf16" if precision == "bf16" else "")
+        self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-openvino-")
+        paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
+                              img_size=img_size, opset=opset)
+        config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
+                  "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
+        self._requests = {name: core.compile_model(str(path), "CPU", config).create_infer_request()
+                          for name, path in paths.items()}
+
+    def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        request = self._requests[name]
+        request.infer({0: x.detach().to("cpu", torch.float32).contiguous().numpy()})
+        return torch.from_numpy(request.get_output_tensor(0).data.copy())
 
 
 def native_bf16(device: torch.device | str) -> bool:
@@ -199,12 +253,15 @@ def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames:
     name = resolve_backend(name, device)
     if name not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS} or {AUTO!r}, got {name!r}")
-    if name == "onnx":
+    if name in ("onnx", "openvino", "openvino-bf16"):
         if compile:
-            raise ValueError("compile applies to the torch backends (torch, bf16, bf16-weights), not to onnx")
+            raise ValueError(f"compile applies to the torch backends (torch, bf16, bf16-weights), not to {name}")
         if torch.device(device).type != "cpu":
-            raise ValueError(f"the onnx backend runs on the CPU here; got device {device} (use torch or bf16)")
-        return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
+            raise ValueError(f"the {name} backend runs on the CPU here; got device {device} (use torch or bf16)")
+        if name == "onnx":
+            return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
+        return OpenVinoBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads,
+                               precision="bf16" if name == "openvino-bf16" else "f32")
     if name == "bf16-weights":
         return TorchBackend(model, device, weights="bf16", compile=compile)
     return TorchBackend(model, device, bf16=name == "bf16", compile=compile)
