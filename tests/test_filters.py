@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,91 @@ def test_bad_input_is_refused_with_the_value():
         with pytest.raises(ValueError, match="filter_us must be > 0"):
             Denoise((32, 32), bad)
     assert background_activity_filter(ev[:0], (32, 32), 1_000).shape == (0,)
+
+
+# -- the filter of training follows the model into every inference path --------------------------------
+def test_numpy_input_filter_equals_the_compiled_one():
+    from eventtransact import numpy_input
+
+    for seed in range(3):
+        ev = _events(seed, n=5_000, size=(20, 12), duration=1_000_000)
+        ev["t"][100:110] = ev["t"][100]  # simultaneous events: array order decides, as in the compiled filter
+        ev = ev[np.argsort(ev["t"], kind="stable")]
+        np.testing.assert_array_equal(numpy_input.background_activity_mask(ev, (20, 12), 8_000),
+                                      background_activity_mask(ev, (20, 12), 8_000))
+    assert numpy_input.background_activity_mask(ev[:0], (20, 12), 8_000).shape == (0,)
+
+
+def _denoising_model():
+    import torch
+
+    from eventtransact.checkpoint import TrainedModel
+    from eventtransact.data.transforms import FrameSpec
+    from eventtransact.models import VTN
+
+    torch.manual_seed(0)
+    model = VTN("event_cnn_s", num_classes=3, img_size=32, num_frames=4, proj_dim=None).eval()
+    spec = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32)
+    return TrainedModel(model, ("a", "b", "c"), spec, (32, 32), "<memory>", denoise_us=5_000.0)
+
+
+def _noisy_gesture():
+    from eventtransact.data.augment import add_noise
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+
+    st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)
+    return st, add_noise(st.events, 5.0, (32, 32), (st.t_start, st.t_end), np.random.default_rng(0))
+
+
+def test_prediction_export_and_stream_filter_as_in_training(tmp_path):
+    import torch
+
+    from eventtransact import numpy_input
+    from eventtransact.export import ExportedModel, export_model
+    from eventtransact.inference import predict_recording, recording_clips
+    from eventtransact.streaming.recognizer import StreamingRecognizer, iter_packets
+
+    trained = _denoising_model()
+    st, noisy = _noisy_gesture()
+    kept = background_activity_filter(noisy, (32, 32), 5_000)
+    assert kept.shape[0] < noisy.shape[0]
+    t_range = (float(noisy["t"][0]), float(noisy["t"][-1]) + 1.0)  # the clips stay where the raw recording puts them
+    clips = recording_clips(noisy, (32, 32), trained.frames, 3, denoise_us=5_000)
+    torch.testing.assert_close(clips, recording_clips(kept, (32, 32), trained.frames, 3, t_range))
+    probs = predict_recording(trained.model, noisy, (32, 32), trained.frames, 3, denoise_us=5_000)
+    assert not np.allclose(probs, predict_recording(trained.model, noisy, (32, 32), trained.frames, 3), atol=1e-6)
+    # an exported model and the NumPy-only input read the filter from FILE.json
+    export_model(trained, "torchscript", tmp_path / "vtn.pt", verify=False)
+    meta = json.loads((tmp_path / "vtn.pt.json").read_text())
+    assert meta["denoise_us"] == 5_000.0
+    exported = ExportedModel(tmp_path / "vtn.pt")
+    np.testing.assert_allclose(numpy_input.clips(noisy, meta, 3), clips.numpy(), atol=1e-5)
+    np.testing.assert_allclose(exported.clips_from_events(noisy, (32, 32), 3), clips.numpy(), atol=1e-5)
+    # the live recogniser filters packet by packet: the events it counts are the filter's survivors
+    rec = StreamingRecognizer(trained, hop_us=200_000)
+    decisions = list(rec.run(list(iter_packets([noisy], 10_000.0))))
+    summary = rec.summary()
+    assert decisions and summary.events == noisy.shape[0] and summary.events_filtered == noisy.shape[0] - kept.shape[0]
+    assert "removed by the background-activity filter" in str(summary)
+
+
+def test_a_checkpoint_names_its_filter(tmp_path):
+    import torch
+
+    from eventtransact.checkpoint import CheckpointError, load_trained
+
+    trained = _denoising_model()
+    ckpt = {"vtn_config": {"backbone": "event_cnn_s", "num_classes": 3, "img_size": 32, "num_frames": 4, "proj_dim": None},
+            "state_dict": {f"model.{k}": v for k, v in trained.model.state_dict().items()},
+            "datamodule_hyper_parameters": {"frames": {"n_frames": 4, "spacing_us": 100_000, "rho_us": 50_000,
+                                                       "img_size": 32}, "denoise_us": 5_000},
+            "TinyDataModule": {"classes": ["a", "b", "c"], "sensor_size": [32, 32]}}
+    torch.save(ckpt, tmp_path / "a.ckpt")
+    assert load_trained(tmp_path / "a.ckpt").denoise_us == 5_000.0
+    ckpt["datamodule_hyper_parameters"]["denoise_us"] = -1
+    torch.save(ckpt, tmp_path / "b.ckpt")
+    with pytest.raises(CheckpointError, match=r"denoise_us'\] is -1"):
+        load_trained(tmp_path / "b.ckpt")
+    del ckpt["datamodule_hyper_parameters"]["denoise_us"]  # written before the option: no filter
+    torch.save(ckpt, tmp_path / "c.ckpt")
+    assert load_trained(tmp_path / "c.ckpt").denoise_us is None

@@ -7,6 +7,7 @@ cannot run code (:func:`read_checkpoint`).
 
 from __future__ import annotations
 
+import math
 import pathlib
 import pickle
 import re
@@ -79,6 +80,7 @@ class TrainedModel:
     frames: FrameSpec
     sensor_size: tuple[int, int]
     path: str
+    denoise_us: float | None = None  # the background-activity filter of training (None: off)
 
 
 def _entry(mapping: dict, key: str, where: str, path: Path) -> Any:
@@ -154,8 +156,12 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
                               f"{model.num_classes} outputs")
     if len(sensor) != 2:
         raise CheckpointError(f"{path}: {where}['sensor_size'] is {list(sensor)}, expected [width, height]")
+    denoise = dm_hp.get("denoise_us")
+    if denoise is not None and not (isinstance(denoise, (int, float)) and math.isfinite(denoise) and denoise > 0):
+        raise CheckpointError(f"{path}: datamodule_hyper_parameters['denoise_us'] is {denoise!r}, expected a "
+                              "positive number of microseconds or null")
     return TrainedModel(model=model, classes=classes, frames=frames, sensor_size=(int(sensor[0]), int(sensor[1])),
-                        path=str(path))
+                        path=str(path), denoise_us=None if denoise is None else float(denoise))
 
 
 def _datamodule_state_key(ckpt: dict, path: Path) -> str:

@@ -122,6 +122,7 @@ def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[s
                     "clip_centers": "n_frames centres spacing_us apart; test_clips clips uniformly spaced from "
                                     "first event + rho_us/2 to last event + 1 - rho_us/2 - (n_frames-1)*spacing_us"},
         "normalization": {"method": spec.normalize, "clip_max": spec.clip_max},
+        "denoise_us": trained.denoise_us,
         "resize": {"method": "bilinear", "antialias": True, "align_corners": False,
                    "from": [height, width], "size": spec.img_size},
         "checkpoint": trained.path,
@@ -245,6 +246,7 @@ class ExportedModel:
         self.classes: tuple[str, ...] = tuple(self.meta["classes"])
         self.frames: FrameSpec = FrameSpec(**self.meta["frames"])
         self.sensor_size: tuple[int, int] = (int(self.meta["sensor_size"][0]), int(self.meta["sensor_size"][1]))
+        self.denoise_us: float | None = self.meta.get("denoise_us")  # absent in files written before the option
         if self.format == "onnx":
             try:
                 import onnxruntime as ort
@@ -287,7 +289,7 @@ class ExportedModel:
         """``n_clips`` uniformly spaced clips ``(n_clips, n, C, H, W)`` of a recording, as at test time."""
         from eventtransact.inference import recording_clips
 
-        return recording_clips(events, sensor_size, self.frames, n_clips).numpy()
+        return recording_clips(events, sensor_size, self.frames, n_clips, denoise_us=self.denoise_us).numpy()
 
     def predict_file(self, path: str | os.PathLike, n_clips: int = 5) -> tuple[str, np.ndarray]:
         """The label and class probabilities of the recording at ``path`` (``n_clips`` clips averaged)."""
@@ -295,5 +297,6 @@ class ExportedModel:
         from eventtransact.inference import predict_recording
 
         stream = read_events(path)
-        probs = predict_recording(self, stream.events, stream.sensor_size, self.frames, n_clips)
+        probs = predict_recording(self, stream.events, stream.sensor_size, self.frames, n_clips,
+                                  denoise_us=self.denoise_us)
         return self.classes[int(probs.argmax())], probs

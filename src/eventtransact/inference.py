@@ -35,9 +35,12 @@ def recording_clips(
     frames: FrameSpec,
     n_clips: int = 5,
     t_range: tuple[float, float] | None = None,
+    denoise_us: float | None = None,
 ) -> torch.Tensor:
     """The ``n_clips`` test-time clips ``(n_clips, n, C, H, W)`` of ``events`` over ``t_range`` (default:
-    first event to one microsecond past the last), as :class:`~eventtransact.data.dataset.ClipDataset` makes them."""
+    first event to one microsecond past the last), as :class:`~eventtransact.data.dataset.ClipDataset` makes them;
+    ``denoise_us``: the background-activity filter of training (the data module's ``denoise_us``) runs first,
+    the clips stay where the unfiltered recording puts them."""
     from eventtransact.data.clips import uniform_clip_centers
     from eventtransact.data.transforms import make_clip
 
@@ -46,6 +49,10 @@ def recording_clips(
     if t_range is None:
         t = events["t"]
         t_range = (float(t[0]), float(t[-1]) + 1.0) if t.shape[0] else (0.0, 1.0)
+    if denoise_us is not None:
+        from eventtransact.events.filters import background_activity_filter
+
+        events = background_activity_filter(events, sensor_size, denoise_us)
     centers = uniform_clip_centers(t_range[0], t_range[1], frames.n_frames, frames.spacing_us, frames.rho_us, n_clips)
     lo, hi = centers.min() - frames.rho_us / 2, centers.max() + frames.rho_us / 2
     t = events["t"]
@@ -69,6 +76,7 @@ def predict_recording(
     frames: FrameSpec,
     n_clips: int = 5,
     t_range: tuple[float, float] | None = None,
+    denoise_us: float | None = None,
 ) -> np.ndarray:
     """Class probabilities ``(classes,)`` of a recording (or its ``t_range``): :func:`recording_clips` through
     ``model`` (a VTN, a LightningModule or an exported model: clips -> logits), averaged over the clips.
@@ -76,7 +84,7 @@ def predict_recording(
     import torch
 
     with torch.inference_mode():
-        logits = _logits(model, recording_clips(events, sensor_size, frames, n_clips, t_range))
+        logits = _logits(model, recording_clips(events, sensor_size, frames, n_clips, t_range, denoise_us))
     if not np.isfinite(logits).all():
         raise FloatingPointError("the model gave non-finite logits (NaN/Inf) for this recording")
     return average_clip_probabilities(logits)

@@ -4,7 +4,8 @@ eventtransact needed: this file can be copied beside a deployment).
 ``clips(events, meta)`` gives ``(n_clips, n, C, H, W)`` float32, equal to what
 :class:`~eventtransact.export.ExportedModel` (and ``eventtransact test``) feeds the model: test-time clip
 centres, half-open windows counted per pixel and polarity, the normalisation, an antialiased bilinear
-resize (PIL's and torch's ``interpolate(..., antialias=True)`` triangle filter) and the channel layout.
+resize (PIL's and torch's ``interpolate(..., antialias=True)`` triangle filter) and the channel layout; where the
+model was trained with the background-activity filter (``meta["denoise_us"]``), that filter first.
 ``events`` is a structured array with fields ``x``, ``y``, ``t`` (microseconds, sorted) and ``p`` (0/1).
 """
 
@@ -77,6 +78,35 @@ def resize(frames: np.ndarray, size: int) -> np.ndarray:
     return np.einsum("yh,...hw,xw->...yx", wy, frames.astype(np.float64), wx)
 
 
+def background_activity_mask(events: np.ndarray, sensor_size, filter_us: float) -> np.ndarray:
+    """The events one of whose 8 neighbouring pixels fired at most ``filter_us`` microseconds before (in array
+    order): the background-activity filter of training, vectorised (each event looks up the latest earlier
+    event of each neighbour by a sorted search)."""
+    width, height = int(sensor_size[0]), int(sensor_size[1])
+    n = len(events)
+    keep = np.zeros(n, dtype=bool)
+    if n == 0:
+        return keep
+    x, y, t = events["x"].astype(np.int64), events["y"].astype(np.int64), events["t"].astype(np.int64)
+    pixel = y * width + x
+    index = np.arange(n, dtype=np.int64)
+    order = np.lexsort((index, pixel))  # by pixel, then time order
+    keys = pixel[order] * n + index[order]
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == 0 and dy == 0:
+                continue
+            qx, qy = x + dx, y + dy
+            inside = (qx >= 0) & (qx < width) & (qy >= 0) & (qy < height)
+            q = qy * width + qx
+            pos = np.searchsorted(keys, q * n + index) - 1  # the last event of pixel q before this one
+            ok = inside & (pos >= 0)
+            j = order[np.maximum(pos, 0)]
+            ok &= pixel[j] == q
+            keep |= ok & (t - t[j] <= int(round(filter_us)))
+    return keep
+
+
 def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
           t_range: tuple[float, float] | None = None) -> np.ndarray:
     """The model input ``(n_clips, n, C, H, W)`` float32 of ``events`` as the exported model's ``meta``
@@ -85,6 +115,8 @@ def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
     n_clips = int(binning["test_clips"] if n_clips is None else n_clips)
     if t_range is None:
         t_range = (float(events["t"][0]), float(events["t"][-1]) + 1.0) if len(events) else (0.0, 1.0)
+    if meta.get("denoise_us"):
+        events = events[background_activity_mask(events, meta["sensor_size"], float(meta["denoise_us"]))]
     centers = clip_centers(t_range[0], t_range[1], binning, n_clips)
     x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]))
     x = resize(normalize(x, meta["normalization"]), int(meta["resize"]["size"]))

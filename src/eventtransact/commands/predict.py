@@ -89,13 +89,14 @@ def _rows(trained, recordings, args, progress) -> Iterator:
         try:
             if args.window_ms is None:
                 yield Prediction(name, predict_recording(run, stream.events, stream.sensor_size, trained.frames,
-                                                         args.clips))
+                                                         args.clips, denoise_us=trained.denoise_us))
             else:
                 wins = windows_us(stream.t_start, stream.t_end, args.window_ms * 1e3,
                                   (args.stride_ms or args.window_ms) * 1e3)
                 probs = []
                 for a, b in wins:
-                    p = predict_recording(run, stream.events, stream.sensor_size, trained.frames, args.clips, (a, b))
+                    p = predict_recording(run, stream.events, stream.sensor_size, trained.frames, args.clips, (a, b),
+                                          trained.denoise_us)
                     probs.append(p)
                     yield Prediction(name, p, ((a - stream.t_start) / 1e3, (b - stream.t_start) / 1e3))
                 yield Prediction(name, np.mean(probs, axis=0))

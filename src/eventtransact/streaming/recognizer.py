@@ -52,6 +52,7 @@ import torch
 from eventtransact.checkpoint import TrainedModel, load_trained
 from eventtransact.data.transforms import frames_to_input
 from eventtransact.events.binning import to_frames, window_edges
+from eventtransact.events.filters import BackgroundActivityFilter
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
 from eventtransact.streaming.backends import Backend, make_backend
@@ -171,6 +172,7 @@ class RunSummary:
     hop_ms: float
     skipped: int = 0
     backend: str = "torch"
+    events_filtered: int = 0  # removed by the background-activity filter of training (denoise_us)
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
@@ -178,6 +180,8 @@ class RunSummary:
 
     def __str__(self) -> str:
         skipped = f", {self.skipped} skipped to keep up" if self.skipped else ""
+        if self.events_filtered:
+            skipped += f", {self.events_filtered:,} events removed by the background-activity filter"
         if not self.decisions:
             return (f"no decision over {self.stream_s:.2f} s of stream ({self.events:,} events, "
                     f"{self.segments} segment(s)){skipped}")
@@ -304,10 +308,14 @@ class StreamingRecognizer:
         self._skipped = 0
         self._pending_skip = 0
         self._events = 0
+        self._filtered = 0
         self._frames_embedded = 0
         self._processing_s = 0.0
         self._stream_us_done = 0.0
         self._segment = -1
+        # the background-activity filter of training (the data module's denoise_us), causal, packet by packet
+        self._denoise = (None if trained.denoise_us is None
+                         else BackgroundActivityFilter(self.sensor_size, trained.denoise_us))
         self._new_segment()
 
     @classmethod
@@ -338,6 +346,8 @@ class StreamingRecognizer:
             self._stream_us_done += self._watermark - self._origin
         self._segment += 1
         self._head = self._tail = 0
+        if self._denoise is not None:  # a new segment forgets the pixels' last events too
+            self._denoise.reset()
         self._cache: dict[int, tuple[torch.Tensor, int]] = {}  # grid index -> (embedding, events)
         self._history: deque[np.ndarray] = deque(maxlen=self.smooth)
         self._origin: float | None = None  # the segment's first event
@@ -517,7 +527,9 @@ class StreamingRecognizer:
                 first = (self._origin + self.rho) / self.spacing + self.n - 1  # first window >= origin
                 self._next_k = self.hop_frames * math.ceil(first / self.hop_frames - 1e-9)
                 self._watermark = self._origin
-            self._append(events)
+            kept = events if self._denoise is None else self._denoise(events)
+            self._filtered += n_ev - kept.shape[0]
+            self._append(kept)
             self._last_t = int(events["t"][-1])
             self._floor = max(self._floor, float(self._last_t))
             self._watermark = max(self._watermark, float(self._last_t))
@@ -674,6 +686,7 @@ class StreamingRecognizer:
             hop_ms=self.hop_us / 1e3,
             skipped=self._skipped,
             backend=self.backend,
+            events_filtered=self._filtered,
         )
 
 
