@@ -36,6 +36,10 @@ are the frames of the batch's other clips only, alpha 0.1).
 
 The ``L_EC`` variants log the gradient norms of both loss terms at the spatial encoder.
 
+A learning curve: ``--train-ids 200 400`` adds a variant ``train<N>`` per size, the recipe trained on ids 1-N
+only (its 10 % validation split included) and tested on the same ids 801-1000; run it with ``recipe`` (ids 1-800)
+to pair them by seed. It says whether the recipe is limited by the 800 training recordings.
+
 Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
 (``--make-tree DIR`` only lays out the tree). Writes ``benchmarks/results/nmnist_ablation.md/.json``.
 """
@@ -146,6 +150,8 @@ def main() -> None:
     parser.add_argument("--render", action="store_true", help="only recompute the tables from the results file")
     parser.add_argument("--retest", action="store_true",
                         help="test the last checkpoint of every finished run that lacks it, then the tables")
+    parser.add_argument("--train-ids", type=int, nargs="+", default=[], metavar="N",
+                        help="learning curve: a variant train<N> trained on ids 1-N (N < 800), tested on 801-1000")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
     name = args.name or ("nmnist_dev" if args.dev else "nmnist_ablation")
@@ -160,11 +166,17 @@ def main() -> None:
         return
     root = make_tree(args.workdir / ("N-MNIST-dev" if args.dev else "N-MNIST"), ids)
     extra = [f"--data.init_args.root={root}", f"--data.init_args.cache_dir={args.workdir / 'cache'}", *args.extra]
+    variants = {v: VARIANTS[v] for v in args.variants}
+    for n in args.train_ids:
+        if args.dev or not 10 <= n < len(TEST_IDS[0]):
+            parser.error(f"--train-ids takes sizes in 10..{len(TEST_IDS[0]) - 1} without --dev, got {n}")
+        tree = make_tree(args.workdir / f"N-MNIST-train{n}", (range(1, n + 1), TEST_IDS[1]))
+        variants[f"train{n}"] = [f"--data.init_args.root={tree}"]  # after the common root: this one wins
     command = "python benchmarks/nmnist_ablation.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:] if a != "--resume")
     args.results.mkdir(parents=True, exist_ok=True)
     ab = _ablation()
-    ab.run_all(CONFIG, {v: VARIANTS[v] for v in args.variants}, args.seeds, None, name, extra,
+    ab.run_all(CONFIG, variants, args.seeds, None, name, extra,
                args.workdir / name, args.results, args.checkpoint, args.resume, command)
     add_gap(args.results / f"{name}.json")
     print((args.results / f"{name}.md").read_text())
