@@ -15,7 +15,7 @@ random weights, adapted to 2-channel event frames.
 
 Writes ``benchmarks/results/latency-<device>[-quick].json`` and a Markdown table beside it (rewritten
 after every model, so an interrupted run keeps what it measured), with the load average at the start and end.
-Usage: ``python benchmarks/latency.py [--device cuda] [--backends fp32 bf16 onnx] [--compile] [--quick]``.
+Usage: ``python benchmarks/latency.py [--device cuda] [--backends fp32 bf16 onnx openvino-bf16] [--compile] [--quick]``.
 """
 
 from __future__ import annotations
@@ -210,8 +210,9 @@ def measure_preprocess(prep: Preprocess, repeats: int) -> dict:
 
 
 #: The backends a row can be timed on: PyTorch float32 and bf16 autocast, ONNX Runtime (CPU, float32),
-#: and ``torch.compile`` (float32; compile time in ``first_call_ms``).
-BACKENDS = ("fp32", "bf16", "onnx", "compile")
+#: OpenVINO (CPU; bfloat16 where the CPU has bf16 units) and ``torch.compile`` (float32; compile time in
+#: ``first_call_ms``).
+BACKENDS = ("fp32", "bf16", "onnx", "openvino-bf16", "compile")
 
 
 def _logits(out) -> torch.Tensor:
@@ -231,24 +232,38 @@ def backend_forward(model: torch.nn.Module, clip: torch.Tensor, backend: str, de
             return out.cpu()
 
         return run
-    if backend != "onnx":
+    if backend not in ("onnx", "openvino-bf16"):
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     import warnings
 
-    import onnxruntime as ort
-
     if device.type != "cpu":
-        raise ValueError("the onnx column is measured on the CPU only")
+        raise ValueError(f"the {backend} column is measured on the CPU only")
     path = folder / "model.onnx"
 
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(ClipLogits(model).eval(), (clip,), str(path), dynamo=False, input_names=["clip"],
                           output_names=["logits"], opset_version=17)
+    x = clip.cpu().numpy()
+    if backend == "openvino-bf16":
+        import openvino as ov
+
+        core = ov.Core()
+        if "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+            raise ValueError("this CPU has no bfloat16 units")
+        request = core.compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "bf16", "PERFORMANCE_HINT": "LATENCY",
+                                                         "INFERENCE_NUM_THREADS": torch.get_num_threads()}).create_infer_request()
+
+        def run_ov() -> torch.Tensor:
+            request.infer({0: x})
+            return torch.from_numpy(request.get_output_tensor(0).data.copy())
+
+        return run_ov
+    import onnxruntime as ort
+
     options = ort.SessionOptions()
     options.intra_op_num_threads = torch.get_num_threads()
     session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    x = clip.cpu().numpy()
     return lambda: torch.from_numpy(session.run(None, {"clip": x})[0])
 
 
@@ -392,7 +407,7 @@ def main(argv: list[str] | None = None) -> dict:
     warmup = (5 if cuda else 2) if args.warmup is None else args.warmup
     if args.precision != "fp32" and args.backends is None:
         parser.error("every backend is a column here: use --backends bf16 ... (the first is the reference)")
-    backends = list(args.backends or (["fp32", "bf16"] if cuda else ["fp32", "bf16", "onnx"]))
+    backends = list(args.backends or (["fp32", "bf16"] if cuda else ["fp32", "bf16", "onnx", "openvino-bf16"]))
     if args.compile and "compile" not in backends:
         backends.append("compile")
     out = args.out or default_out(args.device, args.quick)
