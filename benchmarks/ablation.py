@@ -248,7 +248,7 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
     done = {(r["variant"], r["seed"], r.get("fold")) for r in rows}
     payload: dict = {}
     for seed in seeds:
-        for fold in (only_folds or range(folds)) if folds else [None]:
+        for fold in (sorted(set(only_folds or [])) or range(folds)) if folds else [None]:
             for variant, overrides in variants.items():
                 if (variant, seed, fold) in done:
                     continue

@@ -164,12 +164,14 @@ def main() -> None:
     if args.make_tree:
         print(f"N-MNIST tree: {make_tree(args.make_tree, ids)}")
         return
+    if args.train_ids and args.dev:
+        parser.error("--train-ids is a learning curve on the held-out ids 801-1000: leave out --dev")
+    if any(not 10 <= n < len(TEST_IDS[0]) for n in args.train_ids):
+        parser.error(f"--train-ids takes sizes in 10..{len(TEST_IDS[0]) - 1}, got {args.train_ids}")
     root = make_tree(args.workdir / ("N-MNIST-dev" if args.dev else "N-MNIST"), ids)
     extra = [f"--data.init_args.root={root}", f"--data.init_args.cache_dir={args.workdir / 'cache'}", *args.extra]
     variants = {v: VARIANTS[v] for v in args.variants}
     for n in args.train_ids:
-        if args.dev or not 10 <= n < len(TEST_IDS[0]):
-            parser.error(f"--train-ids takes sizes in 10..{len(TEST_IDS[0]) - 1} without --dev, got {n}")
         tree = make_tree(args.workdir / f"N-MNIST-train{n}", (range(1, n + 1), TEST_IDS[1]))
         variants[f"train{n}"] = [f"--data.init_args.root={tree}"]  # after the common root: this one wins
     command = "python benchmarks/nmnist_ablation.py " + " ".join(

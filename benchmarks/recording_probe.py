@@ -54,7 +54,8 @@ def edits(events: np.ndarray, sensor: tuple[int, int], rng: np.random.Generator)
 def window_probs(trained, events: np.ndarray, sensor: tuple[int, int], t0: float, t1: float) -> np.ndarray:
     """``(windows, classes)``: the probabilities of each 2 s window (every 1 s) of ``[t0, t1)``."""
     starts = np.arange(t0, max(t0 + 1, t1 - WINDOW_US + 1), STRIDE_US)
-    return np.stack([predict_recording(trained.model, events, sensor, trained.frames, CLIPS, (s, s + WINDOW_US))
+    return np.stack([predict_recording(trained.model, events, sensor, trained.frames, CLIPS, (s, s + WINDOW_US),
+                                       trained.denoise_us)  # a model trained with the filter sees it here too
                      for s in starts])
 
 
@@ -81,8 +82,9 @@ def main() -> None:
                          "mean_probs": p.mean(0).round(4).tolist(), "windows_per_class": votes.tolist()})
             print(f"{path.name[:36]:36s} {edit:12s} " + " ".join(
                 f"{c} {v}" for c, v in zip(trained.classes, votes, strict=True)), flush=True)
+    ckpt = args.ckpt.resolve()
     payload = {"benchmark": "window predictions of one model on edited recordings", "machine": machine_info(),
-               "checkpoint": str(args.ckpt), "classes": list(trained.classes), "data": args.data.name,
+               "checkpoint": str(ckpt.relative_to(REPO) if ckpt.is_relative_to(REPO) else ckpt), "classes": list(trained.classes), "data": args.data.name,
                "command": f"python benchmarks/recording_probe.py --ckpt CKPT --name {args.name}",
                "rows": rows, "measured_at": time.strftime("%Y-%m-%d %H:%M:%S")}
     write_json(RESULTS / f"{args.name}.json", payload)

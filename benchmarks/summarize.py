@@ -368,9 +368,10 @@ def vit_memorise() -> str | None:
     return "\n".join(lines)
 
 
-def order_sensitivity() -> str | None:
-    md = RESULTS / "order_sensitivity.md"
-    return md.read_text().strip() if md.is_file() else None
+def markdown_file(name: str) -> str | None:
+    """A results file's Markdown as it is (a script that writes its own table)."""
+    md = RESULTS / f"{name}.md"
+    return md.read_text().strip().replace(SHARED_DVS128, "DVS128_ROOT") if md.is_file() else None
 
 
 def accuracy_latency() -> str | None:
@@ -392,11 +393,14 @@ def main() -> None:
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
               ("NMNIST-LEC5", nmnist_lec5), ("ACCURACY-LATENCY", accuracy_latency),
-              ("VIT-MEMORISE", vit_memorise), ("ORDER", order_sensitivity),
+              ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
               ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
               ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")),
-              ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")), ("BINNING", binning), ("STREAMING", streaming),
+              ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")),
+              ("DVS128-WALKING", lambda: ablation("dvs128_walking")),
+              ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
+              ("NMNIST-CURVE", lambda: ablation("nmnist_curve")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()

@@ -294,5 +294,6 @@ def test_denoise_option_filters_every_split_and_is_validated():
     assert np.array_equal(ds.event_transform(ev), background_activity_filter(ev, (32, 24), 5_000))
     assert dm.hparams["denoise_us"] == 5_000
     assert TinyModule(frames=SPEC).make_dataset("train").event_transform is None
-    with pytest.raises(ValueError, match="denoise_us must be > 0"):
-        TinyModule(frames=SPEC, denoise_us=0)
+    for bad in (0, float("inf"), True):
+        with pytest.raises(ValueError, match="denoise_us must be a number of microseconds >= 1"):
+            TinyModule(frames=SPEC, denoise_us=bad)

@@ -77,11 +77,17 @@ def test_bad_input_is_refused_with_the_value():
     ev = make_events([1, 40], [1, 2], [0, 10], [1, 1])
     with pytest.raises(ValueError, match=r"event 1 at \(x=40, y=2\) lies outside the 32x32 sensor"):
         background_activity_filter(ev, (32, 32), 1_000)
-    for bad in (0, -5, float("nan")):
-        with pytest.raises(ValueError, match="filter_us must be > 0"):
+    for bad in (0, 0.4, -5, float("nan"), float("inf"), True):
+        with pytest.raises(ValueError, match="filter_us must be a number of microseconds >= 1"):
             background_activity_mask(ev[:1], (32, 32), bad)
-        with pytest.raises(ValueError, match="filter_us must be > 0"):
+        with pytest.raises(ValueError, match="filter_us must be a number of microseconds >= 1"):
             Denoise((32, 32), bad)
+    with pytest.raises(ValueError, match="sensor_size"):
+        Denoise((0, 32))
+    with pytest.raises(TypeError, match="callables"):
+        Chain(5)
+    live = BackgroundActivityFilter((4, 4))
+    assert live != BackgroundActivityFilter((4, 4)) and live == live  # identity, not an array comparison
     assert background_activity_filter(ev[:0], (32, 32), 1_000).shape == (0,)
 
 
@@ -92,9 +98,16 @@ def test_numpy_input_filter_equals_the_compiled_one():
     for seed in range(3):
         ev = _events(seed, n=5_000, size=(20, 12), duration=1_000_000)
         ev["t"][100:110] = ev["t"][100]  # simultaneous events: array order decides, as in the compiled filter
-        ev = ev[np.argsort(ev["t"], kind="stable")]
         np.testing.assert_array_equal(numpy_input.background_activity_mask(ev, (20, 12), 8_000),
                                       background_activity_mask(ev, (20, 12), 8_000))
+    rng = np.random.default_rng(9)
+    for size in [(1, 1), (2, 3), (5, 1), (4, 4)]:  # every event at a border, many at the same microsecond
+        n = 3_000
+        ev = make_events(rng.integers(0, size[0], n), rng.integers(0, size[1], n), np.sort(rng.integers(0, 20_000, n)),
+                         rng.integers(0, 2, n))
+        for dt in (1, 37.4, 500):
+            np.testing.assert_array_equal(numpy_input.background_activity_mask(ev, size, dt),
+                                          background_activity_mask(ev, size, dt))
     assert numpy_input.background_activity_mask(ev[:0], (20, 12), 8_000).shape == (0,)
 
 

@@ -157,9 +157,10 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
     if len(sensor) != 2:
         raise CheckpointError(f"{path}: {where}['sensor_size'] is {list(sensor)}, expected [width, height]")
     denoise = dm_hp.get("denoise_us")
-    if denoise is not None and not (isinstance(denoise, (int, float)) and math.isfinite(denoise) and denoise > 0):
+    if denoise is not None and (isinstance(denoise, bool) or not isinstance(denoise, (int, float))
+                                or not math.isfinite(denoise) or round(denoise) < 1):
         raise CheckpointError(f"{path}: datamodule_hyper_parameters['denoise_us'] is {denoise!r}, expected a "
-                              "positive number of microseconds or null")
+                              "number of microseconds >= 1 or null")
     return TrainedModel(model=model, classes=classes, frames=frames, sensor_size=(int(sensor[0]), int(sensor[1])),
                         path=str(path), denoise_us=None if denoise is None else float(denoise))
 

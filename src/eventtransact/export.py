@@ -247,6 +247,10 @@ class ExportedModel:
         self.frames: FrameSpec = FrameSpec(**self.meta["frames"])
         self.sensor_size: tuple[int, int] = (int(self.meta["sensor_size"][0]), int(self.meta["sensor_size"][1]))
         self.denoise_us: float | None = self.meta.get("denoise_us")  # absent in files written before the option
+        if self.denoise_us is not None:
+            from eventtransact.events.filters import check_filter_us
+
+            check_filter_us(self.denoise_us, f"{meta}: denoise_us")
         if self.format == "onnx":
             try:
                 import onnxruntime as ort

@@ -115,7 +115,7 @@ def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
     n_clips = int(binning["test_clips"] if n_clips is None else n_clips)
     if t_range is None:
         t_range = (float(events["t"][0]), float(events["t"][-1]) + 1.0) if len(events) else (0.0, 1.0)
-    if meta.get("denoise_us"):
+    if meta.get("denoise_us") is not None:
         events = events[background_activity_mask(events, meta["sensor_size"], float(meta["denoise_us"]))]
     centers = clip_centers(t_range[0], t_range[1], binning, n_clips)
     x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]))

@@ -94,9 +94,13 @@ def _rows(trained, recordings, args, progress) -> Iterator:
                 wins = windows_us(stream.t_start, stream.t_end, args.window_ms * 1e3,
                                   (args.stride_ms or args.window_ms) * 1e3)
                 probs = []
+                events = stream.events  # filtered once for every window (each window's range is given)
+                if trained.denoise_us is not None:
+                    from eventtransact.events.filters import background_activity_filter
+
+                    events = background_activity_filter(events, stream.sensor_size, trained.denoise_us)
                 for a, b in wins:
-                    p = predict_recording(run, stream.events, stream.sensor_size, trained.frames, args.clips, (a, b),
-                                          trained.denoise_us)
+                    p = predict_recording(run, events, stream.sensor_size, trained.frames, args.clips, (a, b))
                     probs.append(p)
                     yield Prediction(name, p, ((a - stream.t_start) / 1e3, (b - stream.t_start) / 1e3))
                 yield Prediction(name, np.mean(probs, axis=0))

@@ -24,7 +24,7 @@ from eventtransact.data.dataset import (
 )
 from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
-from eventtransact.events.filters import Chain, Denoise
+from eventtransact.events.filters import Chain, Denoise, check_filter_us
 
 SPLITS = ("train", "val", "test")
 
@@ -103,8 +103,8 @@ class EventDataModule(L.LightningDataModule):
         self.seed = seed
         self.pin_memory = pin_memory
         self.balanced = balanced
-        if denoise_us is not None and not denoise_us > 0:
-            raise ValueError(f"denoise_us must be > 0 microseconds or null (no filter), got {denoise_us}")
+        if denoise_us is not None:
+            check_filter_us(denoise_us, "denoise_us")  # a number of microseconds >= 1, or null (no filter)
         self.denoise_us = denoise_us
         self.datasets: dict[str, ClipDataset] = {}
 

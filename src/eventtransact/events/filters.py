@@ -2,7 +2,8 @@
 
 A DVS emits background-activity noise: isolated events with no event of the scene around them. The
 filter keeps an event when one of its 8 neighbouring pixels fired within the last ``filter_us``
-microseconds (Delbruck's background-activity filter; tonic's ``Denoise`` keeps the same events). It is
+microseconds (Delbruck's background-activity filter as in jAER; tonic's ``Denoise`` is a variant that looks at
+4 neighbours with a strict ``<`` and lets every event of the first ``filter_time`` through). It is
 causal, so a live stream can run it packet by packet with :class:`BackgroundActivityFilter`, keeping
 the last timestamp of every pixel between packets.
 """
@@ -41,9 +42,11 @@ def _keep(x, y, t, last, filter_us):  # pragma: no cover - compiled
     return keep
 
 
-def _check_filter_us(filter_us: float) -> int:
-    if not (np.isfinite(filter_us) and filter_us > 0):
-        raise ValueError(f"filter_us must be > 0 microseconds, got {filter_us}")
+def check_filter_us(filter_us: float, name: str = "filter_us") -> int:
+    """``filter_us`` as whole microseconds; a bool, a non-finite value or one below 1 us is a ValueError."""
+    if isinstance(filter_us, bool) or not isinstance(filter_us, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(filter_us) and round(filter_us) >= 1):
+        raise ValueError(f"{name} must be a number of microseconds >= 1, got {filter_us!r}")
     return int(round(filter_us))
 
 
@@ -72,7 +75,7 @@ def background_activity_mask(events: np.ndarray, sensor_size: tuple[int, int], f
     """A boolean mask of the events that a neighbour supports: one of the 8 pixels around an event fired
     in the ``filter_us`` microseconds before it (``events`` sorted by time, inside ``sensor_size`` =
     (width, height))."""
-    dt = _check_filter_us(filter_us)
+    dt = check_filter_us(filter_us)
     _check_inside(events, sensor_size)
     return _keep(events["x"], events["y"], events["t"], _fresh_state(sensor_size), dt)
 
@@ -82,7 +85,7 @@ def background_activity_filter(events: np.ndarray, sensor_size: tuple[int, int],
     return events[background_activity_mask(events, sensor_size, filter_us)]
 
 
-@dataclass
+@dataclass(eq=False)
 class BackgroundActivityFilter:
     """The background-activity filter of a live stream: call it on each packet in time order; the last
     timestamp of every pixel is carried from packet to packet, so the packets' union is filtered exactly
@@ -90,13 +93,13 @@ class BackgroundActivityFilter:
 
     sensor_size: tuple[int, int]
     filter_us: float = 10_000.0
-    kept: int = 0
-    seen: int = 0
+    kept: int = field(init=False, default=0)
+    seen: int = field(init=False, default=0)
     _last: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.sensor_size = (int(self.sensor_size[0]), int(self.sensor_size[1]))
-        self._dt = _check_filter_us(self.filter_us)
+        self._dt = check_filter_us(self.filter_us)
         self._last = _fresh_state(self.sensor_size)
 
     def reset(self) -> None:
@@ -113,15 +116,15 @@ class BackgroundActivityFilter:
 
 @dataclass(frozen=True)
 class Denoise:
-    """The background-activity filter as a data module's ``event_transform`` (a whole recording at a time):
-    ``event_transform: {class_path: eventtransact.events.filters.Denoise, init_args: {filter_us: 10000,
-    sensor_size: [128, 128]}}``."""
+    """The background-activity filter of whole recordings as an event transform (``events -> events``); the
+    data modules' ``denoise_us`` option makes one."""
 
-    sensor_size: tuple[int, int] = (128, 128)
+    sensor_size: tuple[int, int]
     filter_us: float = 10_000.0
 
     def __post_init__(self) -> None:
-        _check_filter_us(self.filter_us)
+        _fresh_state(self.sensor_size)  # validates the size
+        check_filter_us(self.filter_us)
 
     def __call__(self, events: np.ndarray) -> np.ndarray:
         return background_activity_filter(events, tuple(self.sensor_size), self.filter_us)
@@ -133,6 +136,11 @@ class Chain:
 
     first: Callable[[np.ndarray], np.ndarray] | None
     then: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        for fn in (self.first, self.then):
+            if fn is not None and not callable(fn):
+                raise TypeError(f"Chain takes event transforms (callables) or None, got {fn!r}")
 
     def __call__(self, events: np.ndarray) -> np.ndarray:
         for fn in (self.first, self.then):
