@@ -5,8 +5,8 @@ The configuration: a VTN with a ViT-Ti spatial encoder at 128x128, ``n = 16`` fr
 depend on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jAER AEDAT 2.0, read in
 chunks) is cut into 10 ms packets once and fed to every mode side by side in one process, recording by
 recording: the backends ``torch`` (float32), ``bf16`` (autocast), ``bf16-weights`` (a bfloat16 copy of the
-model), ``onnx`` (ONNX Runtime), ``openvino`` and ``openvino-bf16`` (OpenVINO in float32 / bfloat16) with the
-embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
+model), ``onnx`` (ONNX Runtime), ``openvino`` and ``openvino-bf16`` (OpenVINO in float32 / bfloat16; the encoder compiled for the
+clip's and the hop's frame counts, ``-dynamic``: once for any count) with the embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
 decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
 time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
 decision, below the hop) and the largest probability difference from ``torch``. ``fastest_exact_enough``
@@ -66,6 +66,7 @@ MODES = (
     ("onnx-1thread", "onnx", True, 1),
     ("openvino", "openvino", True, None),
     ("openvino-bf16", "openvino-bf16", True, None),
+    ("openvino-bf16-dynamic", "openvino-bf16", True, None),
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
@@ -146,6 +147,12 @@ def main() -> None:
         try:
             spec = trained.frames
             base, compiled = backend.removesuffix("+compile"), backend.endswith("+compile")
+            if name.endswith("-dynamic"):  # OpenVINO's encoder compiled once for any frame count
+                from eventtransact.streaming.backends import OpenVinoBackend
+
+                recs[name] = OpenVinoBackend(trained.model, n_frames=spec.n_frames, in_chans=spec.in_chans,
+                                             img_size=spec.img_size, precision="bf16", threads=threads, static=False)
+                continue
             recs[name] = make_backend(base, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
                                       in_chans=spec.in_chans, img_size=spec.img_size, threads=threads, compile=compiled)
         except (ImportError, ValueError) as err:  # a runtime not installed, or bf16 on a CPU without it

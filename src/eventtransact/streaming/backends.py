@@ -195,32 +195,50 @@ class OpenVinoBackend(_ExportedBackend):
     ``precision``: ``f32`` (outputs equal PyTorch's to float32 rounding) or ``bf16`` (OpenVINO's bfloat16
     inference on CPUs with bf16 matrix units: AMX or AVX-512 BF16; outputs differ by bf16 rounding; refused
     elsewhere, where OpenVINO would silently compute in float32). Tuned for latency (one request at a time);
-    ``threads``: its inference threads (default: ``torch.get_num_threads()``).
+    ``threads``: its inference threads (default: ``torch.get_num_threads()``). ``static``: the encoder is compiled
+    for each frame count it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the recogniser
+    then cuts other counts into hop-sized chunks, as for a compiled torch backend) instead of once for any count.
     """
 
     def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
-                 threads: int | None = None, opset: int = 17) -> None:
+                 threads: int | None = None, static: bool = True, opset: int = 17) -> None:
         if precision not in ("f32", "bf16"):
             raise ValueError(f"precision must be 'f32' or 'bf16', got {precision!r}")
         try:
             import openvino as ov
         except ImportError as err:
             raise ImportError(_OV_HINT) from err
-        core = ov.Core()
+        self._core = core = ov.Core()
         if precision == "bf16" and "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
             raise ValueError("the openvino-bf16 backend needs a CPU with bfloat16 units (AMX or AVX-512 BF16); "
                              "use openvino (float32) here")
         self.name = "openvino" + ("-bf16" if precision == "bf16" else "")
+        self.compiled = bool(static)  # the recogniser keeps the encoder to the shapes warm_up compiled
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-openvino-")
-        paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
-                              img_size=img_size, opset=opset)
-        config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
-                  "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
-        self._requests = {name: core.compile_model(str(path), "CPU", config).create_infer_request()
-                          for name, path in paths.items()}
+        self._paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
+                                    img_size=img_size, opset=opset)
+        self._config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
+                        "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
+        self._requests = {name: self._compile(path) for name, path in self._paths.items()
+                          if not (static and name == "embed")}
+        self._embed_by_count: dict[int, object] = {}
+
+    def _compile(self, path: Path, shape: list[int] | None = None):
+        model = self._core.read_model(str(path))
+        if shape is not None:
+            model.reshape(shape)
+        return self._core.compile_model(model, "CPU", self._config).create_infer_request()
+
+    def _request(self, name: str, x: torch.Tensor):
+        if name != "embed" or not self.compiled:
+            return self._requests[name]
+        m = int(x.shape[0])
+        if m not in self._embed_by_count:  # a new frame count: compiled once (warm_up does the stream's two)
+            self._embed_by_count[m] = self._compile(self._paths["embed"], list(x.shape))
+        return self._embed_by_count[m]
 
     def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
-        request = self._requests[name]
+        request = self._request(name, x)
         request.infer({0: x.detach().to("cpu", torch.float32).contiguous().numpy()})
         return torch.from_numpy(request.get_output_tensor(0).data.copy())
 
