@@ -137,7 +137,8 @@ def _ablation():
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--variants", nargs="+", default=["recipe", "lec_paper", "lec_released"], choices=list(VARIANTS))
+    parser.add_argument("--variants", nargs="+", default=None, choices=list(VARIANTS),
+                        help="default: recipe lec_paper lec_released (none with --train-ids)")
     parser.add_argument("--workdir", type=Path, default=REPO / "runs" / "nmnist_ablation")
     parser.add_argument("--make-tree", type=Path, default=None, help="only lay out the N-MNIST tree there")
     parser.add_argument("--results", type=Path, default=RESULTS, help="folder for nmnist_ablation.md/.json")
@@ -170,7 +171,9 @@ def main() -> None:
         parser.error(f"--train-ids takes sizes in 10..{len(TEST_IDS[0]) - 1}, got {args.train_ids}")
     root = make_tree(args.workdir / ("N-MNIST-dev" if args.dev else "N-MNIST"), ids)
     extra = [f"--data.init_args.root={root}", f"--data.init_args.cache_dir={args.workdir / 'cache'}", *args.extra]
-    variants = {v: VARIANTS[v] for v in args.variants}
+    chosen = args.variants if args.variants is not None else ([] if args.train_ids else
+                                                              ["recipe", "lec_paper", "lec_released"])
+    variants = {v: VARIANTS[v] for v in chosen}
     for n in args.train_ids:
         tree = make_tree(args.workdir / f"N-MNIST-train{n}", (range(1, n + 1), TEST_IDS[1]))
         variants[f"train{n}"] = [f"--data.init_args.root={tree}"]  # after the common root: this one wins

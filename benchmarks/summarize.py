@@ -58,13 +58,14 @@ def demo() -> str | None:
             f"unseen recordings (5 clips each, probabilities averaged).{per_class}")
 
 
-def ablation(name: str) -> str | None:
-    """The tables of a ``benchmarks/ablation.py`` results file (without the per-run rows)."""
+def ablation(name: str, runs: bool = False) -> str | None:
+    """The tables of a ``benchmarks/ablation.py`` results file (the per-run rows too with ``runs``)."""
     d = _load(f"{name}.json")
     md = RESULTS / f"{name}.md"
     if not d or "summary" not in d or not md.is_file():
         return None
-    table = md.read_text().split("\n\n", 2)[-1].split("\nPer run:")[0].strip()
+    table = md.read_text().split("\n\n", 2)[-1]
+    table = (table if runs else table.split("\nPer run:")[0]).strip()
     load = d.get("load_average_at_end")
     load_text = f", load average {load[0]:.1f} when it ended" if load else ""
     command = d["command"].replace(SHARED_DVS128, "DVS128_ROOT")  # the developers' copy: users have their own
@@ -398,7 +399,8 @@ def main() -> None:
               ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
               ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")),
               ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")),
-              ("DVS128-WALKING", lambda: ablation("dvs128_walking")),
+              ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
+              ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", lambda: ablation("nmnist_curve")), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
