@@ -570,3 +570,28 @@ def test_accuracy_latency_labels_do_not_overlap():
     close = sorted(h[:3])
     assert all(b - a >= 2.0 * 0.999 for a, b in zip(close, close[1:], strict=False))  # the texts sharing latency: apart
     assert al.label_heights([pts[0], dict(pts[0])], gap=2.0) == [65.0, 63.0]  # equal points: no endless loop
+
+
+def test_ablation_only_folds_are_checked_and_named(tmp_path, capsys):
+    ab = _load("ablation")
+    with pytest.raises(SystemExit):
+        ab.main(["--config", str(ROOT / "configs" / "folder.yaml"), "--only-folds", "6"])  # no --folds
+    with pytest.raises(SystemExit):
+        ab.main(["--config", str(ROOT / "configs" / "folder.yaml"), "--folds", "8", "--only-folds", "8"])
+    assert "--only-folds needs --folds K and folds in 0..K-1" in capsys.readouterr().err
+    rows = [{"variant": "a", "seed": 0, "fold": f, "test_acc": 0.5, "test_macro_acc": 0.5, "rec_acc": 1.0,
+             "rec_macro_acc": 1.0, "windows": True, "fit_seconds": 1.0, "tested_epoch": 0, "grad_norms": None}
+            for f in (6, 7)]
+    md = ab.markdown({"summary": ab.summarize(rows, ["a"], "a", 8), "rows": rows, "folds": 8, "only_folds": [6, 7]})
+    assert "mean over folds 6, 7 of 8 only (not every recording is tested)" in md
+    # a merge keeps the subset and refuses files of another subset
+    base = {"config": "c", "checkpoint": "last", "folds": 8, "only_folds": [6, 7], "overrides": [],
+            "machine": {"cpu": "cpu", "cpu_count": 2, "torch": "t"},
+            "date": "d", "variants": {"a": []}, "summary": {"baseline": "a"}}
+    (tmp_path / "x.json").write_text(json.dumps({**base, "command": "x", "rows": rows[:1]}))
+    (tmp_path / "y.json").write_text(json.dumps({**base, "command": "y", "rows": rows[1:]}))
+    (tmp_path / "z.json").write_text(json.dumps({**base, "command": "z", "rows": [], "only_folds": [1]}))
+    ab.merge(tmp_path, "xy", ["x", "y"])
+    assert json.loads((tmp_path / "xy.json").read_text())["only_folds"] == [6, 7]
+    with pytest.raises(SystemExit, match="differ in 'only_folds'"):
+        ab.merge(tmp_path, "xz", ["x", "z"])
