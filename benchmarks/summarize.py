@@ -369,6 +369,17 @@ def vit_memorise() -> str | None:
     return "\n".join(lines)
 
 
+def nmnist_curve() -> str | None:
+    """The learning curve's tables and its held-out error by number of training ids (800: the recipe's runs)."""
+    text, d = ablation("nmnist_curve"), _load("nmnist_curve.json")
+    if text is None or d is None:
+        return None
+    size = {v: int(v.removeprefix("train")) if v.startswith("train") else 800 for v in d["summary"]["variants"]}
+    errors = ", ".join(f"{size[v]} ids {100 - 100 * e['test_acc'][0]:.1f} %"
+                       for v, e in sorted(d["summary"]["variants"].items(), key=lambda kv: size[kv[0]]))
+    return text + f"\n\nHeld-out error (100 % minus the mean test accuracy) by training ids: {errors}."
+
+
 def markdown_file(name: str) -> str | None:
     """A results file's Markdown as it is (a script that writes its own table)."""
     md = RESULTS / f"{name}.md"
@@ -402,7 +413,7 @@ def main() -> None:
               ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
               ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
-              ("NMNIST-CURVE", lambda: ablation("nmnist_curve")), ("BINNING", binning), ("STREAMING", streaming),
+              ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()
