@@ -58,3 +58,22 @@ def test_model_configs_compose_with_the_data_configs(model: Path) -> None:
         printed = yaml.safe_load(proc.stdout)
         assert printed["model"]["model"]["class_path"] in ("eventtransact.models.VTN",
                                                            "eventtransact.models.VideoClassifier")
+
+
+def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> None:
+    """configs/folder_r3d.yaml after configs/folder.yaml: R3D-18 at 32x32, everything else the folder config's."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / "folder.yaml"),
+                           "--config", str(ROOT / "configs" / "folder_r3d.yaml"), f"--data.init_args.root={tmp_path}",
+                           "--print_config"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    printed, folder = yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / "folder.yaml").read_text())
+    assert printed["model"]["model"] == {"class_path": "eventtransact.models.VideoClassifier",
+                                         "init_args": printed["model"]["model"]["init_args"]}
+    assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
+    frames = printed["data"]["init_args"]["frames"]
+    assert frames["img_size"] == 32 and frames["n_frames"] == folder["data"]["init_args"]["frames"]["n_frames"]
+    assert printed["trainer"]["max_epochs"] == folder["trainer"]["max_epochs"]
+    assert printed["data"]["init_args"]["spatial"]["scale"] == folder["data"]["init_args"]["spatial"]["scale"]
