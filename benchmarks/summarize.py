@@ -145,12 +145,14 @@ def streaming() -> str | None:
               "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
     tol = cfg.get("bf16_rounding", 1e-3)
     bf16 = s.get("fastest_within_bf16_rounding") or _within_bf16(modes, s["machine"].get("torch_threads"), tol)
-    if bf16 and s.get("stream_default", bf16) == bf16:
+    if bf16 and _stream_default(s) == bf16:
         b = modes[bf16]
-        lines.append(f"The fastest mode within bf16 rounding ({tol:g}) that needs no compilation: **{bf16}**, real-time "
+        where = ("has bfloat16 units and OpenVINO is installed (`bf16-weights` there without it)"
+                 if bf16.startswith("openvino") else "has bfloat16 units")
+        lines.append(f"The fastest mode within bf16 rounding ({tol:g}) without `torch.compile`: **{bf16}**, real-time "
                      f"factor {b['real_time_factor']:.1f}, {modes['torch']['latency_median_ms'] / b['latency_median_ms']:.2f}x "
-                     "faster per decision than torch (medians); `eventtransact stream` runs it by default (`--backend auto`) where the CPU "
-                     "has bfloat16 units, and float32 `torch` elsewhere." if "torch" in modes else "")
+                     f"faster per decision than torch (medians); `eventtransact stream` runs it by default (`--backend auto`) "
+                     f"where the CPU {where}, and float32 `torch` elsewhere." if "torch" in modes else "")
     if s.get("fastest"):
         f = modes[s["fastest"]]
         lines.append(f"The fastest of all: **{s['fastest']}**, real-time factor {f['real_time_factor']:.1f}, p95 "
@@ -161,6 +163,16 @@ def streaming() -> str | None:
         lines.append(f"Target (real-time factor >= {t['real_time_factor']:g}, p95 < {t['p95_ms']:g} ms): "
                      + (f"met by {', '.join(t['met_by'])}." if t["met_by"] else "**not met** by any mode."))
     return "\n".join(lines)
+
+
+def _stream_default(s: dict) -> str | None:
+    """What ``eventtransact stream --backend auto`` runs on this machine now (the code decides it, not the
+    benchmark run); the results file's record where the package cannot be imported."""
+    try:
+        from eventtransact.streaming.backends import resolve_backend
+    except ImportError:
+        return s.get("stream_default")
+    return resolve_backend("auto", "cpu")
 
 
 def _within_bf16(modes: dict, threads: int | None, tol: float) -> str | None:

@@ -189,7 +189,12 @@ def test_auto_backend_is_bf16_weights_only_where_bf16_is_native(monkeypatch):
 
     assert backends.resolve_backend("onnx", "cpu") == "onnx"  # a named backend is kept
     monkeypatch.setattr(backends, "native_bf16", lambda device: True)
-    assert backends.resolve_backend("auto", "cpu") == "bf16-weights"
+    real_find_spec = backends.importlib.util.find_spec
+    monkeypatch.setattr(backends.importlib.util, "find_spec", lambda name: None if name == "openvino" else real_find_spec(name))
+    assert backends.resolve_backend("auto", "cpu") == "bf16-weights"  # no OpenVINO
+    monkeypatch.setattr(backends.importlib.util, "find_spec", lambda name: object() if name == "openvino" else real_find_spec(name))
+    assert backends.resolve_backend("auto", "cpu") == "openvino-bf16"
+    assert backends.resolve_backend("auto", "cuda") == "bf16-weights"  # OpenVINO runs on the CPU here
     monkeypatch.setattr(backends, "native_bf16", lambda device: False)
     assert backends.resolve_backend("auto", "cpu") == "torch"
     assert backends.native_bf16("meta") is False
@@ -574,14 +579,15 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
         assert [d["label"] for d in onnx] == [d["label"] for d in lines]
         assert max(abs(a["probs"][c] - b["probs"][c]) for a, b in zip(onnx, lines, strict=True) for c in a["probs"]) < 1e-4
         assert "backend onnx" in capsys.readouterr().err
-    # the default (auto): bf16-weights where the CPU has bfloat16 units, float32 torch elsewhere; named in the summary
-    from eventtransact.streaming.backends import native_bf16
+    # the default (auto): openvino-bf16 or bf16-weights where the CPU has bfloat16 units, float32 torch elsewhere;
+    # named in the summary
+    from eventtransact.streaming.backends import resolve_backend
 
     out_auto = tmp_path / "auto.jsonl"
     assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), "--output",
                  str(out_auto), "--hop-ms", "100", "--smooth", "2"]) == 0
     auto = [json.loads(line) for line in out_auto.read_text().splitlines()]
-    assert f"backend {'bf16-weights' if native_bf16('cpu') else 'torch'}" in capsys.readouterr().err
+    assert f"backend {resolve_backend('auto', 'cpu')}" in capsys.readouterr().err
     assert len(auto) == len(lines)
     assert max(abs(a["probs"][c] - b["probs"][c]) for a, b in zip(auto, lines, strict=True) for c in a["probs"]) < 0.05
     # a bad hop is a clear error, not a traceback

@@ -16,8 +16,9 @@ from typing import TextIO
 from eventtransact.commands import checks
 from eventtransact.commands.errors import UserError
 
-#: The command's default backend: ``bf16-weights`` where the CPU (or GPU) computes in bfloat16 natively, the
-#: fastest one within bf16 rounding of float32 in benchmarks/streaming.py; ``torch`` (float32) elsewhere.
+#: The command's default backend: where the CPU (or GPU) computes in bfloat16 natively, ``openvino-bf16`` (a CPU with
+#: OpenVINO installed; the fastest one within bf16 rounding of float32 in benchmarks/streaming.py) or ``bf16-weights``;
+#: ``torch`` (float32) elsewhere.
 DEFAULT_BACKEND = "auto"
 
 
@@ -59,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="where the model runs: torch (float32, the model as trained), bf16 (bfloat16 autocast), "
                         "bf16-weights (a bfloat16 copy of the model), onnx (ONNX Runtime), openvino or openvino-bf16 "
                         "(OpenVINO in float32 or bfloat16; the openvino extra); default auto: "
-                        "bf16-weights where the CPU has bfloat16 units, torch elsewhere (the summary names the one used; "
+                        "openvino-bf16 where the CPU has bfloat16 units and OpenVINO is installed, else bf16-weights "
+                        "there, torch elsewhere (the summary names the one used; "
                         "benchmarks/streaming.py compares them)")
     parser.add_argument("--compile", action="store_true",
                         help="compile a torch backend with torch.compile (TorchInductor, weights frozen): seconds of "

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import importlib.util
 import tempfile
 import warnings
 from pathlib import Path
@@ -33,8 +34,9 @@ from eventtransact.models.logits import ClipLogits
 __all__ = ["BACKENDS", "Backend", "OnnxBackend", "OpenVinoBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
 
 BACKENDS = ("torch", "bf16", "bf16-weights", "onnx", "openvino", "openvino-bf16")
-#: ``auto`` (``eventtransact stream``'s default): ``bf16-weights`` where the device computes in bfloat16 natively (the
-#: fastest backend within bf16 rounding of float32 in ``benchmarks/streaming.py``), ``torch`` elsewhere.
+#: ``auto`` (``eventtransact stream``'s default): where the device computes in bfloat16 natively, ``openvino-bf16`` on a
+#: CPU with OpenVINO installed (the fastest backend within bf16 rounding of float32 in ``benchmarks/streaming.py``)
+#: and ``bf16-weights`` otherwise; ``torch`` elsewhere.
 AUTO = "auto"
 _ORT_HINT = "the onnx backend needs ONNX Runtime: pip install onnxruntime (or the package's 'export' extra)"
 _OV_HINT = "the openvino backends need OpenVINO: pip install openvino (or the package's 'openvino' extra)"
@@ -261,7 +263,11 @@ def resolve_backend(name: str, device: torch.device | str) -> str:
     """``name`` with ``auto`` replaced by the backend it stands for on ``device`` (see :data:`AUTO`)."""
     if name != AUTO:
         return name
-    return "bf16-weights" if native_bf16(device) else "torch"
+    if not native_bf16(device):
+        return "torch"
+    if torch.device(device).type == "cpu" and importlib.util.find_spec("openvino") is not None:
+        return "openvino-bf16"
+    return "bf16-weights"
 
 
 def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
