@@ -84,12 +84,14 @@ def test_latency_writes_json_and_markdown(latency_json):
     payload = _check_latency(latency_json, ["vtn/vit_tiny_patch16_224@32", "r3d_18@32"])
     assert payload["settings"]["n_frames"] == 4
     assert payload["results"]["r3d_18@32"]["params"] == pytest.approx(33.16e6, rel=1e-3)
-    assert payload["settings"]["backends"] == ["fp32", "bf16", "onnx"]  # every backend a column, one run
+    assert payload["settings"]["backends"] == ["fp32", "bf16", "onnx", "openvino-bf16"]  # every backend a column, one run
     for row in payload["results"].values():
-        fp32, bf16, onnx = (row["backends"][b] for b in ("fp32", "bf16", "onnx"))
+        fp32, bf16, onnx, ov = (row["backends"][b] for b in ("fp32", "bf16", "onnx", "openvino-bf16"))
         assert fp32["forward_ms"] == row["forward_ms"] and "max_abs_logit_diff" not in fp32
         assert bf16["forward_ms"] > 0 and bf16["max_abs_logit_diff"] < 0.5  # bf16 rounding
         assert onnx["forward_ms"] > 0 and onnx["max_abs_logit_diff"] < 1e-3  # float32 rounding
+        if "error" not in ov:  # OpenVINO not installed, or a CPU without bf16 units: the cell says so
+            assert ov["forward_ms"] > 0 and ov["max_abs_logit_diff"] < 0.5
     assert "| bf16 forward ms | onnx forward ms |" in latency_json.with_suffix(".md").read_text()
     assert len(payload["load_average_at_start"]) == 3
     rec = payload["recording"]
