@@ -246,13 +246,9 @@ def backend_forward(model: torch.nn.Module, clip: torch.Tensor, backend: str, de
                           output_names=["logits"], opset_version=17)
     x = clip.cpu().numpy()
     if backend == "openvino-bf16":
-        import openvino as ov
+        from eventtransact.streaming.backends import openvino_core, openvino_request
 
-        core = ov.Core()
-        if "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
-            raise ValueError("this CPU has no bfloat16 units")
-        request = core.compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "bf16", "PERFORMANCE_HINT": "LATENCY",
-                                                         "INFERENCE_NUM_THREADS": torch.get_num_threads()}).create_infer_request()
+        request = openvino_request(openvino_core("bf16"), path, "bf16")
 
         def run_ov() -> torch.Tensor:
             request.infer({0: x})

@@ -53,9 +53,10 @@ def edits(events: np.ndarray, sensor: tuple[int, int], rng: np.random.Generator)
 
 def window_probs(trained, events: np.ndarray, sensor: tuple[int, int], t0: float, t1: float) -> np.ndarray:
     """``(windows, classes)``: the probabilities of each 2 s window (every 1 s) of ``[t0, t1)``."""
+    if trained.denoise_us is not None:  # a model trained with the filter sees it here too (once, not per window)
+        events = background_activity_filter(events, sensor, trained.denoise_us)
     starts = np.arange(t0, max(t0 + 1, t1 - WINDOW_US + 1), STRIDE_US)
-    return np.stack([predict_recording(trained.model, events, sensor, trained.frames, CLIPS, (s, s + WINDOW_US),
-                                       trained.denoise_us)  # a model trained with the filter sees it here too
+    return np.stack([predict_recording(trained.model, events, sensor, trained.frames, CLIPS, (s, s + WINDOW_US))
                      for s in starts])
 
 

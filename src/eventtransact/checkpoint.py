@@ -7,7 +7,6 @@ cannot run code (:func:`read_checkpoint`).
 
 from __future__ import annotations
 
-import math
 import pathlib
 import pickle
 import re
@@ -157,10 +156,14 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
     if len(sensor) != 2:
         raise CheckpointError(f"{path}: {where}['sensor_size'] is {list(sensor)}, expected [width, height]")
     denoise = dm_hp.get("denoise_us")
-    if denoise is not None and (isinstance(denoise, bool) or not isinstance(denoise, (int, float))
-                                or not math.isfinite(denoise) or round(denoise) < 1):
-        raise CheckpointError(f"{path}: datamodule_hyper_parameters['denoise_us'] is {denoise!r}, expected a "
-                              "number of microseconds >= 1 or null")
+    if denoise is not None:
+        from eventtransact.events.filters import check_filter_us
+
+        try:
+            check_filter_us(denoise, "denoise_us")
+        except ValueError:
+            raise CheckpointError(f"{path}: datamodule_hyper_parameters['denoise_us'] is {denoise!r}, expected a "
+                                  "number of microseconds >= 1 or null") from None
     return TrainedModel(model=model, classes=classes, frames=frames, sensor_size=(int(sensor[0]), int(sensor[1])),
                         path=str(path), denoise_us=None if denoise is None else float(denoise))
 

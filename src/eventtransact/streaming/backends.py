@@ -191,6 +191,34 @@ class OnnxBackend(_ExportedBackend):
         return torch.from_numpy(out)
 
 
+def openvino_core(precision: str = "f32"):
+    """An OpenVINO ``Core`` that can run ``precision`` (``f32``, or ``bf16`` on a CPU with bf16 units: AMX or
+    AVX-512 BF16, refused elsewhere, where OpenVINO would silently compute in float32)."""
+    if precision not in ("f32", "bf16"):
+        raise ValueError(f"precision must be 'f32' or 'bf16', got {precision!r}")
+    try:
+        import openvino as ov
+    except ImportError as err:
+        raise ImportError(_OV_HINT) from err
+    core = ov.Core()
+    if precision == "bf16" and "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+        raise ValueError("the openvino-bf16 backend needs a CPU with bfloat16 units (AMX or AVX-512 BF16); "
+                         "use openvino (float32) here")
+    return core
+
+
+def openvino_request(core, path: Path, precision: str, threads: int | None = None, shape: list[int] | None = None):
+    """An inference request of the ONNX file ``path`` compiled by ``core`` for the CPU at ``precision``, tuned for
+    latency (one request at a time) on ``threads`` threads (default ``torch.get_num_threads()``); ``shape``: its input
+    fixed to that shape (static) instead of the file's."""
+    model = core.read_model(str(path))
+    if shape is not None:
+        model.reshape(shape)
+    config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
+              "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
+    return core.compile_model(model, "CPU", config).create_infer_request()
+
+
 class OpenVinoBackend(_ExportedBackend):
     """The same exported parts compiled by OpenVINO for the CPU (needs ``openvino``, the ``openvino`` extra).
 
@@ -204,32 +232,19 @@ class OpenVinoBackend(_ExportedBackend):
 
     def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
                  threads: int | None = None, static: bool = True, opset: int = 17) -> None:
-        if precision not in ("f32", "bf16"):
-            raise ValueError(f"precision must be 'f32' or 'bf16', got {precision!r}")
-        try:
-            import openvino as ov
-        except ImportError as err:
-            raise ImportError(_OV_HINT) from err
-        self._core = core = ov.Core()
-        if precision == "bf16" and "BF16" not in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
-            raise ValueError("the openvino-bf16 backend needs a CPU with bfloat16 units (AMX or AVX-512 BF16); "
-                             "use openvino (float32) here")
+        self._core = openvino_core(precision)
+        self._precision, self._threads = precision, threads
         self.name = "openvino" + ("-bf16" if precision == "bf16" else "")
         self.compiled = bool(static)  # the recogniser keeps the encoder to the shapes warm_up compiled
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-openvino-")
         self._paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
                                     img_size=img_size, opset=opset)
-        self._config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
-                        "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
         self._requests = {name: self._compile(path) for name, path in self._paths.items()
                           if not (static and name == "embed")}
         self._embed_by_count: dict[int, object] = {}
 
     def _compile(self, path: Path, shape: list[int] | None = None):
-        model = self._core.read_model(str(path))
-        if shape is not None:
-            model.reshape(shape)
-        return self._core.compile_model(model, "CPU", self._config).create_infer_request()
+        return openvino_request(self._core, path, self._precision, self._threads, shape)
 
     def _request(self, name: str, x: torch.Tensor):
         if name != "embed" or not self.compiled:
