@@ -291,9 +291,29 @@ def test_denoise_option_filters_every_split_and_is_validated():
     dm = TinyModule(frames=SPEC, batch_size=2, denoise_us=5_000, make_twin=False)
     ds = dm.make_dataset("test")
     ev = synthetic_stream(0).events
-    assert np.array_equal(ds.event_transform(ev), background_activity_filter(ev, (32, 24), 5_000))
+    assert ds.event_transform is None  # filtered window by window
+    assert np.array_equal(ds.window_filter(ev), background_activity_filter(ev, (32, 24), 5_000))
     assert dm.hparams["denoise_us"] == 5_000
-    assert TinyModule(frames=SPEC).make_dataset("train").event_transform is None
+    plain = TinyModule(frames=SPEC).make_dataset("train")
+    assert plain.event_transform is None and plain.window_filter is None
     for bad in (0, float("inf"), True):
         with pytest.raises(ValueError, match="denoise_us must be a number of microseconds >= 1"):
             TinyModule(frames=SPEC, denoise_us=bad)
+
+
+@pytest.mark.parametrize("train", [True, False])
+def test_windowed_denoise_equals_filtering_the_whole_recording(train):
+    from eventtransact.events.filters import Denoise
+
+    kw = dict(train=train, seed=5, twin=EventAugment(rho_scale=(0.5, 2.0), drop_prob=0.5), n_clips=3)
+    dense = [Recording(partial(synthetic_stream, i, 60_000), i % 3, f"r{i}") for i in range(4)]
+    whole = ClipDataset(dense, (32, 24), SPEC, event_transform=Denoise((32, 24), 20_000), **kw)
+    windowed = ClipDataset(dense, (32, 24), SPEC, denoise_us=20_000, **kw)
+    assert windowed.window_filter is not None and windowed.event_transform is None
+    for item in ([(0, i) for i in range(4)] + [(3, 1)] if train else range(4)):
+        a, b = whole[item], windowed[item]
+        assert a.keys() == b.keys()
+        for key in a:
+            va, vb = a[key], b[key]
+            assert torch.equal(va, vb) if isinstance(va, torch.Tensor) else va == vb, key
+        assert a["clip"].sum() > 0

@@ -24,7 +24,7 @@ from eventtransact.data.dataset import (
 )
 from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
-from eventtransact.events.filters import Chain, Denoise, check_filter_us
+from eventtransact.events.filters import check_filter_us
 
 SPLITS = ("train", "val", "test")
 
@@ -155,14 +155,9 @@ class EventDataModule(L.LightningDataModule):
             view_aug=self.view_aug,
             spatial=self.spatial,
             n_clips=self.test_clips if split == "test" else self.val_clips,
-            event_transform=self._events_before_binning(),
+            event_transform=self.event_transform,
+            denoise_us=self.denoise_us,
         )
-
-    def _events_before_binning(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        """The background-activity filter (``denoise_us``), then the user's ``event_transform``."""
-        if self.denoise_us is None:
-            return self.event_transform
-        return Chain(Denoise(self.sensor_size, self.denoise_us), self.event_transform)
 
     def _world(self) -> tuple[int, int]:
         trainer = getattr(self, "trainer", None)

@@ -19,6 +19,7 @@ from eventtransact.data.augment import warp_events
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.transforms import NO_AUGMENT, EventAugment, FrameSpec, SpatialAugment, make_clip
 from eventtransact.events import EventStream, validate_events
+from eventtransact.events.filters import Chain, Denoise
 
 
 @dataclass(frozen=True)
@@ -91,12 +92,19 @@ class ClipDataset(ClipSampling):
         sensor_size: tuple[int, int],
         spec: FrameSpec,
         event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
+        denoise_us: float | None = None,
         **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
-        self.event_transform = event_transform  # e.g. tonic.transforms.Denoise: events -> events, before binning
         self.recordings = list(recordings)
         self.sensor_size = (int(sensor_size[0]), int(sensor_size[1]))
+        # The background-activity filter, then the user's transform. Alone, the filter runs on the events of
+        # each window from ``denoise_us`` before it (exact: an event's support lies in that span), not on the
+        # whole recording for every item; with a user transform both run on the whole recording, in order.
+        denoise = Denoise(self.sensor_size, denoise_us) if denoise_us is not None else None
+        self.window_filter = denoise if event_transform is None else None
+        self.event_transform = event_transform if denoise is None or event_transform is None \
+            else Chain(denoise, event_transform)
 
     def __len__(self) -> int:
         return len(self.recordings)
@@ -107,12 +115,13 @@ class ClipDataset(ClipSampling):
         stream = rec.load()
         events = stream.events if self.event_transform is None else validate_events(
             self.event_transform(stream.events), self.sensor_size, f"{rec.name} after event_transform")
+        window = self._window if self.window_filter is not None else _slice_time
         t0, t1 = rec.t_range if rec.t_range is not None else (stream.t_start, stream.t_end)
         spec = self.spec
         out = {"label": rec.label, "index": index}
         if not self.train:
             centers = uniform_clip_centers(t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us, self.n_clips)
-            ev = _slice_time(events, centers.min() - spec.rho_us / 2, centers.max() + spec.rho_us / 2)
+            ev = window(events, centers.min() - spec.rho_us / 2, centers.max() + spec.rho_us / 2)
             frames = make_clip(ev, self.sensor_size, centers.reshape(-1), spec)
             out["clip"] = frames.reshape(self.n_clips, spec.n_frames, *frames.shape[1:])
             out["centers_us"] = torch.from_numpy(centers)  # (n_clips, n)
@@ -124,7 +133,7 @@ class ClipDataset(ClipSampling):
         for key, aug, params in self.views(rng):
             rho = spec.rho_us * params["rho_scale"]
             lo, hi = centers[0] - rho / 2, centers[-1] + rho / 2
-            ev = _slice_time(events, lo, hi)
+            ev = window(events, lo, hi)
             n_before = ev.shape[0]
             if aug is not None:
                 ev = EventAugment.apply(ev, params, self.sensor_size, (lo, hi), rng)
@@ -138,6 +147,11 @@ class ClipDataset(ClipSampling):
             out[key] = make_clip(ev, self.sensor_size, centers, spec, rho_us=rho, spatial=frame_spatial)
             out[f"{key}_rho_us"] = float(rho)
         return out
+
+    def _window(self, events: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        """The filtered events with ``lo <= t < hi``: the filter run on ``[lo - denoise_us, hi)``."""
+        f = self.window_filter
+        return _slice_time(f(_slice_time(events, lo - f.filter_us, hi)), lo, hi)
 
 
 class EpochSampler(DistributedSampler):

@@ -381,6 +381,10 @@ class NEPICKitchensDataModule(EventDataModule):
         **kwargs,
     ) -> None:
         super().__init__(root=root, frames=frames, **kwargs)
+        for name in ("denoise_us", "event_transform"):
+            if getattr(self, name) is not None:
+                raise ValueError(f"{type(self).__name__}: {name} filters events, and N-EPIC Kitchens ships voxel "
+                                 f"grids, not events; leave {name} unset")
         if frames.in_chans != 3:
             raise ValueError(
                 f"N-EPIC voxel grids have 3 temporal bins, used as the 3 input channels: set frames.in_chans: 3 "
