@@ -237,11 +237,9 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     """
     if ckpt not in ("best", "last"):
         raise ValueError(f"ckpt must be 'best' or 'last', got {ckpt!r}")
-    logs = logger_folder(args, cwd)
-    started, t0 = time.time() - 1.0, time.perf_counter()  # 1 s of slack for coarse file times
-    _cli(["fit", *args], cwd)
+    t0 = time.perf_counter()
+    run_dir = fit_only(args, cwd=cwd)
     fit_s = time.perf_counter() - t0
-    run_dir = fit_run_folder(logs, started)
     from eventtransact.checkpoint import read_checkpoint
 
     tested = run_dir / "checkpoints" / f"{ckpt}.ckpt"
@@ -257,6 +255,14 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
             out[f"also_{other}"] = {**evaluate_checkpoint(args, path, cwd=cwd),
                                     "tested_epoch": int(read_checkpoint(path)["epoch"])}
     return out
+
+
+def fit_only(args: list[str], *, cwd: Path | None = None) -> Path:
+    """``eventtransact fit ARGS`` in a child process; its run folder (the one its logger folder's ``LATEST`` names)."""
+    logs = logger_folder(args, cwd)
+    started = time.time() - 1.0  # 1 s of slack for coarse file times
+    _cli(["fit", *args], cwd)
+    return fit_run_folder(logs, started)
 
 
 def evaluate_checkpoint(args: list[str], ckpt_path: str | Path, *, cwd: Path | None = None) -> dict:

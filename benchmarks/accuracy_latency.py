@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-from _support import fit_then_test, machine_info, mean_sd, ms_stats, time_call, write_json
+from _support import fit_only, fit_then_test, machine_info, mean_sd, ms_stats, time_call, write_json
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "accuracy_latency"
@@ -63,12 +63,14 @@ def _module(name: str):
 # --------------------------------------------------------------------------------------------------
 # latency of a trained model
 
+CPU_BACKENDS = ("fp32", "onnx", "openvino-bf16")  # benchmarks/latency.py's backends, timed side by side
+
 
 def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, warmup: int = 3,
                     device: str = "cpu") -> dict:
     """Preprocessing + forward of one clip at batch size 1 on the trained model of ``ckpt`` (float32
-    PyTorch, and ONNX Runtime on the CPU where it runs; bf16 autocast on CUDA); the clip is the centred
-    one of ``recording``."""
+    PyTorch; on the CPU also ONNX Runtime and OpenVINO bf16 where they run; bf16 autocast on CUDA); the clip
+    is the centred one of ``recording``."""
     import tempfile
 
     import numpy as np
@@ -93,7 +95,7 @@ def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, 
     dev = torch.device(device)
     clip, model = preprocess().to(dev), trained.model.to(dev)
     with tempfile.TemporaryDirectory(prefix="acc-lat-") as tmp:
-        for backend in ("fp32", "onnx") if dev.type == "cpu" else ("fp32", "bf16"):
+        for backend in CPU_BACKENDS if dev.type == "cpu" else ("fp32", "bf16"):
             try:
                 run = latency.backend_forward(model, clip, backend, dev, Path(tmp))
                 out.update({f"{backend}_{k}": v for k, v in
@@ -105,6 +107,26 @@ def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, 
     out["input"] = [spec.n_frames, spec.in_chans, spec.img_size, spec.img_size]
     out["device"] = device
     return out
+
+
+def point_args(dataset: str, model: str, seed: int, save_dir: Path, tag: str, root_args: list[str], *,
+               quick: bool = False, device: str = "cpu", paper: bool = False) -> list[str]:
+    """The ``eventtransact fit``/``test`` options of one point: its two configs, its run folder ``save_dir/tag``,
+    its seed and data (``root_args``), and the options of ``--quick``, ``--device`` and ``--paper-size``."""
+    return ["--config", str(CONFIGS / f"{dataset}.yaml"), "--config", str(CONFIGS / "models" / f"{model}.yaml"),
+            f"--trainer.logger.init_args.save_dir={save_dir}", f"--trainer.logger.init_args.name={tag}",
+            "--trainer.enable_progress_bar=false", f"--seed_everything={seed}", *root_args,
+            *(QUICK_DATA if quick else []), *(["--trainer.accelerator=gpu"] if device == "cuda" else []),
+            *(paper_size(dataset, model) if paper else [])]
+
+
+def root_options(dataset: str, root: Path, workdir: Path) -> list[str]:
+    """The data options of ``dataset`` read from ``root`` (N-MNIST's event cache under ``workdir``)."""
+    return [f"--data.init_args.root={root}", *([f"--data.init_args.cache_dir={workdir / 'cache'}"]
+                                                if dataset == "nmnist" else [])]
+
+
+TIMING_FIT = ["--trainer.max_epochs=1", "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1"]
 
 
 def paper_size(dataset: str, model: str) -> list[str]:
@@ -137,6 +159,7 @@ def summarize(rows: list[dict], latencies: dict) -> list[dict]:
                        "acc_mean": mean, "acc_sd": sd, "accs": accs, "latency_ms": lat.get("total_ms"),
                        "fp32_forward_ms": lat.get("fp32_forward_ms"), "onnx_forward_ms": lat.get("onnx_forward_ms"),
                        "bf16_forward_ms": lat.get("bf16_forward_ms"),
+                       "openvino_bf16_forward_ms": lat.get("openvino-bf16_forward_ms"),
                        "params_M": lat.get("params_M"),
                        "fit_s_mean": statistics.mean(r["fit_seconds"] for r in rows if (r["dataset"], r["model"]) == key)})
     for p in points:
@@ -157,17 +180,20 @@ def markdown(payload: dict) -> str:
         f"{payload['load_average_at_start'][0]:.2f} at the start, {payload['load_average_at_end'][0]:.2f} at the end. "
         f"Command: `{payload['command']}`. Test accuracy: mean ± sd over the seeds (best checkpoint on validation); "
         f"latency: preprocessing + float32 forward of one clip, batch size 1, median, on the {dev.upper()}; "
-        f"{'ONNX Runtime' if dev == 'cpu' else 'bf16 autocast'} beside it. "
+        f"{'ONNX Runtime and OpenVINO bf16 (exported ONNX, bf16 matrix units; `-` where the CPU has none)' if dev == 'cpu' else 'bf16 autocast'} beside it. "
         "Pareto: no other model of the data set is both faster and more accurate.",
         *([f"Latencies timed again by `--latency-only` on {t['date']}, load average {t['load_average_at_start'][0]:.2f} "
            f"at its start, {t['load_average_at_end'][0]:.2f} at its end (the trainings had shared the CPU)."]
           if (t := payload.get("latency_timed")) else []),
+        *([f"Timed on a one-batch fit of the point's configs (its trained checkpoints were deleted; the latency does "
+           f"not depend on the weights): {', '.join(payload['latencies_untrained'])}."]
+          if payload.get("latencies_untrained") else []),
         *([f"Runs replaced by a later file's (`--supersede`): {'; '.join(payload['superseded'])}."]
           if payload.get("superseded") else []),
         "",
         f"| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward {second.upper()} ms | "
-        "params (M) | fit s | Pareto |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|:---:|",
+        + ("forward OpenVINO bf16 ms | " if dev == "cpu" else "") + "params (M) | fit s | Pareto |",
+        "|---|---|---:|---:|---:|---:|---:|" + ("---:|" if dev == "cpu" else "") + "---:|---:|:---:|",
     ]
 
     def f(v, d=1):
@@ -176,6 +202,7 @@ def markdown(payload: dict) -> str:
     for p in payload["points"]:
         lines.append(f"| {p['dataset']} | {p['label']} | {p['seeds']} | {p['acc_mean']:.1f} ± {p['acc_sd']:.1f} | "
                      f"{f(p['latency_ms'])} | {f(p['fp32_forward_ms'])} | {f(p.get(f'{second}_forward_ms'))} | "
+                     + (f"{f(p.get('openvino_bf16_forward_ms'))} | " if dev == "cpu" else "") +
                      f"{f(p['params_M'])} | {p['fit_s_mean']:.0f} | {'yes' if p['pareto'] else ''} |")
     return "\n".join(lines) + "\n"
 
@@ -334,14 +361,12 @@ def main(argv: list[str] | None = None) -> dict:
     data_root = {"synthetic": args.workdir / ("synthetic-quick" if args.quick else "synthetic")}
     if args.latency_only:
         if "nmnist" in datasets:
-            data_root["nmnist"] = args.nmnist_root or args.workdir / "N-MNIST"
-        payload = retime(out_json, data_root, quick=args.quick, device=args.device)
+            data_root["nmnist"] = args.nmnist_root or _module("nmnist_ablation").make_tree(args.workdir / "N-MNIST")
+        payload = retime(out_json, data_root, args.workdir, quick=args.quick, device=args.device)
         return finish(payload, args.results, name, out_json)
-    roots = {"synthetic": [f"--data.init_args.root={data_root['synthetic']}"]}
     if "nmnist" in datasets:
         data_root["nmnist"] = args.nmnist_root or _module("nmnist_ablation").make_tree(args.workdir / "N-MNIST")
-        roots["nmnist"] = [f"--data.init_args.root={data_root['nmnist']}",
-                           f"--data.init_args.cache_dir={args.workdir / 'cache'}"]
+    roots = {d: root_options(d, r, args.workdir) for d, r in data_root.items()}
     payload: dict = {}
     for dataset in datasets:
         for seed in seeds:
@@ -349,12 +374,8 @@ def main(argv: list[str] | None = None) -> dict:
                 if (dataset, model, seed) in done:
                     continue
                 tag = f"{dataset}_{model}_s{seed}"
-                fit_args = ["--config", str(CONFIGS / f"{dataset}.yaml"), "--config", str(CONFIGS / "models" / f"{model}.yaml"),
-                            f"--trainer.logger.init_args.save_dir={args.workdir / name}",
-                            f"--trainer.logger.init_args.name={tag}", "--trainer.enable_progress_bar=false",
-                            f"--seed_everything={seed}", *roots[dataset], *(QUICK_DATA if args.quick else []),
-                            *(["--trainer.accelerator=gpu"] if args.device == "cuda" else []),
-                            *(paper_size(dataset, model) if args.paper_size else [])]
+                fit_args = point_args(dataset, model, seed, args.workdir / name, tag, roots[dataset], quick=args.quick,
+                                      device=args.device, paper=args.paper_size)
                 run = {"dataset": dataset, "model": model, "seed": seed, **fit_then_test(fit_args, cwd=REPO)}
                 rows.append(run)
                 key = f"{dataset}/{model}"
@@ -400,14 +421,18 @@ def merge(files: list[Path], out_json: Path, supersede: bool = False) -> dict:
             seen[key] = f
             by_key[key] = r
     rows = list(by_key.values())
+    untrained = set()
     for _f, pay in payloads_files:  # files timed again on an idle machine first
         for k, v in pay["latencies"].items():
+            if k not in latencies and k in pay.get("latencies_untrained", []):
+                untrained.add(k)
             latencies.setdefault(k, v)
     rows.sort(key=lambda r: (r["dataset"], r["seed"]))
     payload = {"command": " + ".join(p["command"] for p in payloads), "machine": payloads[0]["machine"],
                "device": payloads[0].get("device", "cpu"),
                "date": max(p["date"] for p in payloads), "merged_from": [str(f.name) for f in files],
                **({"superseded": superseded} if superseded else {}),
+               **({"latencies_untrained": sorted(untrained)} if untrained else {}),
                **({"latency_timed": timed[0]} if (timed := [p["latency_timed"] for _f, p in payloads_files
                                                               if "latency_timed" in p]) else {}),
                "load_average_at_start": payloads[0]["load_average_at_start"],
@@ -421,9 +446,11 @@ def merge(files: list[Path], out_json: Path, supersede: bool = False) -> dict:
     return payload
 
 
-def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False, device: str = "cpu") -> dict:
-    """Every point of ``out_json`` timed again on the checkpoint of its lowest seed whose run folder is still
-    there (the latency does not depend on the weights), with the load average around the timing; the file is rewritten."""
+def retime(out_json: Path, data_root: dict[str, Path], workdir: Path, *, quick: bool = False,
+           device: str = "cpu") -> dict:
+    """Every point of ``out_json`` timed again on the checkpoint of its lowest seed that is still there, with the
+    load average around the timing; the file is rewritten. The latency does not depend on the weights: a point
+    whose checkpoints are all gone is timed on a one-batch fit of its two configs (under ``workdir/timing``)."""
     if not out_json.is_file():
         raise SystemExit(f"--latency-only: no results file {out_json}; run the trainings first")
     payload = json.loads(out_json.read_text())
@@ -437,10 +464,16 @@ def retime(out_json: Path, data_root: dict[str, Path], *, quick: bool = False, d
         found = sorted((r["seed"], str(Path(r["run_dir"]) / "checkpoints" / "best.ckpt"), r["dataset"])
                        for r in payload["rows"] if f"{r['dataset']}/{r['model']}" == key
                        and (Path(r["run_dir"]) / "checkpoints" / "best.ckpt").is_file())
-        if not found:
-            raise SystemExit(f"--latency-only: no checkpoint of {key} is left (looked for best.ckpt in the run folders "
-                             f"of {out_json}); train it again with the run's command")
-        _, ckpt, dataset = found[0]
+        if found:
+            _, ckpt, dataset = found[0]
+        else:
+            dataset, model = key.split("/")
+            tag = f"{dataset}_{model}_timing"
+            fit_args = point_args(dataset, model, 0, workdir / "timing", tag, root_options(dataset, data_root[dataset], workdir),
+                                  quick=quick, device=device, paper="--paper-size" in payload["command"])
+            print(f"{key}: no checkpoint left in its run folders; timing a one-batch fit of its configs", flush=True)
+            ckpt = str(fit_only([*fit_args, *TIMING_FIT], cwd=REPO) / "checkpoints" / "best.ckpt")
+            payload["latencies_untrained"] = sorted({*payload.get("latencies_untrained", []), key})
         payload["latencies"][key] = measure_latency(ckpt, test_recording(dataset, data_root[dataset]),
                                                     repeats=3 if quick else 10, warmup=1 if quick else 3,
                                                     device=device)

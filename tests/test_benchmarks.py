@@ -468,6 +468,16 @@ def test_accuracy_latency_quick(tmp_path):
     assert again["rows"] == payload["rows"] and set(again["latencies"]) == set(payload["latencies"])
     assert again["latency_timed"]["load_average_at_start"] and "timed again" in (
         tmp_path / "results" / "accuracy_latency-quick.md").read_text()
+    assert "forward OpenVINO bf16 ms" in md
+    # checkpoints deleted: each point is timed on a one-batch fit of its configs, and the table says so
+    for ckpt in (tmp_path / "work").rglob("*.ckpt"):
+        ckpt.unlink()
+    _run(sys.executable, str(BENCH / "accuracy_latency.py"), "--quick", "--latency-only", "--workdir",
+         str(tmp_path / "work"), "--results", str(tmp_path / "results"), timeout=900)
+    untrained = json.loads((tmp_path / "results" / "accuracy_latency-quick.json").read_text())
+    assert untrained["latencies_untrained"] == ["synthetic/r3d_18", "synthetic/vtn_resnet18"]
+    assert untrained["rows"] == payload["rows"] and all(v["total_ms"] > 0 for v in untrained["latencies"].values())
+    assert "one-batch fit" in (tmp_path / "results" / "accuracy_latency-quick.md").read_text()
 
 
 def test_pareto_front_of_measured_points():
@@ -492,7 +502,10 @@ def test_accuracy_latency_merge(tmp_path):
 
     results("one", [0, 1], 0.5)
     results("two", [2], 0.8)
+    one = json.loads((tmp_path / "one.json").read_text())
+    (tmp_path / "one.json").write_text(json.dumps({**one, "latencies_untrained": ["d/a"]}))
     payload = al.main(["--merge", "one", "two", "--name", "joined", "--results", str(tmp_path)])
+    assert payload["latencies_untrained"] == ["d/a"] and "one-batch fit" in (tmp_path / "joined.md").read_text()
     assert [(p["model"], p["seeds"]) for p in payload["points"]] == [("a", 3), ("b", 3)]
     assert payload["seeds"] == [0, 1, 2] and payload["points"][0]["accs"] == pytest.approx([50, 50, 80])
     assert json.loads((tmp_path / "joined.json").read_text())["merged_from"] == ["one.json", "two.json"]

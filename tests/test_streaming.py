@@ -129,6 +129,28 @@ def test_openvino_backends_give_the_torch_decisions(trained, recording):
         np.testing.assert_allclose(probs(runs["openvino-bf16"]), probs(ref), atol=0.05)
 
 
+def test_openvino_streams_embed_the_same_frames(trained):
+    """The encoder's frames cut into parallel parts give each frame's embedding as one request does (static
+    and dynamic shapes, odd counts, more parts than frames); a count of streams beyond the threads is refused."""
+    pytest.importorskip("openvino")
+    from eventtransact.streaming.backends import OpenVinoBackend, make_backend
+
+    spec = trained.frames
+    kw = dict(n_frames=spec.n_frames, in_chans=spec.in_chans, img_size=spec.img_size, threads=2)
+    one = OpenVinoBackend(trained.model, streams=1, **kw)
+    frames = torch.rand(5, spec.in_chans, spec.img_size, spec.img_size, generator=torch.Generator().manual_seed(0))
+    ref = one.embed(frames)
+    assert OpenVinoBackend(trained.model, **kw).streams == 2  # the default with 2 threads
+    for static in (True, False):
+        two = OpenVinoBackend(trained.model, streams=2, static=static, **kw)
+        for m in (5, 4, 1):
+            torch.testing.assert_close(two.embed(frames[:m]), ref[:m], rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="streams must be an integer from 1 to the 2 inference threads"):
+        OpenVinoBackend(trained.model, streams=3, **kw)
+    with pytest.raises(ValueError, match="streams applies to the OpenVINO backends"):
+        make_backend("onnx", trained.model, torch.device("cpu"), n_frames=4, in_chans=2, img_size=32, streams=2)
+
+
 def test_openvino_bf16_is_refused_without_bf16_units(trained, monkeypatch):
     ov = pytest.importorskip("openvino")
     from eventtransact.streaming.backends import make_backend

@@ -26,6 +26,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -207,16 +208,31 @@ def openvino_core(precision: str = "f32"):
     return core
 
 
-def openvino_request(core, path: Path, precision: str, threads: int | None = None, shape: list[int] | None = None):
-    """An inference request of the ONNX file ``path`` compiled by ``core`` for the CPU at ``precision``, tuned for
-    latency (one request at a time) on ``threads`` threads (default ``torch.get_num_threads()``); ``shape``: its input
-    fixed to that shape (static) instead of the file's."""
+def _check_streams(streams: int, threads: int) -> None:
+    if isinstance(streams, bool) or not isinstance(streams, int) or not 1 <= streams <= threads:
+        raise ValueError(f"streams must be an integer from 1 to the {threads} inference threads, got {streams!r}")
+
+
+def openvino_compile(core, path: Path, precision: str, threads: int | None = None, shape: list[int] | None = None,
+                     streams: int = 1):
+    """The ONNX file ``path`` compiled by ``core`` for the CPU at ``precision`` on ``threads`` threads (default
+    ``torch.get_num_threads()``); ``shape``: its input fixed to that shape (static) instead of the file's.
+    ``streams = 1``: tuned for latency, one request using every thread; ``streams > 1``: that many requests run
+    at once, the threads shared among them (frames in parallel rather than each operation over the threads)."""
+    threads = int(threads or torch.get_num_threads())
+    _check_streams(streams, threads)
     model = core.read_model(str(path))
     if shape is not None:
         model.reshape(shape)
-    config = {"INFERENCE_PRECISION_HINT": precision, "PERFORMANCE_HINT": "LATENCY",
-              "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads())}
-    return core.compile_model(model, "CPU", config).create_infer_request()
+    config = {"INFERENCE_PRECISION_HINT": precision, "INFERENCE_NUM_THREADS": threads}
+    config.update({"PERFORMANCE_HINT": "LATENCY"} if streams == 1 else
+                  {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams})
+    return core.compile_model(model, "CPU", config)
+
+
+def openvino_request(core, path: Path, precision: str, threads: int | None = None, shape: list[int] | None = None):
+    """An inference request of :func:`openvino_compile` (one stream: tuned for latency)."""
+    return openvino_compile(core, path, precision, threads, shape).create_infer_request()
 
 
 class OpenVinoBackend(_ExportedBackend):
@@ -228,34 +244,52 @@ class OpenVinoBackend(_ExportedBackend):
     ``threads``: its inference threads (default: ``torch.get_num_threads()``). ``static``: the encoder is compiled
     for each frame count it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the recogniser
     then cuts other counts into hop-sized chunks, as for a compiled torch backend) instead of once for any count.
+    ``streams``: the encoder's frames are cut into this many parts embedded at once, each on its share of the
+    threads (default: 2 where there are at least 2 threads, else 1; per-frame results do not depend on it).
     """
 
     def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
-                 threads: int | None = None, static: bool = True, opset: int = 17) -> None:
+                 threads: int | None = None, static: bool = True, streams: int | None = None,
+                 opset: int = 17) -> None:
         self._core = openvino_core(precision)
-        self._precision, self._threads = precision, threads
+        self._precision, self._threads = precision, int(threads or torch.get_num_threads())
+        self.streams = min(2, self._threads) if streams is None else streams
+        _check_streams(self.streams, self._threads)
         self.name = "openvino" + ("-bf16" if precision == "bf16" else "")
         self.compiled = bool(static)  # the recogniser keeps the encoder to the shapes warm_up compiled
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-openvino-")
         self._paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
                                     img_size=img_size, opset=opset)
-        self._requests = {name: self._compile(path) for name, path in self._paths.items()
-                          if not (static and name == "embed")}
-        self._embed_by_count: dict[int, object] = {}
+        self._requests = {name: openvino_request(self._core, path, precision, self._threads)
+                          for name, path in self._paths.items() if name != "embed"}
+        self._embed_compiled: dict[int | None, object] = {}  # by part size (None: any size)
+        self._embed_requests: dict[tuple[int | None, int], object] = {}  # by (part size, part index)
+        if not static:
+            self._embed_compiled[None] = self._compile_embed(None)
 
-    def _compile(self, path: Path, shape: list[int] | None = None):
-        return openvino_request(self._core, path, self._precision, self._threads, shape)
+    def _compile_embed(self, shape: list[int] | None):
+        return openvino_compile(self._core, self._paths["embed"], self._precision, self._threads, shape, self.streams)
 
-    def _request(self, name: str, x: torch.Tensor):
-        if name != "embed" or not self.compiled:
-            return self._requests[name]
-        m = int(x.shape[0])
-        if m not in self._embed_by_count:  # a new frame count: compiled once (warm_up does the stream's two)
-            self._embed_by_count[m] = self._compile(self._paths["embed"], list(x.shape))
-        return self._embed_by_count[m]
+    def _embed_request(self, x: np.ndarray, part: int):
+        size = int(x.shape[0]) if self.compiled else None
+        if size not in self._embed_compiled:  # a new part size: compiled once (warm_up does the stream's two)
+            self._embed_compiled[size] = self._compile_embed(list(x.shape))
+        if (size, part) not in self._embed_requests:
+            self._embed_requests[size, part] = self._embed_compiled[size].create_infer_request()
+        return self._embed_requests[size, part]
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        x = frames.detach().to("cpu", torch.float32).contiguous().numpy()
+        parts = np.array_split(x, min(self.streams, max(1, x.shape[0])))
+        requests = [self._embed_request(p, i) for i, p in enumerate(parts)]
+        for request, p in zip(requests, parts, strict=True):
+            request.start_async({0: np.ascontiguousarray(p)})
+        for request in requests:
+            request.wait()
+        return torch.from_numpy(np.concatenate([r.get_output_tensor(0).data for r in requests]))
 
     def _run(self, name: str, x: torch.Tensor) -> torch.Tensor:
-        request = self._request(name, x)
+        request = self._requests[name]
         request.infer({0: x.detach().to("cpu", torch.float32).contiguous().numpy()})
         return torch.from_numpy(request.get_output_tensor(0).data.copy())
 
@@ -286,12 +320,16 @@ def resolve_backend(name: str, device: torch.device | str) -> str:
 
 
 def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames: int, in_chans: int,
-                 img_size: int, threads: int | None = None, compile: bool = False) -> Backend:
+                 img_size: int, threads: int | None = None, compile: bool = False,
+                 streams: int | None = None) -> Backend:
     """The backend called ``name`` (one of :data:`BACKENDS`, or ``auto``: see :data:`AUTO`) for ``model`` on
-    ``device``; ``compile``: the torch backends compiled with ``torch.compile`` (see :class:`TorchBackend`)."""
+    ``device``; ``compile``: the torch backends compiled with ``torch.compile`` (see :class:`TorchBackend`);
+    ``streams``: the OpenVINO encoder's parallel parts (see :class:`OpenVinoBackend`; other backends refuse it)."""
     name = resolve_backend(name, device)
     if name not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS} or {AUTO!r}, got {name!r}")
+    if streams is not None and name not in ("openvino", "openvino-bf16"):
+        raise ValueError(f"streams applies to the OpenVINO backends (openvino, openvino-bf16), not to {name}")
     if name in ("onnx", "openvino", "openvino-bf16"):
         if compile:
             raise ValueError(f"compile applies to the torch backends (torch, bf16, bf16-weights), not to {name}")
@@ -300,7 +338,7 @@ def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames:
         if name == "onnx":
             return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
         return OpenVinoBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads,
-                               precision="bf16" if name == "openvino-bf16" else "f32")
+                               precision="bf16" if name == "openvino-bf16" else "f32", streams=streams)
     if name == "bf16-weights":
         return TorchBackend(model, device, weights="bf16", compile=compile)
     return TorchBackend(model, device, bf16=name == "bf16", compile=compile)
