@@ -705,3 +705,41 @@ def test_cli_stream_checks_arguments_before_work(checkpoint, tmp_path, capsys, a
     assert main(["stream", "--ckpt_path", str(checkpoint), "--input", str(tmp_path / "rec.npy"), *args]) == 2
     err = capsys.readouterr().err
     assert expected in err and len(err.splitlines()) <= 3 and "Traceback" not in err
+
+
+def test_packet_scan_matches_the_array_checks():
+    """The one-pass packet check finds what the array formulation does: the first event outside the sensor (x,
+    then y), the first bad polarity, and every break (backward, or a jump past max_gap) with its kind."""
+    from eventtransact.streaming.recognizer import _scan_packet
+
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        t = np.cumsum(rng.integers(-3, 40, n)) + int(rng.integers(0, 100))
+        ev = make_events(rng.integers(-1, 17, n), rng.integers(-1, 13, n), t, rng.choice([0, 1, 1, 0, 2], n))
+        prev0 = np.nan if trial % 3 == 0 else float(rng.integers(0, 120))
+        floor0, gap = float(rng.integers(0, 120)), [-1.0, 0.0, 25.0][trial % 3]
+        bad_x, bad_y, bad_p, breaks, back = _scan_packet(ev["x"], ev["y"], ev["t"], ev["p"], 16, 12, prev0, floor0, gap)
+        first = lambda mask: int(np.flatnonzero(mask)[0]) if mask.any() else -1  # noqa: E731
+        assert (bad_x, bad_y, bad_p) == (first((ev["x"] < 0) | (ev["x"] >= 16)), first((ev["y"] < 0) | (ev["y"] >= 12)),
+                                         first((ev["p"] != 0) & (ev["p"] != 1)))
+        prev = np.concatenate([[prev0], ev["t"][:-1]]).astype(np.float64)
+        floor = np.concatenate([[floor0], ev["t"][:-1]]).astype(np.float64)
+        backward = ev["t"] < floor
+        jump = (ev["t"] - prev > gap) if gap >= 0 else np.zeros(n, bool)
+        assert breaks.tolist() == np.flatnonzero(backward | jump).tolist()
+        assert back.tolist() == backward[backward | jump].tolist()
+
+
+def test_frame_event_counts_are_the_binned_totals(trained, recording):
+    """The events counted into each embedded frame (from the window edges) equal the binned frame's total."""
+    from eventtransact.events.binning import to_frames
+
+    rec = StreamingRecognizer(trained, hop_us=200_000)
+    rec.feed(recording.events[: recording.events.shape[0] // 2])
+    k = int(rec._next_k)
+    ks = list(range(k - rec.n + 1, k + 1))
+    _, counts = rec._frames_input(ks)
+    centers = np.asarray(ks, dtype=np.float64) * rec.spacing - rec.rho / 2.0
+    frames = to_frames(rec._view(), rec.sensor_size, centers, rec.rho)
+    assert counts == frames.reshape(len(ks), -1).sum(1).astype(int).tolist() and sum(counts) > 0

@@ -242,6 +242,11 @@ def window_edges(centers: np.ndarray, window: float | np.ndarray) -> tuple[np.nd
     return lo, hi
 
 
+def window_start(center: float, window: float) -> int:
+    """The ``lo`` of :func:`window_edges` for one window (plain Python, no arrays)."""
+    return int(min(max(math.ceil(center - window / 2.0), _EDGE_MIN), _EDGE_MAX))
+
+
 def _check_structure(events) -> None:
     if not isinstance(events, np.ndarray) or events.dtype.names is None or not {"x", "y", "t", "p"} <= set(
         events.dtype.names

@@ -46,12 +46,13 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import torch
 
 from eventtransact.checkpoint import TrainedModel, load_trained
 from eventtransact.data.transforms import frames_to_input
-from eventtransact.events.binning import to_frames, window_edges
+from eventtransact.events.binning import to_frames, window_edges, window_start
 from eventtransact.events.filters import BackgroundActivityFilter
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
@@ -211,6 +212,35 @@ def _as_events(events: np.ndarray) -> np.ndarray:
     if events.dtype != EVENT_DTYPE:
         events = make_events(events["x"], events["y"], events["t"], events["p"])
     return events
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_packet(x, y, t, p, width, height, prev_t, floor, max_gap):  # pragma: no cover - compiled
+    """One pass over a packet: the first event with x (then y) outside ``width`` x ``height`` and with a polarity
+    other than 0/1 (-1: none), and the events where it breaks, with whether each is backward: earlier than the
+    previous event (the first: than ``floor``) rather than more than ``max_gap`` after it (``max_gap < 0``: no
+    limit; ``prev_t`` NaN: no previous event)."""
+    n = t.shape[0]
+    bad_x, bad_y, bad_p = -1, -1, -1
+    breaks = np.empty(n, dtype=np.int64)
+    backward = np.empty(n, dtype=np.bool_)
+    nb = 0
+    for i in range(n):
+        if bad_x < 0 and (x[i] < 0 or x[i] >= width):
+            bad_x = i
+        if bad_y < 0 and (y[i] < 0 or y[i] >= height):
+            bad_y = i
+        if bad_p < 0 and p[i] != 0 and p[i] != 1:
+            bad_p = i
+        ti = np.float64(t[i])
+        back = ti < floor
+        if back or (max_gap >= 0.0 and ti - prev_t > max_gap):
+            breaks[nb] = i
+            backward[nb] = back
+            nb += 1
+        prev_t = ti
+        floor = ti
+    return bad_x, bad_y, bad_p, breaks[:nb], backward[:nb]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -436,28 +466,31 @@ class StreamingRecognizer:
         if finish:
             yield from self.finish()
 
-    def _check_coordinates(self, events: np.ndarray) -> None:
+    def _check_coordinates(self, events: np.ndarray, bad_x: int, bad_y: int, bad_p: int) -> None:
+        """Raise for the first event outside the sensor (x before y) or with a polarity other than 0/1."""
         width, height = self.sensor_size
-        for name, limit in (("x", width), ("y", height)):
-            v = events[name]
-            bad = (v < 0) | (v >= limit)
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
+        for name, i in (("x", bad_x), ("y", bad_y)):
+            if i >= 0:
                 raise EventFormatError(
-                    f"packet event {i} (t={int(events['t'][i])} us) has {name}={int(v[i])}, outside the "
+                    f"packet event {i} (t={int(events['t'][i])} us) has {name}={int(events[name][i])}, outside the "
                     f"{width}x{height} sensor; pass the recording's sensor_size to the recogniser"
                 )
-        p = events["p"]
-        bad = (p != 0) & (p != 1)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise EventFormatError(f"packet event {i} (t={int(events['t'][i])} us) has polarity p={int(p[i])}, expected 0 or 1")
+        if bad_p >= 0:
+            i = bad_p
+            raise EventFormatError(
+                f"packet event {i} (t={int(events['t'][i])} us) has polarity p={int(events['p'][i])}, expected 0 or 1")
 
     def _split(self, events: np.ndarray, t_end: float | None) -> list[tuple[np.ndarray, float | None]]:
         """Check a packet and cut it at out-of-order events and gaps (``on_gap="reset"``) or raise."""
-        if events.shape[0]:
-            self._check_coordinates(events)
         t = events["t"]
+        breaks_at = backward = None
+        if t.shape[0]:  # one pass: the sensor bounds, the polarities and where the packet breaks
+            width, height = self.sensor_size
+            bad_x, bad_y, bad_p, breaks_at, backward = _scan_packet(
+                events["x"], events["y"], t, events["p"], width, height,
+                np.nan if self._last_t is None else float(self._last_t), float(self._floor),
+                -1.0 if self.max_gap_us is None else float(self.max_gap_us))
+            self._check_coordinates(events, bad_x, bad_y, bad_p)
         if t_end is not None:
             t_end = float(t_end)
             if not math.isfinite(t_end):
@@ -468,20 +501,10 @@ class StreamingRecognizer:
                     "lie before the packet's end)"
                 )
         breaks: list[int] = []
-        if t.shape[0]:
-            prev = np.empty(t.shape[0], dtype=np.float64)
-            prev[1:] = t[:-1]
-            prev[0] = np.nan if self._last_t is None else self._last_t
-            floor = np.empty_like(prev)
-            floor[1:] = t[:-1]
-            floor[0] = self._floor
-            back = t < floor
-            jump = (t - prev > self.max_gap_us) if self.max_gap_us is not None else np.zeros(t.shape[0], bool)
-            bad = np.flatnonzero(back | jump)
-            if bad.shape[0]:
-                if self.on_gap == "error":
-                    raise EventFormatError(self._gap_message(events, int(bad[0]), bool(back[bad[0]])))
-                breaks = [int(i) for i in bad]
+        if breaks_at is not None and breaks_at.shape[0]:
+            if self.on_gap == "error":
+                raise EventFormatError(self._gap_message(events, int(breaks_at[0]), bool(backward[0])))
+            breaks = [int(i) for i in breaks_at]
         if t_end is not None and not t.shape[0] and t_end < self._floor:  # an empty packet from the past
             if self.on_gap == "error":
                 raise EventFormatError(
@@ -584,17 +607,19 @@ class StreamingRecognizer:
         k_min = self._next_k - self.n + 1
         if self.cache_embeddings and self._cache:
             k_min = max(k_min, max(self._cache) + 1)
-        lo, _ = window_edges(np.array([k_min * self.spacing - self.rho / 2.0]), self.rho)
+        lo = window_start(k_min * self.spacing - self.rho / 2.0, self.rho)
         t = self._view()["t"]
-        self._head += int(np.searchsorted(t, lo[0], side="left"))
+        self._head += int(np.searchsorted(t, lo, side="left"))
 
     # -- one decision ------------------------------------------------------------------------------
     def _frames_input(self, ks: list[int]) -> tuple[torch.Tensor, list[int]]:
         """Model input ``(m, C, H, W)`` of grid frames ``ks`` (binned and normalised as in training) and the
         number of events counted into each."""
         centers = np.asarray(ks, dtype=np.float64) * self.spacing - self.rho / 2.0
-        frames = to_frames(self._view(), self.sensor_size, centers, self.rho)  # (m, 2, H, W) counts
-        counts = frames.reshape(frames.shape[0], -1).sum(1, dtype=np.float64).astype(np.int64).tolist()
+        view = self._view()
+        frames = to_frames(view, self.sensor_size, centers, self.rho)  # (m, 2, H, W) counts
+        lo, hi = window_edges(centers, self.rho)  # every buffered event is on the sensor: a frame's total is its window's events
+        counts = (np.searchsorted(view["t"], hi) - np.searchsorted(view["t"], lo)).tolist()
         return frames_to_input(frames, self.spec).to(self.device), counts
 
     def _embed(self, x: torch.Tensor) -> torch.Tensor:
