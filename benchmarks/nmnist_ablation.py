@@ -74,6 +74,7 @@ VARIANTS = {
     "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],
+    "cutmix": ["--data.init_args.mix={prob: 0.5, area: [0.1, 0.5]}"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

@@ -317,3 +317,83 @@ def test_windowed_denoise_equals_filtering_the_whole_recording(train):
             va, vb = a[key], b[key]
             assert torch.equal(va, vb) if isinstance(va, torch.Tensor) else va == vb, key
         assert a["clip"].sum() > 0
+
+
+def test_mix_events_merges_in_time_order():
+    from eventtransact.data.augment import in_box, mix_events
+
+    a = synthetic_stream(0, 500, (16, 16)).events
+    b = synthetic_stream(1, 400, (16, 16)).events
+    box = (4, 2, 6, 9)
+    mixed, from_b = mix_events(a, b, box)
+    assert np.all(np.diff(mixed["t"]) >= 0)
+    assert np.array_equal(np.sort(mixed[~from_b], order="t"), a[~in_box(a, box)])  # a's events outside the box
+    assert np.array_equal(mixed[from_b], b[in_box(b, box)]) and in_box(mixed[from_b], box).all()
+    assert not in_box(mixed[~from_b], box).any()
+    # equal timestamps: the first recording's event first
+    one = make_events([0], [0], [5], [1])
+    two = make_events([5], [5], [5], [0])
+    m, f = mix_events(one, two, (4, 4, 4, 4))
+    assert f.tolist() == [False, True] and m["x"].tolist() == [0, 5]
+
+
+def test_event_cutmix_box_and_validation():
+    from eventtransact.data.transforms import EventCutMix
+
+    rng = np.random.default_rng(0)
+    mix = EventCutMix(prob=1.0, area=(0.25, 0.25))
+    for _ in range(50):
+        x0, y0, w, h = mix.sample(rng, (32, 24))
+        assert (w, h) == (16, 12) and 0 <= x0 <= 16 and 0 <= y0 <= 12
+    assert EventCutMix(area=(1.0, 1.0)).sample(rng, (32, 24)) == (0, 0, 32, 24)
+    assert not EventCutMix(prob=0.0).active
+    with pytest.raises(ValueError, match="prob must be a probability"):
+        EventCutMix(prob=1.5)
+    with pytest.raises(ValueError, match="area must be a range"):
+        EventCutMix(area=(0.5, 1.2))
+
+
+def _half_recordings() -> list[Recording]:
+    """Two recordings of 32x24: one whose events all lie at x < 16 (label 0), one at x >= 16 (label 1)."""
+    def half(seed: int, right: bool) -> EventStream:
+        ev = synthetic_stream(seed, 20_000, (16, 24)).events.copy()
+        ev["x"] += 16 * right
+        return EventStream(ev, (32, 24))
+    return [Recording(partial(half, 0, False), 0, "left"), Recording(partial(half, 1, True), 1, "right")]
+
+
+def test_cutmix_takes_the_box_from_another_recording():
+    from eventtransact.data.transforms import EventCutMix
+
+    recs = _half_recordings()
+    # the whole sensor as the box: every event comes from the other recording, whose label then has all the weight
+    whole = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(1.0, 1.0)))
+    item = whole[(0, 0)]
+    assert item["mix_label"] == 1 and item["mix_weight"] == 1.0
+    assert item["clip"][..., :6].sum() == 0 and item["clip"].sum() > 0  # nothing left of the left recording (16 px of 32)
+    # a box over the right half: the left recording keeps its events and gains the right one's
+    right = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(0.5, 0.5)))
+    weights = [right[(e, 0)]["mix_weight"] for e in range(20)]
+    assert all(0.0 <= w <= 1.0 for w in weights) and max(weights) > 0 and min(weights) < 1
+    assert right[(3, 1)]["mix_weight"] == right[(3, 1)]["mix_weight"]  # seeded: the same item twice
+    torch.testing.assert_close(right[(3, 1)]["clip"], right[(3, 1)]["clip"])
+    # off, or never drawn: no mix keys, or weight 0; evaluation never mixes
+    plain = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2)
+    assert "mix_weight" not in plain[(0, 0)]
+    never = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1e-12, area=(0.5, 0.5)))
+    assert never[(0, 0)]["mix_weight"] == 0.0 and never[(0, 0)]["mix_label"] == 0
+    torch.testing.assert_close(never[(0, 0)]["clip"], plain[(0, 0)]["clip"])
+    assert ClipDataset(recs, (32, 24), SPEC, train=False, mix=EventCutMix(prob=1.0)).mix is None
+
+
+def test_mixed_cross_entropy_weighs_the_two_labels():
+    from eventtransact.module import mixed_cross_entropy
+
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 0.0]])
+    y, y2 = torch.tensor([0, 1]), torch.tensor([2, 1])
+    ce = torch.nn.functional.cross_entropy
+    w = torch.tensor([0.25, 1.0])
+    by_hand = ((0.75 * ce(logits[:1], y[:1]) + 0.25 * ce(logits[:1], y2[:1])) + ce(logits[1:], y2[1:])) / 2
+    torch.testing.assert_close(mixed_cross_entropy(logits, y, y2, w), by_hand)
+    torch.testing.assert_close(mixed_cross_entropy(logits, y, y2, torch.zeros(2)), ce(logits, y))
+    torch.testing.assert_close(mixed_cross_entropy(logits, y), ce(logits, y))

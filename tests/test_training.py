@@ -65,6 +65,16 @@ def test_cli_fit_then_test(tmp_path, synthetic_config, tiny_overrides):
     assert list(tmp_path.rglob("confusion_matrix.png")) and list(tmp_path.rglob("confusion_matrix.csv"))
 
 
+def test_cli_fit_with_event_cutmix(tmp_path, synthetic_config, tiny_overrides):
+    """``data.mix`` from the command line: a one-batch fit (with L_EC, so both views come from mixed events)."""
+    proc = _cli(["fit", "--config", str(synthetic_config), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",
+                 "--trainer.limit_val_batches=1", "--data.init_args.mix={prob: 1.0, area: [0.2, 0.5]}",
+                 *tiny_overrides(tmp_path)], tmp_path)
+    assert "run folder:" in proc.stdout
+    hparams = next(tmp_path.rglob("hparams.yaml")).read_text()
+    assert "mix" in hparams and "0.2" in hparams
+
+
 def test_describe_command(shared_data):
     proc = _cli(["describe", str(shared_data / "dvs128_human_actions" / "alex_walking_again.aedat")], REPO)
     assert "19,182" in proc.stdout and "128 x 128" in proc.stdout

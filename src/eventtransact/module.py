@@ -22,6 +22,18 @@ def default_optimizer(params: Iterable) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=4e-5, betas=(0.9, 0.999), eps=1e-8)
 
 
+
+def mixed_cross_entropy(logits: torch.Tensor, y: torch.Tensor, y_mix: torch.Tensor | None = None,
+                        weight: torch.Tensor | None = None, label_smoothing: float = 0.0) -> torch.Tensor:
+    """Cross-entropy against ``y``; with a mix (``y_mix``, per-sample ``weight`` in [0, 1]) each sample's loss is
+    ``(1 - w) CE(y) + w CE(y_mix)``, averaged over the batch."""
+    if y_mix is None:
+        return F.cross_entropy(logits, y, label_smoothing=label_smoothing)
+    w = weight.to(logits.dtype)
+    ce_y = F.cross_entropy(logits, y, label_smoothing=label_smoothing, reduction="none")
+    ce_mix = F.cross_entropy(logits, y_mix, label_smoothing=label_smoothing, reduction="none")
+    return ((1 - w) * ce_y + w * ce_mix).mean()
+
 class EventTransAct(L.LightningModule):
     """Trains an injected :class:`~eventtransact.models.VTN` with cross-entropy plus ``alpha * L_EC``.
 
@@ -135,7 +147,7 @@ class EventTransAct(L.LightningModule):
             logits = self.model.forward_head(self.model.forward_temporal(feats[:B]))
         else:
             logits = self.model(clip).logits
-        loss_c = F.cross_entropy(logits, y, label_smoothing=self.label_smoothing)
+        loss_c = mixed_cross_entropy(logits, y, batch.get("mix_label"), batch.get("mix_weight"), self.label_smoothing)
         loss = loss_c
         if use_ec:
             z = self.model.project(feats)  # (2B, n, 128)

@@ -25,6 +25,7 @@ _EXPORTS = {
     "NMNISTDataModule": "nmnist",
     "SyntheticGesturesDataModule": "synthetic",
     "EventAugment": "transforms",
+    "EventCutMix": "transforms",
     "FrameSpec": "transforms",
     "SpatialAugment": "transforms",
     "make_clip": "transforms",

@@ -1,5 +1,5 @@
 """Event-specific augmentations as pure functions: event drop (random, by time span, by area), added
-background-activity noise, and the spatial warp.
+background-activity noise, the spatial warp, and the mix of two recordings' events.
 
 Each takes the events and an explicit ``numpy.random.Generator`` and returns a new array; none
 touches global random state.
@@ -114,3 +114,23 @@ def warp_events(
     out["x"] = xi[keep]
     out["y"] = yi[keep]
     return out, int(events.shape[0] - out.shape[0])
+
+
+def in_box(events: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Whether each event lies in ``box`` = (x0, y0, w, h)."""
+    x0, y0, w, h = box
+    x, y = events["x"], events["y"]
+    return (x >= x0) & (x < x0 + w) & (y >= y0) & (y < y0 + h)
+
+
+def mix_events(events: np.ndarray, other: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``events`` outside ``box`` and ``other``'s inside it (both sorted by time), merged in time order (equal
+    timestamps keep ``events``' first); returns the events and a mask of those that came from ``other``."""
+    mine, theirs = events[~in_box(events, box)], other[in_box(other, box)]
+    at = np.searchsorted(mine["t"], theirs["t"], side="right") + np.arange(theirs.shape[0])
+    from_other = np.zeros(mine.shape[0] + theirs.shape[0], dtype=bool)
+    from_other[at] = True
+    merged = np.empty(from_other.shape[0], dtype=events.dtype)
+    merged[at], merged[~from_other] = theirs, mine
+    return merged, from_other
+

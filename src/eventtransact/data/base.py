@@ -23,7 +23,7 @@ from eventtransact.data.dataset import (
     collate,
 )
 from eventtransact.data.splits import check_class_coverage
-from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, FrameSpec, SpatialAugment
+from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.events.filters import check_filter_us
 
 SPLITS = ("train", "val", "test")
@@ -52,6 +52,8 @@ class EventDataModule(L.LightningDataModule):
             recording before binning: an event is kept when a neighbouring pixel fired in the ``denoise_us``
             microseconds before it (``None``: off). Stored in checkpoints; ``eventtransact stream`` runs
             the same filter on the live events.
+        mix: :class:`~eventtransact.data.transforms.EventCutMix` of training samples (``None``: off); the
+            batches then carry ``mix_label`` and ``mix_weight`` and the cross-entropy weighs the two labels.
 
     A validation or test split without a sample of every class is a
     :class:`~eventtransact.data.splits.SplitWarning` at setup (the default checkpoint monitor,
@@ -79,6 +81,7 @@ class EventDataModule(L.LightningDataModule):
         balanced: bool = False,
         event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
         denoise_us: float | None = None,
+        mix: EventCutMix | None = None,
     ) -> None:
         super().__init__()
         # stored in checkpoints: how clips were made (a transform object is not: checkpoints hold plain data)
@@ -106,6 +109,7 @@ class EventDataModule(L.LightningDataModule):
         if denoise_us is not None:
             check_filter_us(denoise_us, "denoise_us")  # a number of microseconds >= 1, or null (no filter)
         self.denoise_us = denoise_us
+        self.mix = mix
         self.datasets: dict[str, ClipDataset] = {}
 
     # -- what a data set module provides -------------------------------------------------------
@@ -154,6 +158,7 @@ class EventDataModule(L.LightningDataModule):
             twin=self.twin,
             view_aug=self.view_aug,
             spatial=self.spatial,
+            mix=self.mix,
             n_clips=self.test_clips if split == "test" else self.val_clips,
             event_transform=self.event_transform,
             denoise_us=self.denoise_us,

@@ -15,9 +15,16 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, DistributedSampler
 
-from eventtransact.data.augment import warp_events
+from eventtransact.data.augment import mix_events, warp_events
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
-from eventtransact.data.transforms import NO_AUGMENT, EventAugment, FrameSpec, SpatialAugment, make_clip
+from eventtransact.data.transforms import (
+    NO_AUGMENT,
+    EventAugment,
+    EventCutMix,
+    FrameSpec,
+    SpatialAugment,
+    make_clip,
+)
 from eventtransact.events import EventStream, validate_events
 from eventtransact.events.filters import Chain, Denoise
 
@@ -55,6 +62,7 @@ class ClipSampling(Dataset):
         twin: EventAugment | None = None,
         view_aug: EventAugment | None = None,
         spatial: SpatialAugment | None = None,
+        mix: EventCutMix | None = None,
         n_clips: int = 1,
     ) -> None:
         self.spec = spec
@@ -63,6 +71,7 @@ class ClipSampling(Dataset):
         self.twin = twin if train else None
         self.view_aug = view_aug if train else None
         self.spatial = spatial if (train and spatial is not None and spatial.active) else None
+        self.mix = mix if (train and mix is not None and mix.active) else None
         self.n_clips = int(n_clips)
 
     def rng_for(self, epoch: int, index: int) -> np.random.Generator:
@@ -109,14 +118,18 @@ class ClipDataset(ClipSampling):
     def __len__(self) -> int:
         return len(self.recordings)
 
-    def __getitem__(self, item: int | tuple[int, int]) -> dict:
-        epoch, index = item if isinstance(item, tuple) else (0, item)
-        rec = self.recordings[index]
+    def _events(self, rec: Recording) -> tuple[np.ndarray, tuple[float, float]]:
+        """A recording's events (after the whole-recording transform, if any) and its time range."""
         stream = rec.load()
         events = stream.events if self.event_transform is None else validate_events(
             self.event_transform(stream.events), self.sensor_size, f"{rec.name} after event_transform")
+        return events, (rec.t_range if rec.t_range is not None else (stream.t_start, stream.t_end))
+
+    def __getitem__(self, item: int | tuple[int, int]) -> dict:
+        epoch, index = item if isinstance(item, tuple) else (0, item)
+        rec = self.recordings[index]
+        events, (t0, t1) = self._events(rec)
         window = self._window if self.window_filter is not None else _slice_time
-        t0, t1 = rec.t_range if rec.t_range is not None else (stream.t_start, stream.t_end)
         spec = self.spec
         out = {"label": rec.label, "index": index}
         if not self.train:
@@ -130,6 +143,8 @@ class ClipDataset(ClipSampling):
         centers = random_clip_centers(rng, t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us)
         out["centers_us"] = torch.from_numpy(centers)  # (n,), shared by both views
         spatial = self.spatial.sample(rng, self.sensor_size) if self.spatial is not None else None
+        if self.mix is not None:
+            events, out["mix_label"], out["mix_weight"] = self._mix(rng, index, events, centers)
         for key, aug, params in self.views(rng):
             rho = spec.rho_us * params["rho_scale"]
             lo, hi = centers[0] - rho / 2, centers[-1] + rho / 2
@@ -147,6 +162,30 @@ class ClipDataset(ClipSampling):
             out[key] = make_clip(ev, self.sensor_size, centers, spec, rho_us=rho, spatial=frame_spatial)
             out[f"{key}_rho_us"] = float(rho)
         return out
+
+    def _mix(self, rng: np.random.Generator, index: int, events: np.ndarray,
+             centers: np.ndarray) -> tuple[np.ndarray, int, float]:
+        """:class:`EventCutMix`: the events around the clip with a box taken from another training recording (drawn
+        from ``rng``), its label, and its share of the mixed clip's events (0 when no mix is drawn)."""
+        label = self.recordings[index].label
+        if len(self.recordings) < 2 or rng.random() >= self.mix.prob:
+            return events, label, 0.0
+        spec = self.spec
+        j = int(rng.integers(len(self.recordings) - 1))
+        j += j >= index
+        other, (o0, o1) = self._events(self.recordings[j])
+        shift = int(round(centers[0] - random_clip_centers(rng, o0, o1, spec.n_frames, spec.spacing_us, spec.rho_us)[0]))
+        box = self.mix.sample(rng, self.sensor_size)
+        # only the span any view can read: its widest window, and the filter's reach before it
+        scales = [a.rho_scale[1] for a in (self.view_aug, self.twin) if a is not None]
+        reach = spec.rho_us * max([1.0, *scales]) / 2 + (self.window_filter.filter_us if self.window_filter else 0)
+        lo, hi = centers[0] - reach, centers[-1] + reach
+        theirs = _slice_time(other, lo - shift, hi - shift).copy()
+        theirs["t"] += shift
+        mixed, from_other = mix_events(_slice_time(events, lo, hi), theirs, box)
+        a, b = np.searchsorted(mixed["t"], np.ceil([centers[0] - spec.rho_us / 2, centers[-1] + spec.rho_us / 2]))
+        weight = float(from_other[a:b].mean()) if b > a else 0.0
+        return mixed, self.recordings[j].label, weight
 
     def _window(self, events: np.ndarray, lo: float, hi: float) -> np.ndarray:
         """The filtered events with ``lo <= t < hi``: the filter run on ``[lo - denoise_us, hi)``."""

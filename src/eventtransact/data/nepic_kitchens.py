@@ -381,9 +381,9 @@ class NEPICKitchensDataModule(EventDataModule):
         **kwargs,
     ) -> None:
         super().__init__(root=root, frames=frames, **kwargs)
-        for name in ("denoise_us", "event_transform"):
+        for name in ("denoise_us", "event_transform", "mix"):
             if getattr(self, name) is not None:
-                raise ValueError(f"{type(self).__name__}: {name} filters events, and N-EPIC Kitchens ships voxel "
+                raise ValueError(f"{type(self).__name__}: {name} works on events, and N-EPIC Kitchens ships voxel "
                                  f"grids, not events; leave {name} unset")
         if frames.in_chans != 3:
             raise ValueError(

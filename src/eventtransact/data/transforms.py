@@ -4,6 +4,7 @@
   normalisation, channels).
 * :class:`EventAugment`: the event-specific augmentation of a view (random ``rho``, event drop).
 * :class:`SpatialAugment`: crop/scale/translation (and an off-by-default flip), shared by both views.
+* :class:`EventCutMix`: a box of the sensor taken from another training recording, labels weighted by events.
 """
 
 from __future__ import annotations
@@ -189,6 +190,33 @@ class SpatialAugment:
         if self.rotate:
             out["angle"] = float(rng.uniform(-self.rotate, self.rotate))
         return out
+
+
+@dataclass(frozen=True)
+class EventCutMix:
+    """CutMix on events: with probability ``prob`` a training sample's events inside a box of the sensor (its area a
+    fraction of the sensor's drawn uniformly from ``area``, the sensor's aspect) are replaced by another training
+    recording's, time-aligned on a random clip of that recording; the target is the two labels weighted by their
+    shares of the mixed clip's events (as EventMix weighs them, Shen et al.), not by the box's area. Both views are
+    cut from the mixed events. Training only."""
+
+    prob: float = 0.5
+    area: tuple[float, float] = (0.1, 0.5)
+
+    def __post_init__(self) -> None:
+        _check_prob("prob", self.prob)
+        _check_range("area", self.area, 0.0, 1.0)
+
+    @property
+    def active(self) -> bool:
+        return self.prob > 0 and self.area[1] > 0
+
+    def sample(self, rng: np.random.Generator, sensor_size: tuple[int, int]) -> tuple[int, int, int, int]:
+        """The box ``(x0, y0, w, h)`` inside the sensor."""
+        width, height = sensor_size
+        side = math.sqrt(rng.uniform(*self.area))
+        w, h = min(width, round(width * side)), min(height, round(height * side))
+        return int(rng.integers(0, width - w + 1)), int(rng.integers(0, height - h + 1)), int(w), int(h)
 
 
 def crop_frames(frames: torch.Tensor, box: tuple[int, int, int, int]) -> torch.Tensor:
