@@ -25,6 +25,8 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
   the split only draws a curve);
 * ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
 * ``no_smoothing``: label smoothing off;
+* ``cutmix``: CutMix on events (``data.mix``: half the training clips take a box of 10-50 % of the sensor from
+  another training recording, the labels weighted by their shares of the events);
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
 
 The ``L_EC`` study (each against ``recipe``, its ``alpha = 0``): ``lec_a0.03``, ``lec_paper_small`` (0.1),
