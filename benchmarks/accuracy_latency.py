@@ -466,6 +466,7 @@ def retime(out_json: Path, data_root: dict[str, Path], workdir: Path, *, quick: 
                        and (Path(r["run_dir"]) / "checkpoints" / "best.ckpt").is_file())
         if found:
             _, ckpt, dataset = found[0]
+            payload["latencies_untrained"] = [k for k in payload.get("latencies_untrained", []) if k != key]
         else:
             dataset, model = key.split("/")
             tag = f"{dataset}_{model}_timing"

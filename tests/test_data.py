@@ -319,6 +319,18 @@ def test_windowed_denoise_equals_filtering_the_whole_recording(train):
         assert a["clip"].sum() > 0
 
 
+@pytest.mark.parametrize("denoise_us", [11, 10.6])  # the kernel rounds to whole microseconds
+def test_windowed_denoise_keeps_support_from_just_before_the_window(denoise_us):
+    """An event whose only support fired exactly ``round(denoise_us)`` before it, across the window's start."""
+    ds = ClipDataset([], (8, 8), SPEC, denoise_us=denoise_us, train=False)
+    ev = make_events([1, 2, 5], [1, 1, 5], [89, 100, 150], [1, 1, 0])
+    from eventtransact.events.filters import background_activity_filter
+
+    assert background_activity_filter(ev, (8, 8), denoise_us)["t"].tolist() == [100]
+    assert ds._window(ev, 100, 200)["t"].tolist() == [100]
+    assert ds._window(ev, 101, 200).shape[0] == 0
+
+
 def test_mix_events_merges_in_time_order():
     from eventtransact.data.augment import in_box, mix_events
 
@@ -353,13 +365,16 @@ def test_event_cutmix_box_and_validation():
         EventCutMix(area=(0.5, 1.2))
 
 
-def _half_recordings() -> list[Recording]:
-    """Two recordings of 32x24: one whose events all lie at x < 16 (label 0), one at x >= 16 (label 1)."""
+def _half_recordings(k: int = 2) -> list[Recording]:
+    """Recordings on a 32x32 sensor: even ones with all their events at x < 16 (label 0), odd ones at x >= 16 (1)."""
     def half(seed: int, right: bool) -> EventStream:
-        ev = synthetic_stream(seed, 20_000, (16, 24)).events.copy()
+        ev = synthetic_stream(seed, 20_000, (16, 32)).events.copy()
         ev["x"] += 16 * right
-        return EventStream(ev, (32, 24))
-    return [Recording(partial(half, 0, False), 0, "left"), Recording(partial(half, 1, True), 1, "right")]
+        return EventStream(ev, (32, 32))
+    return [Recording(partial(half, i, bool(i % 2)), i % 2, f"r{i}") for i in range(k)]
+
+
+COUNTS = FrameSpec(n_frames=6, spacing_us=100_000, rho_us=50_000, img_size=32, normalize="none")  # raw counts
 
 
 def test_cutmix_takes_the_box_from_another_recording():
@@ -367,23 +382,94 @@ def test_cutmix_takes_the_box_from_another_recording():
 
     recs = _half_recordings()
     # the whole sensor as the box: every event comes from the other recording, whose label then has all the weight
-    whole = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(1.0, 1.0)))
+    whole = ClipDataset(recs, (32, 32), COUNTS, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(1.0, 1.0)))
     item = whole[(0, 0)]
     assert item["mix_label"] == 1 and item["mix_weight"] == 1.0
-    assert item["clip"][..., :6].sum() == 0 and item["clip"].sum() > 0  # nothing left of the left recording (16 px of 32)
-    # a box over the right half: the left recording keeps its events and gains the right one's
-    right = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(0.5, 0.5)))
-    weights = [right[(e, 0)]["mix_weight"] for e in range(20)]
-    assert all(0.0 <= w <= 1.0 for w in weights) and max(weights) > 0 and min(weights) < 1
-    assert right[(3, 1)]["mix_weight"] == right[(3, 1)]["mix_weight"]  # seeded: the same item twice
-    torch.testing.assert_close(right[(3, 1)]["clip"], right[(3, 1)]["clip"])
-    # off, or never drawn: no mix keys, or weight 0; evaluation never mixes
-    plain = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2)
+    assert item["clip"][..., :16].sum() == 0 and item["clip"].sum() > 0  # nothing left of the left recording
+    # a box anywhere: the right recording's events are exactly the counts at x >= 16, so its share is known
+    part = ClipDataset(recs, (32, 32), COUNTS, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(0.2, 0.6)))
+    weights = []
+    for e in range(12):
+        item = part[(e, 0)]
+        clip = item["clip"]
+        assert item["mix_weight"] == pytest.approx(float(clip[..., 16:].sum() / clip.sum()))
+        weights.append(item["mix_weight"])
+    assert 0 < min(weights) < max(weights) < 1
+    again = part[(3, 1)]
+    assert again["mix_weight"] == part[(3, 1)]["mix_weight"] and torch.equal(again["clip"], part[(3, 1)]["clip"])
+    # with a spatial crop: the share of what the crop keeps
+    crop = ClipDataset(recs, (32, 32), COUNTS, train=True, seed=2, mix=EventCutMix(prob=1.0, area=(0.2, 0.6)),
+                       spatial=SpatialAugment(scale=(0.3, 0.6), domain="events"))
+    for e in range(8):
+        item = crop[(e, 0)]
+        assert 0 <= item["mix_weight"] <= 1 and item["mix_label"] == 1
+    # off, or never drawn: no mix keys, or weight 0 and the sample's own label; evaluation never mixes
+    plain = ClipDataset(recs, (32, 32), COUNTS, train=True, seed=2)
     assert "mix_weight" not in plain[(0, 0)]
-    never = ClipDataset(recs, (32, 24), SPEC, train=True, seed=2, mix=EventCutMix(prob=1e-12, area=(0.5, 0.5)))
+    never = ClipDataset(recs, (32, 32), COUNTS, train=True, seed=2, mix=EventCutMix(prob=1e-12, area=(0.5, 0.5)))
     assert never[(0, 0)]["mix_weight"] == 0.0 and never[(0, 0)]["mix_label"] == 0
-    torch.testing.assert_close(never[(0, 0)]["clip"], plain[(0, 0)]["clip"])
-    assert ClipDataset(recs, (32, 24), SPEC, train=False, mix=EventCutMix(prob=1.0)).mix is None
+    assert torch.equal(never[(0, 0)]["clip"], plain[(0, 0)]["clip"])
+    assert ClipDataset(recs, (32, 32), COUNTS, train=False, mix=EventCutMix(prob=1.0)).mix is None
+    with pytest.raises(ValueError, match="mix needs at least 2 training recordings"):
+        ClipDataset(recs[:1], (32, 32), COUNTS, train=True, mix=EventCutMix())
+
+
+def test_cutmix_partner_choice():
+    """Never a window of the sample's own recording; with ``balanced`` the partner's class is uniform."""
+    from eventtransact.data.transforms import EventCutMix
+
+    recs = [Recording(partial(synthetic_stream, i), int(i == 9), f"r{i}", group=f"g{i // 3}") for i in range(10)]
+    ds = ClipDataset(recs, (32, 24), SPEC, train=True, mix=EventCutMix(prob=1.0))
+    rng = np.random.default_rng(0)
+    picks = [ds._partner(rng, 0) for _ in range(2_000)]
+    assert not {0, 1, 2} & set(picks) and set(picks) == set(range(3, 10))  # g0 holds recordings 0-2
+    assert np.mean([recs[j].label for j in picks]) == pytest.approx(1 / 7, abs=0.03)
+    balanced = ClipDataset(recs, (32, 24), SPEC, train=True, mix=EventCutMix(prob=1.0), balanced=True)
+    picks = [balanced._partner(rng, 0) for _ in range(2_000)]
+    assert np.mean([recs[j].label for j in picks]) == pytest.approx(0.5, abs=0.04)
+    alone = [Recording(partial(synthetic_stream, i), 0, f"w{i}", group="one") for i in range(3)]
+    assert ClipDataset(alone, (32, 24), SPEC, train=True, mix=EventCutMix())._partner(rng, 0) is None
+
+
+class _WholeRecordingMix(ClipDataset):
+    """The mix of whole recordings (the reference): the span of the views is everything."""
+
+    def _views_span(self, centers):
+        return -1e18, 1e18
+
+
+@pytest.mark.parametrize("denoise_us", [None, 7_000])
+def test_cutmix_span_holds_every_event_the_views_read(denoise_us):
+    """Mixing only the span the views read gives the items that mixing (and filtering) whole recordings gives, with
+    both views' widest windows, the filter and a spatial warp on."""
+    from eventtransact.data.transforms import EventCutMix
+
+    spec = FrameSpec(n_frames=4, spacing_us=30_000, rho_us=40_000, img_size=16)
+    recs = [Recording(partial(synthetic_stream, i, 30_000, duration=1_000_000), i % 3, f"r{i}") for i in range(5)]
+    kw = dict(train=True, seed=3, twin=EventAugment(rho_scale=(0.5, 3.0), rho_prob=1.0),
+              view_aug=EventAugment(rho_scale=(1.0, 2.5), rho_prob=1.0, drop_prob=0.0), denoise_us=denoise_us,
+              mix=EventCutMix(prob=1.0, area=(0.2, 0.6)), spatial=SpatialAugment(scale=(0.5, 1.0), domain="events"))
+    span, whole = ClipDataset(recs, (32, 24), spec, **kw), _WholeRecordingMix(recs, (32, 24), spec, **kw)
+    for item in [(e, i) for e in range(4) for i in range(5)]:
+        a, b = span[item], whole[item]
+        assert a.keys() == b.keys()
+        for key in a:
+            assert torch.equal(a[key], b[key]) if isinstance(a[key], torch.Tensor) else a[key] == b[key], (item, key)
+
+
+def test_cutmix_filters_each_recording_as_the_whole_recording_filter_does():
+    """With mix, the windowed filter (``denoise_us``) gives the items that filtering whole recordings first gives."""
+    from eventtransact.data.transforms import EventCutMix
+    from eventtransact.events.filters import Denoise
+
+    recs = [Recording(partial(synthetic_stream, i, 40_000), i % 3, f"r{i}") for i in range(4)]
+    kw = dict(train=True, seed=1, twin=EventAugment(), mix=EventCutMix(prob=1.0, area=(0.2, 0.6)))
+    windowed = ClipDataset(recs, (32, 24), SPEC, denoise_us=20_000, **kw)
+    whole = ClipDataset(recs, (32, 24), SPEC, event_transform=Denoise((32, 24), 20_000), **kw)
+    for item in [(e, i) for e in range(3) for i in range(4)]:
+        a, b = windowed[item], whole[item]
+        for key in a:
+            assert torch.equal(a[key], b[key]) if isinstance(a[key], torch.Tensor) else a[key] == b[key], (item, key)
 
 
 def test_mixed_cross_entropy_weighs_the_two_labels():
@@ -397,3 +483,5 @@ def test_mixed_cross_entropy_weighs_the_two_labels():
     torch.testing.assert_close(mixed_cross_entropy(logits, y, y2, w), by_hand)
     torch.testing.assert_close(mixed_cross_entropy(logits, y, y2, torch.zeros(2)), ce(logits, y))
     torch.testing.assert_close(mixed_cross_entropy(logits, y), ce(logits, y))
+    with pytest.raises(ValueError, match="needs its per-sample weight"):
+        mixed_cross_entropy(logits, y, y2)

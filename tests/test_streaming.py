@@ -145,6 +145,8 @@ def test_openvino_streams_embed_the_same_frames(trained):
         two = OpenVinoBackend(trained.model, streams=2, static=static, **kw)
         for m in (5, 4, 1):
             torch.testing.assert_close(two.embed(frames[:m]), ref[:m], rtol=0, atol=1e-5)
+    linear = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(spec.n_frames * spec.in_chans * spec.img_size ** 2, 3))
+    assert OpenVinoBackend(linear, static=False, **kw).clip(frames[:4][None]).shape == (1, 3)  # no encoder of its own
     with pytest.raises(ValueError, match="streams must be an integer from 1 to the 2 inference threads"):
         OpenVinoBackend(trained.model, streams=3, **kw)
     with pytest.raises(ValueError, match="streams applies to the OpenVINO backends"):

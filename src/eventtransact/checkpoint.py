@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from eventtransact.data.transforms import EventAugment, FrameSpec, SpatialAugment
+from eventtransact.data.transforms import EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.models import VTN, VideoClassifier
 
 #: The model classes a checkpoint's ``model_config`` may name (``vtn_config`` is the VTN's).
@@ -24,7 +24,8 @@ MODEL_CLASSES = {"VideoClassifier": VideoClassifier}
 
 #: The non-tensor types a checkpoint of this project may hold: a data module made in Python keeps its
 #: frame/augmentation dataclasses and a ``pathlib`` root in ``datamodule_hyper_parameters``.
-CHECKPOINT_TYPES: tuple[type, ...] = (FrameSpec, EventAugment, SpatialAugment, pathlib.PosixPath, pathlib.WindowsPath)
+CHECKPOINT_TYPES: tuple[type, ...] = (FrameSpec, EventAugment, SpatialAugment, EventCutMix, pathlib.PosixPath,
+                                      pathlib.WindowsPath)
 
 
 class CheckpointError(ValueError):

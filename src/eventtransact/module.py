@@ -22,17 +22,19 @@ def default_optimizer(params: Iterable) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=4e-5, betas=(0.9, 0.999), eps=1e-8)
 
 
-
 def mixed_cross_entropy(logits: torch.Tensor, y: torch.Tensor, y_mix: torch.Tensor | None = None,
                         weight: torch.Tensor | None = None, label_smoothing: float = 0.0) -> torch.Tensor:
     """Cross-entropy against ``y``; with a mix (``y_mix``, per-sample ``weight`` in [0, 1]) each sample's loss is
     ``(1 - w) CE(y) + w CE(y_mix)``, averaged over the batch."""
     if y_mix is None:
         return F.cross_entropy(logits, y, label_smoothing=label_smoothing)
-    w = weight.to(logits.dtype)
+    if weight is None:
+        raise ValueError("mixed_cross_entropy: y_mix needs its per-sample weight")
     ce_y = F.cross_entropy(logits, y, label_smoothing=label_smoothing, reduction="none")
     ce_mix = F.cross_entropy(logits, y_mix, label_smoothing=label_smoothing, reduction="none")
+    w = weight.to(ce_y.dtype)
     return ((1 - w) * ce_y + w * ce_mix).mean()
+
 
 class EventTransAct(L.LightningModule):
     """Trains an injected :class:`~eventtransact.models.VTN` with cross-entropy plus ``alpha * L_EC``.

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from eventtransact.checkpoint import CheckpointError, load_trained, read_checkpoint
-from eventtransact.data.transforms import EventAugment, FrameSpec, SpatialAugment
+from eventtransact.data.transforms import EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.models import VTN
 
 CLASSES = ["a", "b", "c"]
@@ -65,10 +65,11 @@ def test_a_checkpoint_of_a_data_module_made_in_python_loads(tmp_path):
     ckpt = _checkpoint(frames=FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32))
     dm_hp = ckpt["datamodule_hyper_parameters"]
     dm_hp.pop("_class_path")
-    dm_hp.update(root=Path(tmp_path), twin=EventAugment(), spatial=SpatialAugment())
+    dm_hp.update(root=Path(tmp_path), twin=EventAugment(), spatial=SpatialAugment(), mix=EventCutMix(prob=0.3))
     torch.save(ckpt, tmp_path / "py.ckpt")
     assert load_trained(tmp_path / "py.ckpt").frames.n_frames == 4
-    assert read_checkpoint(tmp_path / "py.ckpt")["datamodule_hyper_parameters"]["root"] == Path(tmp_path)
+    back = read_checkpoint(tmp_path / "py.ckpt")["datamodule_hyper_parameters"]
+    assert back["root"] == Path(tmp_path) and back["mix"] == EventCutMix(prob=0.3)
 
 
 @pytest.mark.parametrize("where", ["top", "hyper_parameters", "state_dict"])

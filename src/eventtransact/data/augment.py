@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from eventtransact.events.binning import window_edges
+
 
 def drop_random(events: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
     """Drop each event independently with probability ``fraction``."""
@@ -94,10 +96,20 @@ def warp_events(
     ``angle_deg`` about the sensor's centre and optionally mirror left-right, on the event coordinates
     themselves (pixel centres, rounded). Returns the new events and how many fell outside the sensor
     (left out). Frames binned from them stay exact counts: no interpolation, unlike resizing frames."""
-    width, height = sensor_size
-    x0, y0, w, h = box
     if events.shape[0] == 0:
         return events, 0
+    xi, yi, keep = _warped(events, sensor_size, box, angle_deg, flip)
+    out = events[keep].copy()
+    out["x"] = xi[keep]
+    out["y"] = yi[keep]
+    return out, int(events.shape[0] - out.shape[0])
+
+
+def _warped(events: np.ndarray, sensor_size: tuple[int, int], box: tuple[int, int, int, int], angle_deg: float,
+            flip: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The new pixel of every event under :func:`warp_events`, and whether it lands on the sensor."""
+    width, height = sensor_size
+    x0, y0, w, h = box
     u = (events["x"].astype(np.float32) + 0.5 - x0) * (width / w)  # box -> sensor
     v = (events["y"].astype(np.float32) + 0.5 - y0) * (height / h)
     if angle_deg:
@@ -109,11 +121,7 @@ def warp_events(
     yi = np.floor(v).astype(np.int64)
     if flip:
         xi = width - 1 - xi
-    keep = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
-    out = events[keep].copy()
-    out["x"] = xi[keep]
-    out["y"] = yi[keep]
-    return out, int(events.shape[0] - out.shape[0])
+    return xi, yi, (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
 
 
 def in_box(events: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
@@ -133,4 +141,23 @@ def mix_events(events: np.ndarray, other: np.ndarray, box: tuple[int, int, int, 
     merged = np.empty(from_other.shape[0], dtype=events.dtype)
     merged[at], merged[~from_other] = theirs, mine
     return merged, from_other
+
+
+def source_share(events: np.ndarray, from_other: np.ndarray, centers: np.ndarray, rho: float,
+                 spatial: dict | None = None, domain: str = "frames", sensor_size: tuple[int, int] = (0, 0)) -> float:
+    """The share of a clip's frame counts that come from the other recording (``from_other``): each event counted
+    as often as the windows ``[c - rho/2, c + rho/2)`` around ``centers`` hold it, and only where the spatial
+    augmentation keeps it (inside its crop box for ``domain: frames``, on the sensor after the warp for
+    ``events``); before event drop and added noise. 0 when the clip counts no event."""
+    lo, hi = window_edges(centers, rho)  # sorted: the centres increase and the windows are equal
+    t = events["t"]
+    times = np.searchsorted(lo, t, side="right") - np.searchsorted(hi, t, side="right")
+    if spatial is not None:
+        if domain == "events":
+            keep = _warped(events, sensor_size, spatial["box"], spatial.get("angle", 0.0), spatial["flip"])[2]
+        else:
+            keep = in_box(events, spatial["box"])
+        times = times * keep
+    total = int(times.sum())
+    return float(times[from_other].sum() / total) if total else 0.0
 

@@ -159,6 +159,7 @@ class EventDataModule(L.LightningDataModule):
             view_aug=self.view_aug,
             spatial=self.spatial,
             mix=self.mix,
+            balanced=self.balanced,
             n_clips=self.test_clips if split == "test" else self.val_clips,
             event_transform=self.event_transform,
             denoise_us=self.denoise_us,

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, DistributedSampler
 
-from eventtransact.data.augment import mix_events, warp_events
+from eventtransact.data.augment import mix_events, source_share, warp_events
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.transforms import (
     NO_AUGMENT,
@@ -26,7 +26,7 @@ from eventtransact.data.transforms import (
     make_clip,
 )
 from eventtransact.events import EventStream, validate_events
-from eventtransact.events.filters import Chain, Denoise
+from eventtransact.events.filters import Chain, Denoise, check_filter_us
 
 
 @dataclass(frozen=True)
@@ -43,9 +43,15 @@ class Recording:
     group: str | None = None
 
 
+def _slice_bounds(events: np.ndarray, lo: float, hi: float) -> tuple[int, int]:
+    """The index range of the events with ``lo <= t < hi`` (``events`` sorted by ``t``)."""
+    a, b = np.searchsorted(events["t"], [np.ceil(lo), np.ceil(hi)])
+    return int(a), int(b)
+
+
 def _slice_time(events: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """The events with ``lo <= t < hi`` (a view; ``events`` sorted by ``t``)."""
-    a, b = np.searchsorted(events["t"], [np.ceil(lo), np.ceil(hi)])
+    a, b = _slice_bounds(events, lo, hi)
     return events[a:b]
 
 
@@ -91,8 +97,14 @@ class ClipDataset(ClipSampling):
 
     ``train=True``: one clip at a random position, plus (when ``twin`` is given) its twin with the
     same frame centres, another window and event drop; ``view_aug`` optionally augments the first
-    view too; ``spatial`` is applied identically to both. ``train=False``: ``n_clips`` uniformly
-    spaced clips per recording, stacked ``(n_clips, n, C, H, W)``, without augmentation.
+    view too; ``spatial`` is applied identically to both; ``mix`` (:class:`EventCutMix`) first replaces a box
+    of the sensor by another training recording's events. ``train=False``: ``n_clips`` uniformly spaced clips
+    per recording, stacked ``(n_clips, n, C, H, W)``, without augmentation.
+
+    ``denoise_us``: the background-activity filter, then ``event_transform``. Alone, the filter runs on the events
+    of each clip's span from ``denoise_us`` before it (exact: an event's support lies in that span), not on the whole
+    recording for every item; with a user transform both run on the whole recording, in that order.
+    ``balanced``: the mix partner's class is drawn uniformly (as a class-balanced sampler draws the samples).
     """
 
     def __init__(
@@ -102,18 +114,24 @@ class ClipDataset(ClipSampling):
         spec: FrameSpec,
         event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
         denoise_us: float | None = None,
+        balanced: bool = False,
         **sampling: Any,
     ) -> None:
-        super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
+        super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, mix, n_clips: see ClipSampling
         self.recordings = list(recordings)
         self.sensor_size = (int(sensor_size[0]), int(sensor_size[1]))
-        # The background-activity filter, then the user's transform. Alone, the filter runs on the events of
-        # each window from ``denoise_us`` before it (exact: an event's support lies in that span), not on the
-        # whole recording for every item; with a user transform both run on the whole recording, in order.
         denoise = Denoise(self.sensor_size, denoise_us) if denoise_us is not None else None
         self.window_filter = denoise if event_transform is None else None
+        self.filter_dt = check_filter_us(denoise_us, "denoise_us") if denoise is not None else 0  # the kernel's span
         self.event_transform = event_transform if denoise is None or event_transform is None \
             else Chain(denoise, event_transform)
+        self.balanced = bool(balanced)
+        if self.mix is not None:
+            if len(self.recordings) < 2:
+                raise ValueError(f"mix needs at least 2 training recordings, got {len(self.recordings)}")
+            self._labels = np.array([r.label for r in self.recordings])
+            groups = [r.group if r.group is not None else f"\0{i}" for i, r in enumerate(self.recordings)]
+            self._groups = np.unique(groups, return_inverse=True)[1]
 
     def __len__(self) -> int:
         return len(self.recordings)
@@ -143,11 +161,20 @@ class ClipDataset(ClipSampling):
         centers = random_clip_centers(rng, t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us)
         out["centers_us"] = torch.from_numpy(centers)  # (n,), shared by both views
         spatial = self.spatial.sample(rng, self.sensor_size) if self.spatial is not None else None
+        from_other = None
         if self.mix is not None:
-            events, out["mix_label"], out["mix_weight"] = self._mix(rng, index, events, centers)
+            events, from_other, out["mix_label"] = self._mix(rng, index, events, centers)
+            out["mix_weight"] = 0.0
+            if from_other is not None:
+                window = _slice_time  # the mixed span is filtered already
         for key, aug, params in self.views(rng):
             rho = spec.rho_us * params["rho_scale"]
             lo, hi = centers[0] - rho / 2, centers[-1] + rho / 2
+            if from_other is not None and key == "clip":  # the other recording's share of the clip's frame counts
+                a, b = _slice_bounds(events, lo, hi)
+                out["mix_weight"] = source_share(events[a:b], from_other[a:b], centers, rho,
+                                                 spatial, self.spatial.domain if spatial is not None else "frames",
+                                                 self.sensor_size)
             ev = window(events, lo, hi)
             n_before = ev.shape[0]
             if aug is not None:
@@ -163,34 +190,47 @@ class ClipDataset(ClipSampling):
             out[f"{key}_rho_us"] = float(rho)
         return out
 
+    def _partner(self, rng: np.random.Generator, index: int) -> int | None:
+        """A training recording to mix with sample ``index``: not one of its own recording's windows; uniform over
+        them, or over classes first with ``balanced``; ``None`` when there is none."""
+        others = self._groups != self._groups[index]
+        if self.balanced:
+            classes = np.unique(self._labels[others])
+            if classes.size == 0:
+                return None
+            others &= self._labels == classes[int(rng.integers(classes.size))]
+        candidates = np.flatnonzero(others)
+        return int(candidates[int(rng.integers(candidates.size))]) if candidates.size else None
+
     def _mix(self, rng: np.random.Generator, index: int, events: np.ndarray,
-             centers: np.ndarray) -> tuple[np.ndarray, int, float]:
-        """:class:`EventCutMix`: the events around the clip with a box taken from another training recording (drawn
-        from ``rng``), its label, and its share of the mixed clip's events (0 when no mix is drawn)."""
+             centers: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, int]:
+        """:class:`EventCutMix` (drawn from ``rng``): the events of the span any view reads, filtered, with a box
+        taken from a partner recording time-aligned on a random clip of it; which came from it; its label. When no
+        mix is drawn: the events as they are, ``None`` and the sample's own label."""
         label = self.recordings[index].label
-        if len(self.recordings) < 2 or rng.random() >= self.mix.prob:
-            return events, label, 0.0
+        j = self._partner(rng, index) if rng.random() < self.mix.prob else None
+        if j is None:
+            return events, None, label
         spec = self.spec
-        j = int(rng.integers(len(self.recordings) - 1))
-        j += j >= index
         other, (o0, o1) = self._events(self.recordings[j])
         shift = int(round(centers[0] - random_clip_centers(rng, o0, o1, spec.n_frames, spec.spacing_us, spec.rho_us)[0]))
         box = self.mix.sample(rng, self.sensor_size)
-        # only the span any view can read: its widest window, and the filter's reach before it
-        scales = [a.rho_scale[1] for a in (self.view_aug, self.twin) if a is not None]
-        reach = spec.rho_us * max([1.0, *scales]) / 2 + (self.window_filter.filter_us if self.window_filter else 0)
-        lo, hi = centers[0] - reach, centers[-1] + reach
-        theirs = _slice_time(other, lo - shift, hi - shift).copy()
+        lo, hi = self._views_span(centers)
+        span = self._window if self.window_filter is not None else _slice_time  # each recording filtered on its own
+        theirs = span(other, lo - shift, hi - shift).copy()
         theirs["t"] += shift
-        mixed, from_other = mix_events(_slice_time(events, lo, hi), theirs, box)
-        a, b = np.searchsorted(mixed["t"], np.ceil([centers[0] - spec.rho_us / 2, centers[-1] + spec.rho_us / 2]))
-        weight = float(from_other[a:b].mean()) if b > a else 0.0
-        return mixed, self.recordings[j].label, weight
+        mixed, from_other = mix_events(span(events, lo, hi), theirs, box)
+        return mixed, from_other, self.recordings[j].label
+
+    def _views_span(self, centers: np.ndarray) -> tuple[float, float]:
+        """The time span any view of a clip at ``centers`` reads: the widest window of either view around it."""
+        scales = [a.rho_scale[1] for a in (self.view_aug, self.twin) if a is not None]
+        reach = self.spec.rho_us * max([1.0, *scales]) / 2
+        return centers[0] - reach, centers[-1] + reach
 
     def _window(self, events: np.ndarray, lo: float, hi: float) -> np.ndarray:
         """The filtered events with ``lo <= t < hi``: the filter run on ``[lo - denoise_us, hi)``."""
-        f = self.window_filter
-        return _slice_time(f(_slice_time(events, lo - f.filter_us, hi)), lo, hi)
+        return _slice_time(self.window_filter(_slice_time(events, lo - self.filter_dt, hi)), lo, hi)
 
 
 class EpochSampler(DistributedSampler):

@@ -244,6 +244,8 @@ class VoxelClipDataset(ClipSampling):
         **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
+        if sampling.get("mix") is not None:
+            raise ValueError("VoxelClipDataset: mix works on events, and voxel grids hold none; leave it unset")
         self.grid_shape = tuple(int(v) for v in grid_shape)
         self.recordings = [segment_recording(r, self.grid_shape) if isinstance(r, VoxelSegment) else r
                            for r in recordings]

@@ -241,11 +241,11 @@ class OpenVinoBackend(_ExportedBackend):
     ``precision``: ``f32`` (outputs equal PyTorch's to float32 rounding) or ``bf16`` (OpenVINO's bfloat16
     inference on CPUs with bf16 matrix units: AMX or AVX-512 BF16; outputs differ by bf16 rounding; refused
     elsewhere, where OpenVINO would silently compute in float32). Tuned for latency (one request at a time);
-    ``threads``: its inference threads (default: ``torch.get_num_threads()``). ``static``: the encoder is compiled
-    for each frame count it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the recogniser
-    then cuts other counts into hop-sized chunks, as for a compiled torch backend) instead of once for any count.
-    ``streams``: the encoder's frames are cut into this many parts embedded at once, each on its share of the
-    threads (default: 2 where there are at least 2 threads, else 1; per-frame results do not depend on it).
+    ``threads``: its inference threads (default: ``torch.get_num_threads()``). ``streams``: the encoder's frames are
+    cut into this many parts embedded at once, each on its share of the threads (default: 2 where there are at
+    least 2 threads, else 1; a frame's embedding does not depend on it). ``static``: the encoder is compiled for
+    each part size it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the recogniser then
+    cuts other frame counts into hop-sized chunks, as for a compiled torch backend) instead of once for any size.
     """
 
     def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
@@ -264,7 +264,7 @@ class OpenVinoBackend(_ExportedBackend):
                           for name, path in self._paths.items() if name != "embed"}
         self._embed_compiled: dict[int | None, object] = {}  # by part size (None: any size)
         self._embed_requests: dict[tuple[int | None, int], object] = {}  # by (part size, part index)
-        if not static:
+        if not static and "embed" in self._paths:  # a VTN: its encoder compiled once for any frame count
             self._embed_compiled[None] = self._compile_embed(None)
 
     def _compile_embed(self, shape: list[int] | None):

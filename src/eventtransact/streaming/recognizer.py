@@ -357,7 +357,8 @@ class StreamingRecognizer:
         """Run the binning kernel and the model once on a dummy clip (first calls are slow: JIT loading,
         allocator, a compiled backend's compilations), so that the first real decision's latency is a steady one.
         Changes no state."""
-        one = make_events([0], [0], [0], [0])  # one event, so that the kernel itself runs
+        one = make_events([0], [0], [0], [0])  # one event, so that the kernels themselves run
+        _scan_packet(one["x"], one["y"], one["t"], one["p"], 1, 1, np.nan, -math.inf, -1.0)
         centers = np.arange(self.n, dtype=np.float64) * self.spacing
         frames = to_frames(one, self.sensor_size, centers, self.rho)
         with torch.inference_mode():  # inputs made as in a decision (a compiled backend guards on that)
