@@ -231,6 +231,34 @@ def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | 
             f"(95 % t interval, {len(seeds)} seeds)")
 
 
+def lec_study(name: str, control: str = "twin_only", term: str = "paper") -> str | None:
+    """An L_EC ablation (results ``name``) with, beside its tables at the chosen checkpoint, every variant against
+    the baseline tested at the final epoch (no checkpoint chosen) and ``term`` against ``control`` (the twin view
+    through the encoder without the term's pull) at both checkpoints."""
+    text = ablation(name)
+    d = _load(f"{name}.json")
+    if text is None or d is None:
+        return text
+    base = d["summary"]["baseline"]
+
+    def acc(variant: str, which: str) -> dict[int, float]:
+        key = "test_acc"
+        return {r["seed"]: (r["test_acc"] if which == d.get("checkpoint", "best") else r.get(f"also_{which}", {}).get(key))
+                for r in d["rows"] if r["variant"] == variant and r.get("fold") is None}
+
+    other = "last" if d.get("checkpoint", "best") == "best" else "best"
+    lines = ["", f"Tested at the {other} checkpoint instead, paired by seed against `{base}`:", ""]
+    for v in d["variants"]:
+        if v != base and (p := _paired_by_seed(acc(base, other), acc(v, other))):
+            lines.append(f"- `{v}`: {p}")
+    if control in d["variants"] and term in d["variants"]:
+        lines += ["", f"`{term}` against `{control}` (the same twin view through the encoder, the term's pull removed):"]
+        for which in (d.get("checkpoint", "best"), other):
+            if p := _paired_by_seed(acc(control, which), acc(term, which)):
+                lines.append(f"- {which} checkpoint: {p}")
+    return text + "\n" + "\n".join(lines)
+
+
 def nmnist_final() -> str | None:
     """The N-MNIST recipe on ids 801-1000, and its paired difference from the earlier 25-epoch recipe (the same
     seeds, both tested at their last epoch)."""
@@ -416,7 +444,7 @@ def main() -> None:
               ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
-              ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: ablation("synthetic_lec")),
+              ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: lec_study("synthetic_lec")),
               ("DVS128-LEC", lambda: ablation("dvs128_lec")),
               ("NMNIST-CUTMIX", lambda: nmnist_dev_variant("nmnist_dev_cutmix", "cutmix")),
               ("ACCURACY-LATENCY", accuracy_latency),

@@ -368,6 +368,28 @@ def test_summarize_pairs_the_lec_study_by_seed_across_files(tmp_path, monkeypatc
     assert summarize.nmnist_lec5() is None
 
 
+def test_summarize_lec_study_at_the_other_checkpoint_and_against_the_control(tmp_path, monkeypatch):
+    summarize = _load("summarize")
+    ab = _load("ablation")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    accs = {"no_lec": ([0.90, 0.91, 0.92], [0.95, 0.96, 0.97]), "paper": ([0.95, 0.97, 0.97], [0.96, 0.97, 0.99]),
+            "twin_only": ([0.94, 0.95, 0.96], [0.96, 0.96, 0.98])}
+    rows = [{"variant": v, "seed": s, "fold": None, "test_acc": b, "test_macro_acc": b, "rec_acc": b, "fit_seconds": 1.0,
+             "tested_epoch": 5, "also_last": {"test_acc": la, "tested_epoch": 9}}
+            for v, (best, last) in accs.items() for s, b, la in zip(range(3), best, last, strict=True)]
+    payload = {"command": "python benchmarks/ablation.py", "machine": {"cpu": "T", "cpu_count": 2, "torch": "x"},
+               "date": "2026-01-01", "checkpoint": "best", "rows": rows, "folds": None, "variants": {v: [] for v in accs},
+               "summary": ab.summarize(rows, list(accs), "no_lec", None)}
+    (tmp_path / "lec.json").write_text(json.dumps(payload))
+    (tmp_path / "lec.md").write_text("# lec\n\nMeasured by ...\n\n" + ab.markdown(payload))
+    block = summarize.lec_study("lec")
+    assert "Tested at the last checkpoint instead, paired by seed against `no_lec`:" in block
+    assert "- `paper`: 96.0 % -> 97.3 %, paired difference +1.3 points" in block
+    assert "- best checkpoint: 95.0 % -> 96.3 %, paired difference +1.3 points" in block
+    assert "- last checkpoint: 96.7 % -> 97.3 %, paired difference +0.7 points" in block
+    assert summarize.lec_study("missing") is None
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "nmnist_small").is_dir(),
                     reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
