@@ -445,7 +445,7 @@ def main() -> None:
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
               ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
               ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: lec_study("synthetic_lec")),
-              ("DVS128-LEC", lambda: ablation("dvs128_lec")),
+              ("DVS128-LEC", lambda: dvs128_variant("dvs128_lec", "paper")),
               ("NMNIST-CUTMIX", lambda: nmnist_dev_variant("nmnist_dev_cutmix", "cutmix")),
               ("ACCURACY-LATENCY", accuracy_latency),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
