@@ -34,7 +34,8 @@ The ``L_EC`` study (each against ``recipe``, its ``alpha = 0``): ``lec_a0.03``, 
 ``lec_warmup`` (alpha 0.1 reached over 10 epochs), ``lec_weak_twin`` (alpha 0.1, window scale 0.5-2x and
 at most 10 % dropped instead of 0.25-4x and 5-30 %), ``lec_released_small`` (NT-Xent, alpha 0.1) and
 ``lec_batch_small`` (NT-Xent over the batch's frames, alpha 0.1), ``lec_others_small`` (NT-Xent whose negatives
-are the frames of the batch's other clips only, alpha 0.1).
+are the frames of the batch's other clips only, alpha 0.1), and the control ``lec_twin_only`` (alpha 1e-6: the twin
+view goes through the encoder, so its batch norm sees both views, while the term's pull is negligible).
 
 The ``L_EC`` variants log the gradient norms of both loss terms at the spatial encoder.
 
@@ -91,6 +92,8 @@ VARIANTS.update({
     "lec_released_small": ["--model.alpha=0.1", "--model.loss_variant=released", *_DIAG],
     "lec_batch_small": ["--model.alpha=0.1", "--model.loss_variant=released_batch", *_DIAG],
     "lec_others_small": ["--model.alpha=0.1", "--model.loss_variant=released_other_clips", *_DIAG],
+    # the control: the twin view through the encoder (its batch norm sees both views), the term's pull ~1e-6
+    "lec_twin_only": ["--model.alpha=1e-6", *_DIAG],
 })
 DEV_IDS = (range(1, 641), range(641, 801))  # the development protocol: ids 801-1000 are not read
 TEST_IDS = (range(1, 801), range(801, 1001))
