@@ -340,7 +340,7 @@ def dvs128_variant(name: str, label: str) -> str | None:
 #: and checkpoint chosen on validation): the recipe and ``alpha = 0.03`` of seeds 0-2, then of seeds 3-4, then the
 #: other knobs over seeds 0-4.
 LEC5_FILES = ("nmnist_lec_dev", "nmnist_lec_dev_s34", "nmnist_lec_more_a", "nmnist_lec_more_b", "nmnist_lec_more_c",
-              "nmnist_lec_more_d", "nmnist_lec_more_e", "nmnist_lec_more_f")
+              "nmnist_lec_more_d", "nmnist_lec_more_e", "nmnist_lec_more_f", "nmnist_lec_more_g")
 
 
 def nmnist_lec5() -> str | None:
