@@ -6,8 +6,8 @@ depend on them). Every recording of ``../shared/data/dvs128_human_actions/`` (jA
 chunks) is cut into 10 ms packets once and fed to every mode side by side in one process, recording by
 recording: the backends ``torch`` (float32), ``bf16`` (autocast), ``bf16-weights`` (a bfloat16 copy of the
 model), ``onnx`` (ONNX Runtime), ``openvino`` and ``openvino-bf16`` (OpenVINO in float32 / bfloat16; the encoder compiled for the
-clip's and the hop's frame counts, ``-dynamic``: once for any count; the frames in 2 parallel parts where there
-are 2 threads, ``-1stream``: one request over all the threads) with the embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
+clip's and the hop's frame counts, ``-dynamic``: once for any count; ``-2streams``: the hop's frames in 2 parts
+embedded at once, each on one of the 2 threads) with the embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
 decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
 time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
 decision, below the hop) and the largest probability difference from ``torch``. ``fastest_exact_enough``
@@ -68,7 +68,7 @@ MODES = (
     ("openvino", "openvino", True, None),
     ("openvino-bf16", "openvino-bf16", True, None),
     ("openvino-bf16-dynamic", "openvino-bf16", True, None),
-    ("openvino-bf16-1stream", "openvino-bf16", True, None),
+    ("openvino-bf16-2streams", "openvino-bf16", True, None),
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
@@ -149,12 +149,12 @@ def main() -> None:
         try:
             spec = trained.frames
             base, compiled = backend.removesuffix("+compile"), backend.endswith("+compile")
-            if name.endswith(("-dynamic", "-1stream")):  # compiled once for any frame count / one request, all threads
+            if name.endswith(("-dynamic", "-2streams")):  # compiled once for any frame count / the frames in 2 parts
                 from eventtransact.streaming.backends import OpenVinoBackend
 
                 recs[name] = OpenVinoBackend(trained.model, n_frames=spec.n_frames, in_chans=spec.in_chans,
                                              img_size=spec.img_size, precision="bf16", threads=threads,
-                                             static=name.endswith("-1stream"), streams=1 if name.endswith("-1stream") else None)
+                                             static=name.endswith("-2streams"), streams=2 if name.endswith("-2streams") else 1)
                 continue
             recs[name] = make_backend(base, trained.model, torch.device("cpu"), n_frames=spec.n_frames,
                                       in_chans=spec.in_chans, img_size=spec.img_size, threads=threads, compile=compiled)

@@ -140,7 +140,7 @@ def test_openvino_streams_embed_the_same_frames(trained):
     one = OpenVinoBackend(trained.model, streams=1, **kw)
     frames = torch.rand(5, spec.in_chans, spec.img_size, spec.img_size, generator=torch.Generator().manual_seed(0))
     ref = one.embed(frames)
-    assert OpenVinoBackend(trained.model, **kw).streams == 2  # the default with 2 threads
+    assert OpenVinoBackend(trained.model, **kw).streams == 1  # the default: one request over all the threads
     for static in (True, False):
         two = OpenVinoBackend(trained.model, streams=2, static=static, **kw)
         for m in (5, 4, 1):

@@ -242,18 +242,19 @@ class OpenVinoBackend(_ExportedBackend):
     inference on CPUs with bf16 matrix units: AMX or AVX-512 BF16; outputs differ by bf16 rounding; refused
     elsewhere, where OpenVINO would silently compute in float32). Tuned for latency (one request at a time);
     ``threads``: its inference threads (default: ``torch.get_num_threads()``). ``streams``: the encoder's frames are
-    cut into this many parts embedded at once, each on its share of the threads (default: 2 where there are at
-    least 2 threads, else 1; a frame's embedding does not depend on it). ``static``: the encoder is compiled for
-    each part size it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the recogniser then
-    cuts other frame counts into hop-sized chunks, as for a compiled torch backend) instead of once for any size.
+    cut into this many parts embedded at once, each on its share of the threads (default 1: one request over all
+    the threads; a frame's embedding does not depend on it; on the 2-core CPU of ``benchmarks/streaming.py`` 2
+    streams embedded a hop's 4 frames faster alone, but were not faster in the stream). ``static``: the encoder is
+    compiled for each part size it meets (:meth:`StreamingRecognizer.warm_up` does a clip's and a hop's; the
+    recogniser then cuts other frame counts into hop-sized chunks, as for a compiled torch backend) instead of once
+    for any size.
     """
 
     def __init__(self, model: nn.Module, *, n_frames: int, in_chans: int, img_size: int, precision: str = "f32",
-                 threads: int | None = None, static: bool = True, streams: int | None = None,
-                 opset: int = 17) -> None:
+                 threads: int | None = None, static: bool = True, streams: int = 1, opset: int = 17) -> None:
         self._core = openvino_core(precision)
         self._precision, self._threads = precision, int(threads or torch.get_num_threads())
-        self.streams = min(2, self._threads) if streams is None else streams
+        self.streams = streams
         _check_streams(self.streams, self._threads)
         self.name = "openvino" + ("-bf16" if precision == "bf16" else "")
         self.compiled = bool(static)  # the recogniser keeps the encoder to the shapes warm_up compiled
@@ -282,6 +283,9 @@ class OpenVinoBackend(_ExportedBackend):
         x = frames.detach().to("cpu", torch.float32).contiguous().numpy()
         parts = np.array_split(x, min(self.streams, max(1, x.shape[0])))
         requests = [self._embed_request(p, i) for i, p in enumerate(parts)]
+        if len(requests) == 1:  # one request: run it in this thread
+            requests[0].infer({0: x})
+            return torch.from_numpy(requests[0].get_output_tensor(0).data.copy())
         for request, p in zip(requests, parts, strict=True):
             request.start_async({0: np.ascontiguousarray(p)})
         for request in requests:
@@ -338,7 +342,7 @@ def make_backend(name: str, model: nn.Module, device: torch.device, *, n_frames:
         if name == "onnx":
             return OnnxBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads)
         return OpenVinoBackend(model, n_frames=n_frames, in_chans=in_chans, img_size=img_size, threads=threads,
-                               precision="bf16" if name == "openvino-bf16" else "f32", streams=streams)
+                               precision="bf16" if name == "openvino-bf16" else "f32", streams=streams or 1)
     if name == "bf16-weights":
         return TorchBackend(model, device, weights="bf16", compile=compile)
     return TorchBackend(model, device, bf16=name == "bf16", compile=compile)
