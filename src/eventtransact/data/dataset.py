@@ -147,7 +147,7 @@ class ClipDataset(ClipSampling):
         epoch, index = item if isinstance(item, tuple) else (0, item)
         rec = self.recordings[index]
         events, (t0, t1) = self._events(rec)
-        window = self._window if self.window_filter is not None else _slice_time
+        window = self._window
         spec = self.spec
         out = {"label": rec.label, "index": index}
         if not self.train:
@@ -216,10 +216,9 @@ class ClipDataset(ClipSampling):
         shift = int(round(centers[0] - random_clip_centers(rng, o0, o1, spec.n_frames, spec.spacing_us, spec.rho_us)[0]))
         box = self.mix.sample(rng, self.sensor_size)
         lo, hi = self._views_span(centers)
-        span = self._window if self.window_filter is not None else _slice_time  # each recording filtered on its own
-        theirs = span(other, lo - shift, hi - shift).copy()
+        theirs = self._window(other, lo - shift, hi - shift).copy()  # each recording filtered on its own
         theirs["t"] += shift
-        mixed, from_other = mix_events(span(events, lo, hi), theirs, box)
+        mixed, from_other = mix_events(self._window(events, lo, hi), theirs, box)
         return mixed, from_other, self.recordings[j].label
 
     def _views_span(self, centers: np.ndarray) -> tuple[float, float]:
@@ -229,7 +228,9 @@ class ClipDataset(ClipSampling):
         return centers[0] - reach, centers[-1] + reach
 
     def _window(self, events: np.ndarray, lo: float, hi: float) -> np.ndarray:
-        """The filtered events with ``lo <= t < hi``: the filter run on ``[lo - denoise_us, hi)``."""
+        """The events with ``lo <= t < hi``, filtered (``denoise_us`` alone): the filter run on ``[lo - denoise_us, hi)``."""
+        if self.window_filter is None:
+            return _slice_time(events, lo, hi)
         return _slice_time(self.window_filter(_slice_time(events, lo - self.filter_dt, hi)), lo, hi)
 
 
