@@ -10,7 +10,9 @@ clip's and the hop's frame counts, ``-dynamic``: once for any count; ``-2streams
 embedded at once, each on one of the 2 threads) with the embedding cache, ONNX Runtime and torch on one thread, and torch recomputing every clip. Per mode:
 decisions per second, median and p95 latency per decision, real-time factor (stream time / processing
 time), whether it keeps up (RTF > 1 and the steady-state p95 latency, without each recording's first
-decision, below the hop) and the largest probability difference from ``torch``. ``fastest_exact_enough``
+decision, below the hop), the processing time per decision inside the backend's calls (``model_ms``) and
+outside them (``other_ms``: packet checks, binning, bookkeeping) and the largest probability difference from
+``torch``. ``fastest_exact_enough``
 names the fastest cached mode within ``EXACT_ENOUGH`` of torch's probabilities.
 
 Writes ``benchmarks/results/streaming.json`` (``streaming-quick.json`` with ``--quick``: the first 2.5 s of
@@ -101,6 +103,7 @@ def aggregate(rows: list[dict], latencies: list[list[float]], hop_ms: float) -> 
     embeds a whole clip once; later ones embed only the hop's new frames)."""
     stream_s = sum(r["stream_s"] for r in rows)
     proc_s = sum(r["processing_s"] for r in rows)
+    model_s = sum(r["model_s"] for r in rows)
     decisions = sum(r["decisions"] for r in rows)
     every = [v for lat in latencies for v in lat]
     steady = [v for lat in latencies for v in lat[1:]] or every
@@ -117,6 +120,8 @@ def aggregate(rows: list[dict], latencies: list[list[float]], hop_ms: float) -> 
         "latency_median_ms_steady": statistics.median(steady),
         "latency_p95_ms_steady": p95_steady,
         "real_time_factor": rtf,
+        "model_ms_per_decision": 1e3 * model_s / decisions,
+        "other_ms_per_decision": 1e3 * (proc_s - model_s) / decisions,
         "keeps_up_in_real_time": bool(rtf > 1.0 and p95_steady < hop_ms),
     }
 

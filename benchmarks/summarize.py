@@ -134,12 +134,18 @@ def streaming() -> str | None:
              f"a decision every {cfg['hop_ms']:.0f} ms ({cfg['new_frames_per_decision']} new frames, one batch; "
              f"{cfg['weights']} weights), on the 8 real DVS128 recordings of `dvs128_human_actions/` "
              f"({first['stream_s']:.0f} s of events, {first['decisions']} decisions per mode), every mode side by side:", "",
-             "| mode | backend | cache | threads | median ms / decision | p95 ms (steady) | real-time factor | "
-             "keeps up | max prob. difference from torch |", "|---|---|---|---|---|---|---|---|---|"]
+             "| mode | backend | cache | threads | median ms / decision | p95 ms (steady) | model ms / decision | "
+             "other ms / decision | real-time factor | keeps up | max prob. difference from torch |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in modes.items():
+        split = (f"{m['model_ms_per_decision']:.1f} | {m['other_ms_per_decision']:.2f}" if "model_ms_per_decision" in m
+                 else "- | -")
         lines.append(f"| {name} | {m['backend']} | {'yes' if m['cache'] else 'no'} | {m['threads']} | "
-                     f"{m['latency_median_ms']:.1f} | {m['latency_p95_ms_steady']:.1f} | {m['real_time_factor']:.1f} | "
-                     f"{m['keeps_up_in_real_time']} | {m['max_prob_diff_vs_torch']:.1g} |")
+                     f"{m['latency_median_ms']:.1f} | {m['latency_p95_ms_steady']:.1f} | {split} | "
+                     f"{m['real_time_factor']:.1f} | {m['keeps_up_in_real_time']} | {m['max_prob_diff_vs_torch']:.1g} |")
+    lines += ["", "Model ms: the mean time per decision inside the backend's calls (the spatial encoder on the new "
+              "frames, the temporal part and head); other ms: the rest of the processing (packet checks, binning, "
+              "bookkeeping). The real-time factor is the stream's time over the processing time."]
     lines += ["", f"The fastest mode within {cfg['exact_enough']:g} of torch's probabilities: "
               f"**{s['fastest_exact_enough']}**" + (f"; reusing embeddings is {s['cache_speedup_median_latency']:.1f}x "
               "faster per decision than recomputing the clip." if "cache_speedup_median_latency" in s else ".")]
@@ -162,6 +168,12 @@ def streaming() -> str | None:
         t = s["target"]
         lines.append(f"Target (real-time factor >= {t['real_time_factor']:g}, p95 < {t['p95_ms']:g} ms): "
                      + (f"met by {', '.join(t['met_by'])}." if t["met_by"] else "**not met** by any mode."))
+        f = modes.get(s.get("fastest") or "", {})
+        if not t["met_by"] and "model_ms_per_decision" in f:
+            budget = cfg["hop_ms"] / t["real_time_factor"]
+            lines.append(f"It needs at most {budget:.2f} ms of processing per decision; in {s['fastest']} the model "
+                         f"alone takes {f['model_ms_per_decision']:.2f} ms of it and the rest "
+                         f"{f['other_ms_per_decision']:.2f} ms.")
     return "\n".join(lines)
 
 

@@ -745,3 +745,41 @@ def test_frame_event_counts_are_the_binned_totals(trained, recording):
     centers = np.asarray(ks, dtype=np.float64) * rec.spacing - rec.rho / 2.0
     frames = to_frames(rec._view(), rec.sensor_size, centers, rec.rho)
     assert counts == frames.reshape(len(ks), -1).sum(1).astype(int).tolist() and sum(counts) > 0
+
+
+@pytest.mark.parametrize("cache", [True, False])
+def test_summary_splits_the_processing_into_model_and_the_rest(trained, recording, cache):
+    """``model_s`` is the time inside the backend's calls: a backend that sleeps a known time per call gives
+    at least calls x sleep, and the processing time is at least that."""
+    import time
+
+    from eventtransact.streaming.backends import TorchBackend
+
+    class Slow(TorchBackend):
+        calls = 0
+
+        def _wait(self):
+            type(self).calls += 1
+            time.sleep(0.002)
+
+        def embed(self, frames):
+            self._wait()
+            return super().embed(frames)
+
+        def classify(self, embeddings):
+            self._wait()
+            return super().classify(embeddings)
+
+        def clip(self, clip):
+            self._wait()
+            return super().clip(clip)
+
+    engine = Slow(trained.model, torch.device("cpu"))
+    rec = StreamingRecognizer(trained, hop_us=200_000, cache_embeddings=cache, backend=engine)
+    rec.warm_up()
+    Slow.calls = 0  # warm_up's calls are not the stream's
+    decisions = list(rec.run(packets_of(recording.events)))
+    s = rec.summary()
+    assert len(decisions) > 5 and Slow.calls >= len(decisions)
+    assert s.model_s >= 0.002 * Slow.calls and s.processing_s > s.model_s
+    assert s.as_dict()["model_s"] == s.model_s

@@ -156,7 +156,9 @@ class Decision:
 class RunSummary:
     """Throughput of a stream so far. ``real_time_factor`` = stream time / processing time (> 1: faster
     than real time); ``processing_s`` is the time spent inside :meth:`StreamingRecognizer.feed` (reading
-    the source and pacing excluded). Latency percentiles are over the last ``LATENCY_WINDOW`` decisions."""
+    the source and pacing excluded), ``model_s`` the part of it inside the backend's calls (the spatial encoder,
+    the temporal part and head; the rest is packet checks, binning and bookkeeping). Latency percentiles are over
+    the last ``LATENCY_WINDOW`` decisions."""
 
     decisions: int
     events: int
@@ -174,6 +176,7 @@ class RunSummary:
     skipped: int = 0
     backend: str = "torch"
     events_filtered: int = 0  # removed by the background-activity filter of training (denoise_us)
+    model_s: float = 0.0
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
@@ -188,7 +191,8 @@ class RunSummary:
                     f"{self.segments} segment(s)){skipped}")
         return (
             f"{self.decisions} decisions{skipped} over {self.stream_s:.2f} s of stream ({self.events:,} events, "
-            f"{self.segments} segment(s)) in {self.processing_s:.2f} s: {self.decisions_per_s:.1f} decisions/s, "
+            f"{self.segments} segment(s)) in {self.processing_s:.2f} s ({self.model_s:.2f} s of it in the model): "
+            f"{self.decisions_per_s:.1f} decisions/s, "
             f"latency median {self.latency_median_ms:.1f} ms, p95 {self.latency_p95_ms:.1f} ms, "
             f"real-time factor {self.real_time_factor:.2f} (cache {'on' if self.cache_embeddings else 'off'}, "
             f"hop {self.hop_ms:g} ms, backend {self.backend})"
@@ -341,6 +345,7 @@ class StreamingRecognizer:
         self._filtered = 0
         self._frames_embedded = 0
         self._processing_s = 0.0
+        self._model_s = 0.0
         self._stream_us_done = 0.0
         self._segment = -1
         # the background-activity filter of training (the data module's denoise_us), causal, packet by packet
@@ -629,11 +634,19 @@ class StreamingRecognizer:
         chunks, the last padded with empty frames whose embeddings are dropped, so no decision compiles."""
         m, h = x.shape[0], self.hop_frames
         if not getattr(self.engine, "compiled", False) or m in (self.n, h):
-            return self.engine.embed(x)
+            return self._timed(self.engine.embed, x)
         pad = (-m) % h
         if pad:
             x = torch.cat([x, x.new_zeros((pad, *x.shape[1:]))])
-        return torch.cat([self.engine.embed(chunk) for chunk in x.split(h)])[:m]
+        return torch.cat([self._timed(self.engine.embed, chunk) for chunk in x.split(h)])[:m]
+
+    def _timed(self, call, x: torch.Tensor) -> torch.Tensor:
+        """``call(x)`` with its time added to the model's share of the processing time."""
+        start = time.perf_counter()
+        try:
+            return call(x)
+        finally:
+            self._model_s += time.perf_counter() - start
 
     def _decide(self, k_last: int) -> Decision:
         start = time.perf_counter()
@@ -647,14 +660,14 @@ class StreamingRecognizer:
                     new_emb = self._embed(x)  # (m, D)
                     self._cache.update((k, (e, c)) for k, e, c in zip(missing, new_emb, counts, strict=True))
                 emb = torch.stack([self._cache[k][0] for k in ks])[None]  # (1, n, D)
-                logits = self.engine.classify(emb)
+                logits = self._timed(self.engine.classify, emb)
                 n_events = sum(self._cache[k][1] for k in ks)
                 for k in [k for k in self._cache if k < k_first + self.hop_frames]:
                     del self._cache[k]  # no later decision uses it
                 new = len(missing)
             else:
                 x, counts = self._frames_input(ks)
-                logits = self.engine.clip(x[None])  # the training forward on the whole clip
+                logits = self._timed(self.engine.clip, x[None])  # the training forward on the whole clip
                 n_events, new = sum(counts), self.n
             raw = logits.float().softmax(-1)[0].cpu().numpy().astype(np.float64)
         if not np.isfinite(raw).all():
@@ -713,6 +726,7 @@ class StreamingRecognizer:
             skipped=self._skipped,
             backend=self.backend,
             events_filtered=self._filtered,
+            model_s=self._model_s,
         )
 
 
