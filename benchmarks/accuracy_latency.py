@@ -149,11 +149,30 @@ def paper_size(dataset: str, model: str) -> list[str]:
 # tables and the plot
 
 
+def training_precision(row: dict) -> str | None:
+    """The Lightning precision a run trained at: the row's record, else its run folder's ``config.yaml``
+    (``null`` there is Lightning's default, ``32-true``); None where neither is left."""
+    if row.get("precision"):
+        return row["precision"]
+    config = Path(row.get("run_dir") or "") / "config.yaml"
+    if not row.get("run_dir") or not config.is_file():
+        return None
+    import yaml
+
+    value = (yaml.safe_load(config.read_text()).get("trainer") or {}).get("precision")
+    return str(value) if value is not None else "32-true"
+
+
 def summarize(rows: list[dict], latencies: dict) -> list[dict]:
-    """One point per (data set, model): test accuracy mean and sd over seeds, latency, Pareto flag."""
+    """One point per (data set, model): test accuracy mean and sd over seeds, latency, training precision,
+    Pareto flag. Each row gets its ``precision`` (:func:`training_precision`) where it is known."""
     points = []
+    for r in rows:
+        if (precision := training_precision(r)) is not None:
+            r["precision"] = precision
     for key in dict.fromkeys((r["dataset"], r["model"]) for r in rows):
         accs = [100 * r["test_acc"] for r in rows if (r["dataset"], r["model"]) == key]
+        precisions = sorted({r["precision"] for r in rows if (r["dataset"], r["model"]) == key and "precision" in r})
         mean, sd = mean_sd(accs)
         lat = latencies.get(f"{key[0]}/{key[1]}", {})
         points.append({"dataset": key[0], "model": key[1], "label": LABELS.get(key[1], key[1]), "seeds": len(accs),
@@ -161,7 +180,7 @@ def summarize(rows: list[dict], latencies: dict) -> list[dict]:
                        "fp32_forward_ms": lat.get("fp32_forward_ms"), "onnx_forward_ms": lat.get("onnx_forward_ms"),
                        "bf16_forward_ms": lat.get("bf16_forward_ms"),
                        "openvino_bf16_forward_ms": lat.get("openvino-bf16_forward_ms"),
-                       "params_M": lat.get("params_M"),
+                       "params_M": lat.get("params_M"), "precision": "/".join(precisions) or None,
                        "fit_s_mean": statistics.mean(r["fit_seconds"] for r in rows if (r["dataset"], r["model"]) == key)})
     for p in points:
         rivals = [q for q in points if q["dataset"] == p["dataset"] and q is not p and q["latency_ms"] is not None]
@@ -192,9 +211,12 @@ def markdown(payload: dict) -> str:
         *([f"Runs replaced by a later file's (`--supersede`): {'; '.join(payload['superseded'])}."]
           if payload.get("superseded") else []),
         "",
+        "Trained at: the Lightning precision of the fits (`32-true`: float32; `bf16-mixed`: bf16 autocast, set by a "
+        "data set's config for speed); the latency columns time the float32 model either way.",
+        "",
         f"| data set | model | seeds | test accuracy % | latency ms | forward fp32 ms | forward {second.upper()} ms | "
-        + ("forward OpenVINO bf16 ms | " if dev == "cpu" else "") + "params (M) | fit s | Pareto |",
-        "|---|---|---:|---:|---:|---:|---:|" + ("---:|" if dev == "cpu" else "") + "---:|---:|:---:|",
+        + ("forward OpenVINO bf16 ms | " if dev == "cpu" else "") + "params (M) | trained at | fit s | Pareto |",
+        "|---|---|---:|---:|---:|---:|---:|" + ("---:|" if dev == "cpu" else "") + "---:|---|---:|:---:|",
     ]
 
     def f(v, d=1):
@@ -204,7 +226,8 @@ def markdown(payload: dict) -> str:
         lines.append(f"| {p['dataset']} | {p['label']} | {p['seeds']} | {p['acc_mean']:.1f} ± {p['acc_sd']:.1f} | "
                      f"{f(p['latency_ms'])} | {f(p['fp32_forward_ms'])} | {f(p.get(f'{second}_forward_ms'))} | "
                      + (f"{f(p.get('openvino_bf16_forward_ms'))} | " if dev == "cpu" else "") +
-                     f"{f(p['params_M'])} | {p['fit_s_mean']:.0f} | {'yes' if p['pareto'] else ''} |")
+                     f"{f(p['params_M'])} | {p.get('precision') or '-'} | {p['fit_s_mean']:.0f} | "
+                     f"{'yes' if p['pareto'] else ''} |")
     return "\n".join(lines) + "\n"
 
 

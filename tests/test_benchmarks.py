@@ -511,6 +511,29 @@ def test_pareto_front_of_measured_points():
     assert front == {"fast": True, "slow_good": True, "slow_bad": False}  # slower and less accurate than both
 
 
+def test_accuracy_latency_training_precision(tmp_path):
+    """Each point says the precision its fits trained at: from the row, else the run folder's config
+    (null there is Lightning's float32 default), '-' where neither is left."""
+    al = _load("accuracy_latency")
+    runs = {}
+    for name, value in (("fp32", "null"), ("bf16", "bf16-mixed")):
+        runs[name] = tmp_path / name
+        runs[name].mkdir()
+        (runs[name] / "config.yaml").write_text(f"trainer:\n  precision: {value}\n  max_epochs: 1\n")
+    rows = [{"dataset": "d", "model": "a", "seed": 0, "test_acc": 0.5, "fit_seconds": 1.0, "run_dir": str(runs["fp32"])},
+            {"dataset": "d", "model": "b", "seed": 0, "test_acc": 0.6, "fit_seconds": 1.0, "run_dir": str(runs["bf16"])},
+            {"dataset": "d", "model": "c", "seed": 0, "test_acc": 0.7, "fit_seconds": 1.0,
+             "run_dir": str(tmp_path / "deleted")},
+            {"dataset": "d", "model": "c", "seed": 1, "test_acc": 0.7, "fit_seconds": 1.0, "precision": "16-mixed"}]
+    points = {p["model"]: p["precision"] for p in al.summarize(rows, {})}
+    assert points == {"a": "32-true", "b": "bf16-mixed", "c": "16-mixed"}
+    assert rows[1]["precision"] == "bf16-mixed" and "precision" not in rows[2]
+    md = al.markdown({"machine": {"cpu": "x", "cpu_count": 2, "torch": "t"}, "date": "d", "command": "c",
+                      "load_average_at_start": [0.0], "load_average_at_end": [0.0],
+                      "points": al.summarize(rows, {"d/a": {"total_ms": 1.0, "fp32_forward_ms": 1.0}})})
+    assert "| trained at |" in md and "| bf16-mixed |" in md
+
+
 def test_accuracy_latency_merge(tmp_path):
     """Runs split over two processes are joined: rows of both, each point's seeds counted, duplicates refused."""
     al = _load("accuracy_latency")
