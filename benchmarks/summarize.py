@@ -317,6 +317,43 @@ def nmnist_dev_variant(name: str, variant: str) -> str | None:
             f"recipe of `configs/nmnist.yaml`: 50 epochs, the last kept; the same split and seeds): {paired}.")
 
 
+def nmnist_3d(dev_name: str = "accuracy_latency_nmnist_dev", panel: str = "accuracy_latency") -> str | None:
+    """The accuracy-latency budget's 3D CNNs against the VTN recipe of ``configs/nmnist.yaml``: on the development
+    split (``dev_name``: ``accuracy_latency.py --nmnist-root`` the development tree) paired by seed with
+    ``epochs50`` of ``nmnist_dev`` at its final epoch, and on ids 801-1000 (the N-MNIST panel of ``panel``)
+    paired by seed with ``nmnist_final``."""
+    dev, old_dev = _load(f"{dev_name}.json"), _load("nmnist_dev.json")
+    held, old_held = _load(f"{panel}.json"), _load("nmnist_final.json")
+    if not dev or not old_dev:
+        return None
+    from accuracy_latency import LABELS
+
+    recipe_dev = {r["seed"]: r["also_last"]["test_acc"] for r in old_dev["rows"]
+                  if r["variant"] == "epochs50" and "also_last" in r}
+    recipe_held = {r["seed"]: r["test_acc"] for r in (old_held or {}).get("rows", [])}
+    lines = [f"Measured by `{dev['command']}` on {_machine(dev['machine'])}, {dev['date']} (development split: "
+             "train on ids 1-640, test on 641-800), against the VTN recipe of `configs/nmnist.yaml` on the same "
+             "split and seeds (`epochs50` of `benchmarks/results/nmnist_dev.md`, its final epoch); on ids 801-1000 "
+             "the same models' runs of the N-MNIST panel above, against `nmnist_final` (the recipe, 5 seeds):", "",
+             "| model | split | seeds | test acc % | fit s (mean) | VTN recipe: the same seeds | paired difference |",
+             "|---|---|---|---|---|---|---|"]
+    for model in dict.fromkeys(r["model"] for r in dev["rows"]):
+        for split, payload, recipe in (("development", dev, recipe_dev), ("ids 801-1000", held, recipe_held)):
+            rows = [r for r in (payload or {}).get("rows", []) if r["model"] == model and r["dataset"] == "nmnist"]
+            if not rows:
+                continue
+            accs = {r["seed"]: r["test_acc"] for r in rows}
+            mean = statistics.mean(accs.values())
+            sd = statistics.stdev(accs.values()) if len(accs) > 1 else 0.0
+            seeds = sorted(set(accs) & set(recipe))
+            paired = _paired_by_seed(recipe, accs) if len(seeds) >= 2 else None
+            base = f"{100 * statistics.mean(recipe[k] for k in seeds):.1f} %" if seeds else "-"
+            diff = paired.split("paired difference ")[1] if paired else "-"
+            lines.append(f"| {LABELS.get(model, model)} | {split} | {len(accs)} | {100 * mean:.1f} ± {100 * sd:.1f} | "
+                         f"{statistics.mean(r['fit_seconds'] for r in rows):.0f} | {base} | {diff} |")
+    return "\n".join(lines)
+
+
 def dvs128_variant(name: str, label: str) -> str | None:
     """A variant's LORO run (results ``name``), fold by fold against ``dvs128_loro`` (the same folds and seeds)."""
     text, d, base = _against(name, "dvs128_loro")
@@ -459,7 +496,7 @@ def main() -> None:
               ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: lec_study("synthetic_lec")),
               ("DVS128-LEC", lambda: dvs128_variant("dvs128_lec", "paper")),
               ("NMNIST-CUTMIX", lambda: nmnist_dev_variant("nmnist_dev_cutmix", "cutmix")),
-              ("ACCURACY-LATENCY", accuracy_latency),
+              ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
               ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
