@@ -368,6 +368,35 @@ def test_summarize_pairs_the_lec_study_by_seed_across_files(tmp_path, monkeypatc
     assert summarize.nmnist_lec5() is None
 
 
+def test_summarize_pairs_the_3d_cnns_with_the_nmnist_recipe(tmp_path, monkeypatch):
+    """The 3D CNN block: development runs paired by seed with the recipe's final epochs, held-out runs with
+    nmnist_final; a model without runs on a split has no row for it."""
+    summarize = _load("summarize")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    machine = {"cpu": "T", "cpu_count": 2, "torch": "x"}
+
+    def panel(name, accs, model="r3d_18"):
+        rows = [{"dataset": "nmnist", "model": model, "seed": s, "test_acc": a, "fit_seconds": 100.0 + s}
+                for s, a in enumerate(accs)]
+        (tmp_path / f"{name}.json").write_text(json.dumps({"command": f"run {name}", "machine": machine,
+                                                            "date": "2026-01-01", "rows": rows}))
+
+    assert summarize.nmnist_3d() is None  # no development runs yet
+    panel("accuracy_latency_nmnist_dev", [0.97, 0.98, 0.99])
+    panel("accuracy_latency", [0.96, 0.97, 0.98])
+    dev = [{"variant": "epochs50", "seed": s, "test_acc": 0.5, "also_last": {"test_acc": a}}
+           for s, a in enumerate([0.96, 0.96, 0.96])] + [{"variant": "recipe", "seed": 0, "test_acc": 0.1}]
+    (tmp_path / "nmnist_dev.json").write_text(json.dumps({"rows": dev}))
+    (tmp_path / "nmnist_final.json").write_text(json.dumps({"rows": [
+        {"seed": s, "test_acc": a} for s, a in enumerate([0.95, 0.95, 0.95, 0.95, 0.95])]}))
+    block = summarize.nmnist_3d()
+    assert "`run accuracy_latency_nmnist_dev`" in block
+    assert "| R3D-18 | development | 3 | 98.0 ± 1.0 | 101 | 96.0 % | +2.0 points [" in block
+    assert "| R3D-18 | ids 801-1000 | 3 | 97.0 ± 1.0 | 101 | 95.0 % | +2.0 points [" in block
+    panel("accuracy_latency", [0.96, 0.97], model="s3d")  # the held-out panel without R3D-18
+    assert "ids 801-1000" not in summarize.nmnist_3d().split("|---|")[-1]
+
+
 def test_summarize_lec_study_at_the_other_checkpoint_and_against_the_control(tmp_path, monkeypatch):
     summarize = _load("summarize")
     ab = _load("ablation")
