@@ -172,7 +172,7 @@ def streaming() -> str | None:
         if not t["met_by"] and "model_ms_per_decision" in f:
             budget = cfg["hop_ms"] / t["real_time_factor"]
             lines.append(f"It needs at most {budget:.2f} ms of processing per decision; in {s['fastest']} the model "
-                         f"alone takes {f['model_ms_per_decision']:.2f} ms of it and the rest "
+                         f"alone takes {f['model_ms_per_decision']:.2f} ms and the rest "
                          f"{f['other_ms_per_decision']:.2f} ms.")
     return "\n".join(lines)
 
