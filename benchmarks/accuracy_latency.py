@@ -474,7 +474,8 @@ def retime(out_json: Path, data_root: dict[str, Path], workdir: Path, *, quick: 
            device: str = "cpu") -> dict:
     """Every point of ``out_json`` timed again on the checkpoint of its lowest seed that is still there, with the
     load average around the timing; the file is rewritten. The latency does not depend on the weights: a point
-    whose checkpoints are all gone is timed on a one-batch fit of its two configs (under ``workdir/timing``)."""
+    whose checkpoints are all gone is timed on a one-batch fit of its two configs (under ``workdir/timing``; its
+    checkpoints are deleted after the timing)."""
     if not out_json.is_file():
         raise SystemExit(f"--latency-only: no results file {out_json}; run the trainings first")
     payload = json.loads(out_json.read_text())
@@ -502,6 +503,9 @@ def retime(out_json: Path, data_root: dict[str, Path], workdir: Path, *, quick: 
         payload["latencies"][key] = measure_latency(ckpt, test_recording(dataset, data_root[dataset]),
                                                     repeats=3 if quick else 10, warmup=1 if quick else 3,
                                                     device=device)
+        if not found:  # the one-batch fit's weights served the timing only
+            for leftover in Path(ckpt).parent.glob("*.ckpt"):
+                leftover.unlink()
         print(f"{key}: {payload['latencies'][key]['total_ms']:.1f} ms", flush=True)
     payload["latency_timed"] = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average_at_start": load_start,
                                 "load_average_at_end": list(os.getloadavg()), "machine": machine_info()}
