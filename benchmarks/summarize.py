@@ -331,7 +331,8 @@ def nmnist_3d(dev_name: str = "accuracy_latency_nmnist_dev", panel: str = "accur
     recipe_dev = {r["seed"]: r["also_last"]["test_acc"] for r in old_dev["rows"]
                   if r["variant"] == "epochs50" and "also_last" in r}
     recipe_held = {r["seed"]: r["test_acc"] for r in (old_held or {}).get("rows", [])}
-    lines = [f"Measured by `{dev['command']}` on {_machine(dev['machine'])}, {dev['date']} (development split: "
+    command = dev["command"].replace(f"{REPO}/", "")  # the tree's path from the repository's root
+    lines = [f"Measured by `{command}` on {_machine(dev['machine'])}, {dev['date']} (development split: "
              "train on ids 1-640, test on 641-800), against the VTN recipe of `configs/nmnist.yaml` on the same "
              "split and seeds (`epochs50` of `benchmarks/results/nmnist_dev.md`, its final epoch); on ids 801-1000 "
              "the same models' runs of the N-MNIST panel above, against `nmnist_final` (the recipe, 5 seeds):", "",
