@@ -4,8 +4,8 @@
 #   eventtransact fit --config configs/accuracy_latency/nmnist.yaml --config configs/accuracy_latency/models/r3d_18.yaml \
 #     --data.root /data/N-MNIST
 # (8 frames rather than configs/nmnist.yaml's 4: S3D needs at least 6.) Trained under bf16 autocast
-# (precision: bf16-mixed), much faster for the 3D CNNs on a CPU with bf16 matrix units (AMX, as the one the README
-# names); on a CPU without them set --trainer.precision=32-true. Latency is timed on the float32 model.
+# (precision: bf16-mixed), much faster for the 3D CNNs on a CPU with bf16 matrix units (AMX or AVX-512 BF16;
+# this machine has AMX); on a CPU without them set --trainer.precision=32-true. Latency is timed in float32.
 seed_everything: 0
 trainer:
   max_epochs: 15
