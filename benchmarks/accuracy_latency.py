@@ -154,8 +154,8 @@ def training_precision(row: dict) -> str | None:
     (``null`` there is Lightning's default, ``32-true``); None where neither is left."""
     if row.get("precision"):
         return row["precision"]
-    config = Path(row.get("run_dir") or "") / "config.yaml"
-    if not row.get("run_dir") or not config.is_file():
+    config = Path(row["run_dir"]) / "config.yaml" if row.get("run_dir") else None
+    if config is None or not config.is_file():
         return None
     import yaml
 

@@ -11,7 +11,7 @@ import re
 import statistics
 from pathlib import Path
 
-from _support import read_confusion
+from _support import mean_sd, read_confusion
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
@@ -228,19 +228,27 @@ def _against(name: str, base: str) -> tuple[str | None, dict | None, dict | None
     return (text, d, other) if text is not None and other else (text, d, None)
 
 
-def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | None:
-    """"a % -> b %, paired difference d points [lo, hi] (95 % t interval, n seeds)" over the seeds in both."""
-    import statistics
-
+def _difference(before: dict[int, float], after: dict[int, float]) -> str | None:
+    """"d points [lo, hi] (95 % t interval, n seeds)": ``after`` minus ``before`` over the seeds in both (None
+    under 2 seeds)."""
     from ablation import paired_difference
 
     seeds = sorted(set(before) & set(after))
     if len(seeds) < 2:
         return None
     p = paired_difference([before[k] for k in seeds], [after[k] for k in seeds])
-    return (f"{100 * statistics.mean(before[k] for k in seeds):.1f} % -> {100 * statistics.mean(after[k] for k in seeds):.1f} %, "
-            f"paired difference {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] "
+    return (f"{100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] "
             f"(95 % t interval, {len(seeds)} seeds)")
+
+
+def _paired_by_seed(before: dict[int, float], after: dict[int, float]) -> str | None:
+    """"a % -> b %, paired difference d points [lo, hi] (95 % t interval, n seeds)" over the seeds in both."""
+    diff = _difference(before, after)
+    if diff is None:
+        return None
+    seeds = sorted(set(before) & set(after))
+    return (f"{100 * statistics.mean(before[k] for k in seeds):.1f} % -> {100 * statistics.mean(after[k] for k in seeds):.1f} %, "
+            f"paired difference {diff}")
 
 
 def lec_study(name: str, control: str = "twin_only", term: str = "paper") -> str | None:
@@ -344,14 +352,12 @@ def nmnist_3d(dev_name: str = "accuracy_latency_nmnist_dev", panel: str = "accur
             if not rows:
                 continue
             accs = {r["seed"]: r["test_acc"] for r in rows}
-            mean = statistics.mean(accs.values())
-            sd = statistics.stdev(accs.values()) if len(accs) > 1 else 0.0
+            mean, sd = mean_sd(list(accs.values()))
             seeds = sorted(set(accs) & set(recipe))
-            paired = _paired_by_seed(recipe, accs) if len(seeds) >= 2 else None
             base = f"{100 * statistics.mean(recipe[k] for k in seeds):.1f} %" if seeds else "-"
-            diff = paired.split("paired difference ")[1] if paired else "-"
             lines.append(f"| {LABELS.get(model, model)} | {split} | {len(accs)} | {100 * mean:.1f} ± {100 * sd:.1f} | "
-                         f"{statistics.mean(r['fit_seconds'] for r in rows):.0f} | {base} | {diff} |")
+                         f"{statistics.mean(r['fit_seconds'] for r in rows):.0f} | {base} | "
+                         f"{_difference(recipe, accs) or '-'} |")
     return "\n".join(lines)
 
 
