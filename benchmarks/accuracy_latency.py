@@ -359,6 +359,11 @@ def main(argv: list[str] | None = None) -> dict:
                         help="with --merge: a run in a later file replaces the same (data set, model, seed) of an "
                              "earlier one (a model trained again after a fix); the replaced runs are listed")
     args = parser.parse_args(argv)
+    # the fits run from the repository's root: paths given relative to where this was called must not move
+    args.workdir, args.results = args.workdir.resolve(), args.results.resolve()
+    args.nmnist_root = args.nmnist_root.resolve() if args.nmnist_root else None
+    if args.nmnist_root and not args.merge and not all((args.nmnist_root / s).is_dir() for s in ("Train", "Test")):
+        parser.error(f"--nmnist-root {args.nmnist_root}: expected an N-MNIST tree with Train/ and Test/ folders there")
     if args.supersede and not args.merge:
         parser.error("--supersede goes with --merge")
     if args.merge:

@@ -540,6 +540,17 @@ def test_pareto_front_of_measured_points():
     assert front == {"fast": True, "slow_good": True, "slow_bad": False}  # slower and less accurate than both
 
 
+def test_accuracy_latency_refuses_an_nmnist_root_without_its_tree(tmp_path, capsys):
+    """A wrong --nmnist-root is refused before any training, naming the folder (resolved) and what it lacks."""
+    al = _load("accuracy_latency")
+    (tmp_path / "tree" / "Train").mkdir(parents=True)  # no Test/
+    with pytest.raises(SystemExit) as err:
+        al.main(["--datasets", "nmnist", "--nmnist-root", str(tmp_path / "tree"), "--results", str(tmp_path)])
+    assert err.value.code == 2
+    assert f"--nmnist-root {tmp_path / 'tree'}: expected an N-MNIST tree with Train/ and Test/" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.json"))
+
+
 def test_accuracy_latency_training_precision(tmp_path):
     """Each point says the precision its fits trained at: from the row, else the run folder's config
     (null there is Lightning's float32 default), '-' where neither is left."""
