@@ -15,6 +15,9 @@ Recipe changes, one at a time against ``recipe`` (run them with ``--dev``, so th
 recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the development ids 641-800):
 
 * ``epochs50``: 50 epochs instead of 25;
+* ``epochs100``: 100 epochs (against the 50-epoch recipe of ``configs/nmnist.yaml``);
+* ``frames8``: 8 frames of 50 ms every 40 ms instead of 4 of 100 ms every 75 ms (the same ~330 ms, each
+  frame about half a saccade);
 * ``affine``: the events themselves moved (``domain: events``): crops keeping 80-100 % of the area
   (a zoom of up to 1.12x), rotations up to 10 degrees, besides the shifts;
 * ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (64-128-256 channels, two convolutions per stage);
@@ -68,6 +71,9 @@ VARIANTS = {
     "lec_paper_small": ["--model.alpha=0.1", *_DIAG],
     "lec_released_batch": ["--model.alpha=1", "--model.loss_variant=released_batch", *_DIAG],
     "epochs50": ["--trainer.max_epochs=50"],
+    "epochs100": ["--trainer.max_epochs=100"],
+    "frames8": ["--data.init_args.frames.n_frames=8", "--data.init_args.frames.spacing_us=40000",
+                "--data.init_args.frames.rho_us=50000"],
     "affine": ["--data.init_args.spatial.domain=events", "--data.init_args.spatial.scale=[0.8,1.0]",
                "--data.init_args.spatial.rotate=10"],
     "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],

@@ -324,6 +324,28 @@ def test_nepic_honours_the_data_module_contract(nepic_tree: Path) -> None:
 # -- N-MNIST -----------------------------------------------------------------------------------
 
 
+def test_nmnist_tree_laid_out_again_in_place(tmp_path: Path) -> None:
+    """A second layout of the same tree (two studies starting at once) keeps every link and leaves no temporary files;
+    a link to another file is replaced, copies overwrite."""
+    src = tmp_path / "flat"
+    src.mkdir()
+    for i in (1, 2, 3):
+        (src / f"{i}.bs2").write_bytes(bytes([i]) * 5)
+    (src / "labels.txt").write_text("# id digit\n1 0\n2 1\n3 1\n")
+    dest = tmp_path / "tree"
+    for _ in range(2):
+        nmnist_tree_from_list(src, src / "labels.txt", dest, "Train")
+    links = sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file() or p.is_symlink())
+    assert links == ["Train/0/1.bin", "Train/1/2.bin", "Train/1/3.bin"]
+    assert (dest / "Train/1/3.bin").resolve() == (src / "3.bs2").resolve()
+    (dest / "Train/1/3.bin").unlink()
+    (dest / "Train/1/3.bin").symlink_to(src / "1.bs2")  # a stale link from another layout
+    nmnist_tree_from_list(src, src / "labels.txt", dest, "Train")
+    assert (dest / "Train/1/3.bin").resolve() == (src / "3.bs2").resolve()
+    nmnist_tree_from_list(src, src / "labels.txt", dest, "Train", symlink=False)
+    assert not (dest / "Train/1/3.bin").is_symlink() and (dest / "Train/1/3.bin").read_bytes() == bytes([3]) * 5
+
+
 def test_nmnist_tree_split_and_batch(shared_data: Path, tmp_path: Path) -> None:
     src = shared_data / "nmnist_small"
     root = nmnist_tree_from_list(src, src / "train1K.txt", tmp_path / "N-MNIST", "Train", ids=list(range(1, 61)))

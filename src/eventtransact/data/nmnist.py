@@ -144,10 +144,13 @@ def nmnist_tree_from_list(
             raise FileNotFoundError(f"{src}: no {sample}.bs2 or {sample}.bin for the row of {labels}")
         target = out / split / str(digit) / f"{sample}.bin"
         target.parent.mkdir(parents=True, exist_ok=True)
-        if target.exists() or target.is_symlink():
-            target.unlink()
+        if symlink and target.is_symlink() and target.resolve() == found.resolve():
+            continue  # already laid out
+        # a temporary name renamed over the target: two processes laying out the same tree cannot collide
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         if symlink:
-            target.symlink_to(found.resolve())
+            tmp.symlink_to(found.resolve())
         else:
-            shutil.copyfile(found, target)
+            shutil.copyfile(found, tmp)
+        os.replace(tmp, target)
     return out
