@@ -201,6 +201,32 @@ def test_a_compiled_backend_only_sees_the_warmed_up_shapes(trained):
     torch.testing.assert_close(chunked, direct, atol=1e-5, rtol=1e-5)
 
 
+def test_exported_attention_is_written_out_and_restored(tmp_path):
+    """The exported parts write timm's attention out; the model keeps its fused attention, the ONNX parts compute
+    the same function to float32 rounding."""
+    ort = pytest.importorskip("onnxruntime")
+    onnx = pytest.importorskip("onnx")
+
+    from eventtransact.streaming.backends import _explicit_attention, _export_parts
+
+    model = tiny_vtn()
+    fused = [m for m in model.modules() if hasattr(m, "fused_attn")]
+    assert fused and all(m.fused_attn for m in fused)
+    frames = torch.rand(3, 2, 32, 32)
+    with torch.no_grad():
+        ref = model.spatial.forward_frames(frames)
+        with _explicit_attention(model):
+            assert not any(m.fused_attn for m in fused)
+            torch.testing.assert_close(model.spatial.forward_frames(frames), ref, atol=1e-5, rtol=1e-5)
+    assert all(m.fused_attn for m in fused)
+    paths = _export_parts(model, tmp_path, n_frames=4, in_chans=2, img_size=32)
+    assert all(m.fused_attn for m in fused)  # restored after the export
+    session = ort.InferenceSession(str(paths["embed"]), providers=["CPUExecutionProvider"])
+    ops = {node.op_type for node in onnx.load(str(paths["embed"])).graph.node}
+    assert "Softmax" in ops
+    np.testing.assert_allclose(session.run(None, {"x": frames.numpy()})[0], ref.numpy(), atol=1e-5)
+
+
 def test_compile_is_refused_for_onnx(trained):
     from eventtransact.streaming.backends import make_backend
 
