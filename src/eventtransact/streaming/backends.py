@@ -129,7 +129,7 @@ def _explicit_attention(model: nn.Module):
     """timm's attention blocks written out (``q * scale @ k^T``, softmax, ``@ v``) instead of fused SDPA while
     inside; restored after. The same function to float32 rounding; exported, it scales ``q`` alone (SDPA's export
     scales ``q`` and ``k`` by the square root each) and leaves the transpose of ``k`` to the matrix product, which
-    OpenVINO runs with fewer kernels (about 5 % faster for ViT-Ti frames at 128x128 in bfloat16 on a 2-core CPU)."""
+    OpenVINO runs with fewer kernels."""
     fused = [m for m in model.modules() if getattr(m, "fused_attn", None) is True]
     for m in fused:
         m.fused_attn = False
