@@ -21,6 +21,8 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``affine``: the events themselves moved (``domain: events``): crops keeping 80-100 % of the area
   (a zoom of up to 1.12x), rotations up to 10 degrees, besides the shifts;
 * ``cnn_m``: the wider spatial encoder ``event_cnn_m`` (64-128-256 channels, two convolutions per stage);
+* ``r3d``: torchvision's R3D-18 (a 3D CNN, 2-channel stem) instead of the VTN, trained under bf16 autocast,
+  the recipe otherwise (its frames, augmentation, schedule and final epoch);
 * ``coords``: two coordinate channels (each pixel's x and y) beside the polarities (``coord_channels``), so that
   the pooled frame embedding keeps where the strokes are;
 * ``frame_norm``: the frame embeddings standardised before the temporal encoder (``frame_norm: batch``);
@@ -77,6 +79,8 @@ VARIANTS = {
     "affine": ["--data.init_args.spatial.domain=events", "--data.init_args.spatial.scale=[0.8,1.0]",
                "--data.init_args.spatial.rotate=10"],
     "cnn_m": ["--model.model.init_args.backbone=event_cnn_m"],
+    # a model config only (no data config: it would reset the root and logger arguments placed before it)
+    "r3d": ["--config=configs/accuracy_latency/models/r3d_18.yaml", "--trainer.precision=bf16-mixed"],
     "coords": ["--model.model.init_args.coord_channels=true"],
     "frame_norm": ["--model.model.init_args.frame_norm=batch"],
     "all_train": ["--data.init_args.val_fraction=0", "--trainer.limit_val_batches=0"],

@@ -294,9 +294,10 @@ def nmnist_final() -> str | None:
             f"seeds and split, its last epoch tested too): {paired}.")
 
 
-def nmnist_final_m() -> str | None:
-    """The wider encoder (``event_cnn_m``, 25 epochs) on ids 801-1000, paired by seed with ``nmnist_final``."""
-    text, d, old = _against("nmnist_final_m", "nmnist_final")
+def nmnist_held_variant(name: str = "nmnist_final_m") -> str | None:
+    """A variant run on ids 801-1000 (results ``name``; ``nmnist_final_m``: the wider encoder ``event_cnn_m`` at 25
+    epochs), paired by seed with ``nmnist_final`` (both tested at their last epoch)."""
+    text, d, old = _against(name, "nmnist_final")
     if old is None:
         return text
     if d.get("checkpoint") != "last" or old.get("checkpoint") != "last":
@@ -495,7 +496,7 @@ def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_final_m), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_held_variant), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
               ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
@@ -503,6 +504,10 @@ def main() -> None:
               ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: lec_study("synthetic_lec")),
               ("DVS128-LEC", lambda: dvs128_variant("dvs128_lec", "paper")),
               ("NMNIST-CUTMIX", lambda: nmnist_dev_variant("nmnist_dev_cutmix", "cutmix")),
+              ("NMNIST-E100", lambda: nmnist_dev_variant("nmnist_dev_epochs100", "epochs100")),
+              ("NMNIST-F8", lambda: nmnist_dev_variant("nmnist_dev_frames8", "frames8")),
+              ("NMNIST-R3D-DEV", lambda: nmnist_dev_variant("nmnist_dev_r3d", "r3d")),
+              ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
