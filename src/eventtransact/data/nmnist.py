@@ -148,9 +148,13 @@ def nmnist_tree_from_list(
             continue  # already laid out
         # a temporary name renamed over the target: two processes laying out the same tree cannot collide
         tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        if symlink:
-            tmp.symlink_to(found.resolve())
-        else:
-            shutil.copyfile(found, tmp)
-        os.replace(tmp, target)
+        try:
+            if symlink:
+                tmp.symlink_to(found.resolve())
+            else:
+                shutil.copyfile(found, tmp)
+            os.replace(tmp, target)
+        finally:
+            if tmp.is_symlink() or tmp.exists():  # a failed copy leaves no temporary file behind
+                tmp.unlink()
     return out
