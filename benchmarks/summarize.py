@@ -174,6 +174,12 @@ def streaming() -> str | None:
             lines.append(f"It needs at most {budget:.2f} ms of processing per decision; in {s['fastest']} the model "
                          f"alone takes {f['model_ms_per_decision']:.2f} ms and the rest "
                          f"{f['other_ms_per_decision']:.2f} ms.")
+        per_file = [e[s["fastest"]]["real_time_factor"] for e in s.get("files", []) if s.get("fastest") in e]
+        if len(per_file) > 1:
+            lines.append(f"Recording by recording, {s['fastest']}'s real-time factor ranged from {min(per_file):.1f} to "
+                         f"{max(per_file):.1f} in this run (the `files` of the results file): the recordings differ in length and event rate, and this "
+                         "shared CPU's speed "
+                         "varies from minute to minute, which is why every mode is run side by side.")
     return "\n".join(lines)
 
 
