@@ -177,9 +177,9 @@ def streaming() -> str | None:
         per_file = [e[s["fastest"]]["real_time_factor"] for e in s.get("files", []) if s.get("fastest") in e]
         if len(per_file) > 1:
             lines.append(f"Recording by recording, {s['fastest']}'s real-time factor ranged from {min(per_file):.1f} to "
-                         f"{max(per_file):.1f} in this run (the `files` of the results file): the recordings differ in length and event rate, and this "
-                         "shared CPU's speed "
-                         "varies from minute to minute, which is why every mode is run side by side.")
+                         f"{max(per_file):.1f} in this run (the `files` of the results file): the recordings differ in "
+                         "length and event rate, and this shared CPU's speed varies from minute to minute, which is why "
+                         "every mode is run side by side.")
     return "\n".join(lines)
 
 
@@ -300,9 +300,9 @@ def nmnist_final() -> str | None:
             f"seeds and split, its last epoch tested too): {paired}.")
 
 
-def nmnist_held_variant(name: str = "nmnist_final_m") -> str | None:
-    """A variant run on ids 801-1000 (results ``name``; ``nmnist_final_m``: the wider encoder ``event_cnn_m`` at 25
-    epochs), paired by seed with ``nmnist_final`` (both tested at their last epoch)."""
+def nmnist_held_variant(name: str) -> str | None:
+    """A variant run on ids 801-1000 (results ``name``, e.g. ``nmnist_final_m``: the wider encoder ``event_cnn_m``
+    at 25 epochs), paired by seed with ``nmnist_final`` (both tested at their last epoch)."""
     text, d, old = _against(name, "nmnist_final")
     if old is None:
         return text
@@ -502,7 +502,7 @@ def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", nmnist_held_variant), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", lambda: nmnist_held_variant("nmnist_final_m")), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
               ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),

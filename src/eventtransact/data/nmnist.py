@@ -144,13 +144,14 @@ def nmnist_tree_from_list(
             raise FileNotFoundError(f"{src}: no {sample}.bs2 or {sample}.bin for the row of {labels}")
         target = out / split / str(digit) / f"{sample}.bin"
         target.parent.mkdir(parents=True, exist_ok=True)
-        if symlink and target.is_symlink() and target.resolve() == found.resolve():
+        source = found.resolve()
+        if symlink and target.is_symlink() and target.resolve() == source:
             continue  # already laid out
         # a temporary name renamed over the target: two processes laying out the same tree cannot collide
         tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         try:
             if symlink:
-                tmp.symlink_to(found.resolve())
+                tmp.symlink_to(source)
             else:
                 shutil.copyfile(found, tmp)
             os.replace(tmp, target)
