@@ -88,6 +88,12 @@ VARIANTS = {
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],
     "cutmix": ["--data.init_args.mix={prob: 0.5, area: [0.1, 0.5]}"],
+    # EventDrop (Gu et al., 2021) on the training view: random events, a time span or a box of the sensor
+    "eventdrop": ["--data.init_args.view_aug={rho_prob: 0, drop_prob: 0.3, time_drop_prob: 0.3, area_drop_prob: 0.3}"],
+    # the encoder's features pooled to a 4x4 grid instead of one average (where the strokes are kept), mapped to
+    # 128 for the temporal encoder; no projection head (alpha = 0 does not use it)
+    "pool4": ["--model.model.init_args.backbone_kwargs={pool: 4}", "--model.model.init_args.temporal_dim=128",
+              "--model.model.init_args.proj_dim=null"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

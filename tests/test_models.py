@@ -454,3 +454,31 @@ def test_event_cnn_encoders_are_timm_models() -> None:
     assert vtn(torch.zeros(2, 3, 2, 32, 32)).logits.shape == (2, 4)
     with pytest.raises(ValueError, match="no published weights"):
         timm.create_model("event_cnn_s", pretrained=True)
+
+
+def test_event_cnn_grid_pooling_keeps_where() -> None:
+    import timm
+
+    from eventtransact.models import VTN
+
+    enc = timm.create_model("event_cnn_s", num_classes=0, in_chans=2, pool=4, img_size=34).eval()
+    assert enc.num_features == 128 * 16
+    a, b = torch.zeros(1, 2, 34, 34), torch.zeros(1, 2, 34, 34)
+    a[..., 8:12, 8:12] = 1.0  # the same blob, top left and bottom right (both away from the borders)
+    b[..., 20:24, 20:24] = 1.0  # shifted by 12 pixels, a multiple of the two 2x2 poolings
+    with torch.no_grad():
+        fa, fb = enc(a), enc(b)
+        assert fa.shape == (1, 2048)
+        # pooled to one cell, the two frames give the same features; a 4x4 grid tells them apart
+        ga, gb = fa.view(1, 128, 16).sum(-1), fb.view(1, 128, 16).sum(-1)
+        assert torch.allclose(ga, gb, atol=1e-5) and not torch.allclose(fa, fb, atol=1e-3)
+    with pytest.raises(ValueError, match=r"pool=3 .* got 8x8"):
+        timm.create_model("event_cnn_s", num_classes=0, in_chans=2, pool=3, img_size=34)
+    with pytest.raises(ValueError, match="positive integer"):
+        timm.create_model("event_cnn_s", num_classes=0, in_chans=2, pool=0)
+    late = timm.create_model("event_cnn_s", num_classes=0, in_chans=2, pool=3)  # no img_size: checked at the first frame
+    with pytest.raises(ValueError, match="pool=3"):
+        late(torch.zeros(1, 2, 34, 34))
+    vtn = VTN(backbone="event_cnn_s", num_classes=10, img_size=34, num_frames=4, attention_window=None,
+              backbone_kwargs={"pool": 2}, temporal_dim=64, proj_dim=None)
+    assert vtn.embed_dim == 512 and vtn(torch.zeros(2, 4, 2, 34, 34)).logits.shape == (2, 10)

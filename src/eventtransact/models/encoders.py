@@ -19,7 +19,10 @@ __all__ = ["EventCNN", "event_cnn_s", "event_cnn_m"]
 
 class EventCNN(nn.Module):
     """Stages of ``depth`` 3x3 conv-BN-ReLU blocks (widths ``widths``), 2x2 max pooling between stages,
-    global average pooling; ``num_classes = 0`` returns the pooled ``(N, widths[-1])`` features."""
+    average pooling to a ``pool`` x ``pool`` grid (1: global); ``num_classes = 0`` returns the pooled
+    ``(N, widths[-1] * pool**2)`` features. A grid keeps where in the frame the strokes are, which a global
+    average discards; the last feature map's side must be a multiple of ``pool`` (an exact, exportable pooling),
+    checked here when ``img_size`` (the frame side) is given, else at the first frame."""
 
     def __init__(
         self,
@@ -28,10 +31,14 @@ class EventCNN(nn.Module):
         in_chans: int = 2,
         num_classes: int = 0,
         drop_rate: float = 0.0,
+        pool: int = 1,
+        img_size: int | None = None,
     ) -> None:
         super().__init__()
         if not widths or depth < 1:
             raise ValueError(f"EventCNN needs at least one stage and depth >= 1, got widths={widths}, depth={depth}")
+        if isinstance(pool, bool) or not isinstance(pool, int) or pool < 1:
+            raise ValueError(f"EventCNN pool must be a positive integer (the side of the pooled grid), got {pool!r}")
         layers: list[nn.Module] = []
         c = in_chans
         for i, w in enumerate(widths):
@@ -41,9 +48,16 @@ class EventCNN(nn.Module):
                 layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
                 c = w
         self.features = nn.Sequential(*layers)
-        self.num_features = c
+        self.pool = pool
+        self.n_stages = len(widths)
+        if img_size is not None:
+            side = int(img_size)
+            for _ in range(self.n_stages - 1):
+                side //= 2  # MaxPool2d(2) floors
+            self._check_pool(side, side)
+        self.num_features = c * pool * pool
         self.head_drop = nn.Dropout(drop_rate)
-        self.head = nn.Linear(c, num_classes) if num_classes else nn.Identity()
+        self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
         self.pretrained_cfg = {"first_conv": "features.0", "classifier": "head"}
 
     def forward_features(self, x: Tensor) -> Tensor:
@@ -51,11 +65,24 @@ class EventCNN(nn.Module):
         return self.features(x)
 
     def forward_head(self, x: Tensor, pre_logits: bool = False) -> Tensor:
-        x = self.head_drop(x.mean((2, 3)))  # (N, D)
+        if self.pool == 1:
+            x = x.mean((2, 3))  # (N, D)
+        else:
+            h, w = x.shape[-2:]
+            self._check_pool(h, w)
+            x = nn.functional.avg_pool2d(x, (h // self.pool, w // self.pool)).flatten(1)  # (N, D * pool**2)
+        x = self.head_drop(x)
         return x if pre_logits else self.head(x)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.forward_head(self.forward_features(x))
+
+    def _check_pool(self, h: int, w: int) -> None:
+        """The last feature map ``h`` x ``w`` must tile into ``pool`` x ``pool`` equal cells."""
+        if self.pool > 1 and (h < self.pool or w < self.pool or h % self.pool or w % self.pool):
+            raise ValueError(f"EventCNN pool={self.pool} needs a last feature map whose sides are multiples of it, "
+                             f"got {h}x{w} (the frame halved, rounding down, at each of {self.n_stages - 1} "
+                             f"poolings); choose pool among the divisors of {h} and {w}, or another img_size")
 
 
 def _build(preset: tuple[Sequence[int], int], pretrained: bool, **kwargs: Any) -> EventCNN:
