@@ -514,6 +514,8 @@ def main() -> None:
               ("NMNIST-F8", lambda: nmnist_dev_variant("nmnist_dev_frames8", "frames8")),
               ("NMNIST-R3D-DEV", lambda: nmnist_dev_variant("nmnist_dev_r3d", "r3d")),
               ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
+              ("NMNIST-EVENTDROP", lambda: nmnist_dev_variant("nmnist_dev_eventdrop", "eventdrop")),
+              ("NMNIST-POOL4", lambda: nmnist_dev_variant("nmnist_dev_pool4", "pool4")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
