@@ -97,6 +97,23 @@ def test_a_vtn_with_frame_norm_exports_with_its_statistics(tmp_path, fmt):
         np.testing.assert_allclose(exported(x.numpy()), ref, atol=1e-4, rtol=1e-4)
 
 
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_an_event_cnn_pooled_to_a_grid_exports(tmp_path, fmt):
+    """``backbone_kwargs: {pool: 2}`` (features averaged over a 2x2 grid) exports with the same logits."""
+    if fmt == "onnx":
+        _onnxruntime_or_skip()
+    torch.manual_seed(0)
+    model = VTN("event_cnn_s", num_classes=3, img_size=32, num_frames=4, attention_window=None,
+                backbone_kwargs={"pool": 2, "widths": [8, 16, 16]}, temporal_dim=32, proj_dim=None).eval()
+    trained = TrainedModel(model, ("a", "b", "c"), SPEC, (32, 32), "<memory>")
+    path = tmp_path / ("vtn.onnx" if fmt == "onnx" else "vtn.pt")
+    report = export_model(trained, fmt, path, repeats=1)
+    assert report.max_abs_diff is not None and report.max_abs_diff < 1e-4
+    x = torch.rand((3, 4, 2, 32, 32), generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        np.testing.assert_allclose(ExportedModel(path)(x.numpy()), model(x).logits.numpy(), atol=1e-4, rtol=1e-4)
+
+
 def test_exported_model_predicts_a_recording_like_the_test_loop(trained, tmp_path):
     export_model(trained, "torchscript", tmp_path / "vtn.pt", verify=False)
     st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)

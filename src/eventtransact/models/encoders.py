@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import torch
 from timm.models import register_model
 from torch import Tensor, nn
 
@@ -50,11 +51,13 @@ class EventCNN(nn.Module):
         self.features = nn.Sequential(*layers)
         self.pool = pool
         self.n_stages = len(widths)
+        self._cell: tuple[int, int] | None = None  # the pooling kernel, fixed where the frame size is known
         if img_size is not None:
             side = int(img_size)
             for _ in range(self.n_stages - 1):
                 side //= 2  # MaxPool2d(2) floors
             self._check_pool(side, side)
+            self._cell = (side // pool, side // pool)
         self.num_features = c * pool * pool
         self.head_drop = nn.Dropout(drop_rate)
         self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
@@ -68,9 +71,15 @@ class EventCNN(nn.Module):
         if self.pool == 1:
             x = x.mean((2, 3))  # (N, D)
         else:
-            h, w = x.shape[-2:]
-            self._check_pool(h, w)
-            x = nn.functional.avg_pool2d(x, (h // self.pool, w // self.pool)).flatten(1)  # (N, D * pool**2)
+            tracing = torch.jit.is_tracing()  # export: the shape is symbolic; the kernel must be a constant
+            if not tracing:
+                h, w = x.shape[-2:]
+                self._check_pool(h, w)
+                if self._cell is not None and (h, w) != (self._cell[0] * self.pool, self._cell[1] * self.pool):
+                    raise ValueError(f"EventCNN was built for frames giving a {self._cell[0] * self.pool}x"
+                                     f"{self._cell[1] * self.pool} feature map, got {h}x{w}")
+            cell = self._cell if self._cell is not None else (int(x.shape[-2]) // self.pool, int(x.shape[-1]) // self.pool)
+            x = nn.functional.avg_pool2d(x, cell).flatten(1)  # (N, D * pool**2)
         x = self.head_drop(x)
         return x if pre_logits else self.head(x)
 
