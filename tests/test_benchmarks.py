@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
@@ -695,3 +696,21 @@ def test_ablation_only_folds_are_checked_and_named(tmp_path, capsys):
     assert json.loads((tmp_path / "xy.json").read_text())["only_folds"] == [6, 7]
     with pytest.raises(SystemExit, match="differ in 'only_folds'"):
         ab.merge(tmp_path, "xz", ["x", "z"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", sorted(_load("nmnist_ablation").VARIANTS))
+def test_nmnist_ablation_variants_compose_with_the_recipe(variant: str) -> None:
+    """Every change of benchmarks/nmnist_ablation.py is a valid override of configs/nmnist.yaml (from the repository's root,
+    where the benchmark runs its fits)."""
+    overrides = _load("nmnist_ablation").VARIANTS[variant]
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", "configs/nmnist.yaml", *overrides,
+                           "--print_config"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    printed = yaml.safe_load(proc.stdout)
+    if variant == "pool4":
+        vtn = printed["model"]["model"]["init_args"]
+        assert vtn["backbone_kwargs"] == {"pool": 4} and vtn["temporal_dim"] == 128 and vtn["proj_dim"] is None
+    if variant == "eventdrop":
+        aug = printed["data"]["init_args"]["view_aug"]
+        assert aug["rho_prob"] == 0 and aug["drop_prob"] == aug["time_drop_prob"] == aug["area_drop_prob"] == 0.3

@@ -78,34 +78,3 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
     assert printed["trainer"]["max_epochs"] == folder["trainer"]["max_epochs"]
     assert printed["data"]["init_args"]["spatial"]["scale"] == folder["data"]["init_args"]["spatial"]["scale"]
 
-
-def _nmnist_variants() -> dict[str, list[str]]:
-    import sys
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import nmnist_ablation
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return nmnist_ablation.VARIANTS
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("variant", sorted(_nmnist_variants()))
-def test_nmnist_ablation_variants_compose_with_the_recipe(variant: str) -> None:
-    """Every change of benchmarks/nmnist_ablation.py is a valid override of configs/nmnist.yaml (from the repository's root,
-    where the benchmark runs its fits)."""
-    import subprocess
-    import sys
-
-    overrides = _nmnist_variants()[variant]
-    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", "configs/nmnist.yaml", *overrides,
-                           "--print_config"], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    printed = yaml.safe_load(proc.stdout)
-    if variant == "pool4":
-        vtn = printed["model"]["model"]["init_args"]
-        assert vtn["backbone_kwargs"] == {"pool": 4} and vtn["temporal_dim"] == 128 and vtn["proj_dim"] is None
-    if variant == "eventdrop":
-        aug = printed["data"]["init_args"]["view_aug"]
-        assert aug["rho_prob"] == 0 and aug["drop_prob"] == aug["time_drop_prob"] == aug["area_drop_prob"] == 0.3

@@ -71,14 +71,15 @@ class EventCNN(nn.Module):
         if self.pool == 1:
             x = x.mean((2, 3))  # (N, D)
         else:
-            tracing = torch.jit.is_tracing()  # export: the shape is symbolic; the kernel must be a constant
-            if not tracing:
-                h, w = x.shape[-2:]
+            h, w = int(x.shape[-2]), int(x.shape[-1])
+            if self._cell is None:  # frame size not given when built: this map sets the cells
                 self._check_pool(h, w)
-                if self._cell is not None and (h, w) != (self._cell[0] * self.pool, self._cell[1] * self.pool):
-                    raise ValueError(f"EventCNN was built for frames giving a {self._cell[0] * self.pool}x"
-                                     f"{self._cell[1] * self.pool} feature map, got {h}x{w}")
-            cell = self._cell if self._cell is not None else (int(x.shape[-2]) // self.pool, int(x.shape[-1]) // self.pool)
+                cell = (h // self.pool, w // self.pool)
+            else:  # a constant kernel: under export the traced shape is symbolic
+                cell = self._cell
+                if not torch.jit.is_tracing() and (h, w) != (cell[0] * self.pool, cell[1] * self.pool):
+                    raise ValueError(f"EventCNN was built for frames giving a {cell[0] * self.pool}x"
+                                     f"{cell[1] * self.pool} feature map, got {h}x{w}")
             x = nn.functional.avg_pool2d(x, cell).flatten(1)  # (N, D * pool**2)
         x = self.head_drop(x)
         return x if pre_logits else self.head(x)
