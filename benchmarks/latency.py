@@ -43,7 +43,7 @@ from _support import (
     time_call,
     write_json,
 )
-from eventtransact.models.logits import ClipLogits
+from eventtransact.models.logits import ClipLogits, written_out_attention
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -240,7 +240,7 @@ def backend_forward(model: torch.nn.Module, clip: torch.Tensor, backend: str, de
         raise ValueError(f"the {backend} column is measured on the CPU only")
     path = folder / "model.onnx"
 
-    with torch.no_grad(), warnings.catch_warnings():
+    with torch.no_grad(), warnings.catch_warnings(), written_out_attention(model):
         warnings.simplefilter("ignore")
         torch.onnx.export(ClipLogits(model).eval(), (clip,), str(path), dynamo=False, input_names=["clip"],
                           output_names=["logits"], opset_version=17)

@@ -73,6 +73,33 @@ def test_exported_logits_equal_pytorch(trained, tmp_path, fmt):
         exported(np.zeros((1, 3, 2, 32, 32), np.float32))
 
 
+def test_onnx_export_writes_attention_out_and_keeps_the_models_fused_attention(trained, tmp_path):
+    """The exported graph computes attention as MatMul, Softmax, MatMul (no fused SDPA pattern that scales q and
+    k each); the model in memory keeps its fused attention after the export."""
+    _onnxruntime_or_skip()
+    onnx = pytest.importorskip("onnx")
+    fused = [m for m in trained.model.modules() if hasattr(m, "fused_attn")]
+    assert fused and all(m.fused_attn for m in fused)
+    path = tmp_path / "vtn.onnx"
+    report = export_model(trained, "onnx", path, repeats=1)
+    assert all(m.fused_attn for m in fused)
+    assert report.max_abs_diff < 1e-4
+    spatial = [node.op_type for node in onnx.load(str(path)).graph.node  # the image encoder's attention blocks
+               if "/attn/" in node.name and not node.name.startswith("/temporal/")]
+    # timm's SDPA export scales q and k by sqrt(scale) each (Sqrt nodes in every block); written out, q alone is scaled
+    assert spatial.count("Softmax") == len(fused) and "Sqrt" not in spatial
+
+
+def test_written_out_attention_is_restored_after_an_error(trained):
+    from eventtransact.models.logits import written_out_attention
+
+    fused = [m for m in trained.model.modules() if hasattr(m, "fused_attn")]
+    with pytest.raises(RuntimeError, match="boom"), written_out_attention(trained.model):
+        assert not any(m.fused_attn for m in fused)
+        raise RuntimeError("boom")
+    assert all(m.fused_attn for m in fused)
+
+
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_a_vtn_with_frame_norm_exports_with_its_statistics(tmp_path, fmt):
     """``frame_norm: batch`` exports as a fixed per-dimension affine map (its running statistics): the exported

@@ -207,7 +207,8 @@ def test_exported_attention_is_written_out_and_restored(tmp_path):
     ort = pytest.importorskip("onnxruntime")
     onnx = pytest.importorskip("onnx")
 
-    from eventtransact.streaming.backends import _explicit_attention, _export_parts
+    from eventtransact.models.logits import written_out_attention
+    from eventtransact.streaming.backends import _export_parts
 
     model = tiny_vtn()
     fused = [m for m in model.modules() if hasattr(m, "fused_attn")]
@@ -215,7 +216,7 @@ def test_exported_attention_is_written_out_and_restored(tmp_path):
     frames = torch.rand(3, 2, 32, 32)
     with torch.no_grad():
         ref = model.spatial.forward_frames(frames)
-        with _explicit_attention(model):
+        with written_out_attention(model):
             assert not any(m.fused_attn for m in fused)
             torch.testing.assert_close(model.spatial.forward_frames(frames), ref, atol=1e-5, rtol=1e-5)
     assert all(m.fused_attn for m in fused)

@@ -155,13 +155,13 @@ def export_model(
     path.parent.mkdir(parents=True, exist_ok=True)
     spec = trained.frames
     model = trained.model.eval()
-    from eventtransact.models.logits import ClipLogits
+    from eventtransact.models.logits import ClipLogits, written_out_attention
 
     wrapper = ClipLogits(model).eval()
     shape = (2, spec.n_frames, spec.in_chans, spec.img_size, spec.img_size)
     gen = torch.Generator().manual_seed(seed)
     example = torch.rand(shape, generator=gen)
-    with torch.no_grad(), warnings.catch_warnings():
+    with torch.no_grad(), warnings.catch_warnings(), written_out_attention(model):
         warnings.simplefilter("ignore")  # tracer warnings about shape checks turned into constants
         if fmt == "torchscript":
             traced = torch.jit.trace(wrapper, (example,), check_trace=False)

@@ -2,9 +2,29 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 from torch import Tensor, nn
 
-__all__ = ["ClipLogits"]
+__all__ = ["ClipLogits", "written_out_attention"]
+
+
+@contextlib.contextmanager
+def written_out_attention(model: nn.Module) -> Iterator[nn.Module]:
+    """timm's attention blocks of ``model`` written out (``q * scale @ k^T``, softmax, ``@ v``) instead of fused
+    SDPA while inside; restored after, also on an error. The same function to float32 rounding. Exported this
+    way (ONNX, TorchScript), a block scales ``q`` alone (SDPA's export scales ``q`` and ``k`` by the square root
+    each) and leaves the transpose of ``k`` to the matrix product, which ONNX Runtime and OpenVINO run with
+    fewer kernels. Every exporter of this package traces under it."""
+    fused = [m for m in model.modules() if getattr(m, "fused_attn", None) is True]
+    for m in fused:
+        m.fused_attn = False
+    try:
+        yield model
+    finally:
+        for m in fused:
+            m.fused_attn = True
 
 
 class ClipLogits(nn.Module):

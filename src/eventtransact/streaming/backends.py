@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from eventtransact.models.logits import ClipLogits
+from eventtransact.models.logits import ClipLogits, written_out_attention
 
 __all__ = ["BACKENDS", "Backend", "OnnxBackend", "OpenVinoBackend", "TorchBackend", "make_backend", "native_bf16", "resolve_backend"]
 
@@ -124,27 +124,11 @@ class _Classify(nn.Module):
         return self.vtn.forward_head(self.vtn.forward_temporal(embeddings))
 
 
-@contextlib.contextmanager
-def _explicit_attention(model: nn.Module):
-    """timm's attention blocks written out (``q * scale @ k^T``, softmax, ``@ v``) instead of fused SDPA while
-    inside; restored after. The same function to float32 rounding; exported, it scales ``q`` alone (SDPA's export
-    scales ``q`` and ``k`` by the square root each) and leaves the transpose of ``k`` to the matrix product, which
-    OpenVINO runs with fewer kernels."""
-    fused = [m for m in model.modules() if getattr(m, "fused_attn", None) is True]
-    for m in fused:
-        m.fused_attn = False
-    try:
-        yield
-    finally:
-        for m in fused:
-            m.fused_attn = True
-
-
 def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: int, img_size: int,
                   opset: int = 17) -> dict[str, Path]:
     """The model as ONNX files in ``folder``: ``clip`` (the whole model) and, for a VTN, ``embed`` (the spatial
     encoder, dynamic batch) and ``classify`` (the temporal part and head); float32, input ``x``, output ``y``.
-    timm's attention is exported written out (:func:`_explicit_attention`)."""
+    timm's attention is exported written out (:func:`~eventtransact.models.logits.written_out_attention`)."""
     model = model.eval()
     parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
     if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
@@ -156,7 +140,7 @@ def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: in
     paths = {}
     for name, (module, example, axes) in parts.items():
         paths[name] = folder / f"{name}.onnx"
-        with torch.no_grad(), warnings.catch_warnings(), _explicit_attention(model):
+        with torch.no_grad(), warnings.catch_warnings(), written_out_attention(model):
             warnings.simplefilter("ignore")  # tracer warnings about shape checks turned into constants
             torch.onnx.export(module.eval(), (example,), str(paths[name]), dynamo=False, input_names=["x"],
                               output_names=["y"], dynamic_axes=axes, opset_version=opset)
