@@ -368,6 +368,12 @@ def nmnist_3d(dev_name: str = "accuracy_latency_nmnist_dev", panel: str = "accur
     return "\n".join(lines)
 
 
+def _mean_sd_pct(values: list[float]) -> str:
+    """``mean ± sd`` of fractions, in percent."""
+    mean, sd = mean_sd(values)
+    return f"{100 * mean:.1f} ± {100 * sd:.1f}"
+
+
 def dvs128_variant(name: str, label: str) -> str | None:
     """A variant's LORO run (results ``name``), fold by fold against ``dvs128_loro`` (the same folds and seeds)."""
     text, d, base = _against(name, "dvs128_loro")
@@ -381,12 +387,23 @@ def dvs128_variant(name: str, label: str) -> str | None:
     if len(keys) < 2:
         return text
     seeds = sorted({k[0] for k in keys})
-    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seeds):", "",
-             f"| seed | fold | config: window acc % | {label}: window acc % | config: recording | {label}: recording |",
-             "|---|---|---|---|---|---|"]
-    for k in keys:
-        lines.append(f"| {k[0]} | {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
-                     f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | {'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
+    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seeds):", ""]
+    if len(seeds) <= 2:  # every run
+        lines += [f"| seed | fold | config: window acc % | {label}: window acc % | config: recording | {label}: recording |",
+                  "|---|---|---|---|---|---|"]
+        for k in keys:
+            lines.append(f"| {k[0]} | {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
+                         f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | "
+                         f"{'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
+    else:  # a fold's runs summarised over its seeds
+        lines += [f"| fold | seeds | config: window acc % | {label}: window acc % | config: recording right | "
+                  f"{label}: recording right |", "|---|---|---|---|---|---|"]
+        for fold in sorted({k[1] for k in keys}):
+            ks = [k for k in keys if k[1] == fold]
+            right = [sum(runs[k]["rec_acc"] > 0.5 for k in ks) for runs in (old, new)]
+            lines.append(f"| {fold} | {len(ks)} | {_mean_sd_pct([old[k]['test_acc'] for k in ks])} | "
+                         f"{_mean_sd_pct([new[k]['test_acc'] for k in ks])} | {right[0]} of {len(ks)} | "
+                         f"{right[1]} of {len(ks)} |")
     p = paired_difference([old[k]["test_acc"] for k in keys], [new[k]["test_acc"] for k in keys])
     lines += ["", f"Window accuracy, {label} minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
               f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds"

@@ -714,3 +714,30 @@ def test_nmnist_ablation_variants_compose_with_the_recipe(variant: str) -> None:
     if variant == "eventdrop":
         aug = printed["data"]["init_args"]["view_aug"]
         assert aug["rho_prob"] == 0 and aug["drop_prob"] == aug["time_drop_prob"] == aug["area_drop_prob"] == 0.3
+
+
+def test_summarize_dvs128_variant_fold_by_fold(tmp_path, monkeypatch):
+    """A leave-one-recording-out variant against the config's runs: every (seed, fold) pair listed for up to two
+    seeds, one row per fold (mean ± sd over its seeds, recordings right in k of S) beyond."""
+    summarize, ab = _load("summarize"), _load("ablation")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    machine = {"cpu": "T", "cpu_count": 2, "torch": "x"}
+
+    def write(name, variant, accs):  # accs[seed][fold]
+        rows = [{"variant": variant, "seed": s, "fold": f, "test_acc": a, "test_macro_acc": a, "rec_acc": float(a > 0.5),
+                 "rec_macro_acc": float(a > 0.5), "windows": True, "tested_epoch": 3, "fit_seconds": 10.0}
+                for s, by_fold in enumerate(accs) for f, a in enumerate(by_fold)]
+        payload = {"command": f"run {name}", "machine": machine, "date": "2026-01-01", "load_average_at_end": [1, 1, 1],
+                   "checkpoint": "last", "rows": rows, "folds": 2, "summary": ab.summarize(rows, [variant], variant, 2)}
+        (tmp_path / f"{name}.json").write_text(json.dumps(payload))
+        (tmp_path / f"{name}.md").write_text("# t\n\nMeasured by ...\n\n" + ab.markdown(payload))
+
+    write("dvs128_loro", "config", [[1.0, 0.2], [0.9, 0.0], [1.0, 0.4]])
+    write("dvs128_v", "paper", [[0.8, 0.6], [0.9, 0.0]])
+    block = summarize.dvs128_variant("dvs128_v", "paper")
+    assert "| 0 | 1 | 20.0 | 60.0 | wrong | right |" in block and "over 4 folds of 2 seeds" in block
+    write("dvs128_v", "paper", [[0.8, 0.6], [0.9, 0.0], [1.0, 0.4]])
+    block = summarize.dvs128_variant("dvs128_v", "paper")
+    assert "| fold | seeds |" in block and "| 0 | 1 |" not in block
+    assert "| 1 | 3 | 20.0 ± 20.0 | 33.3 ± 30.6 | 0 of 3 | 1 of 3 |" in block
+    assert "over 6 folds of 3 seeds" in block
