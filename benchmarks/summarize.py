@@ -515,10 +515,91 @@ def accuracy_latency() -> str | None:
         "\n\n![accuracy vs latency, measured](benchmarks/results/accuracy_latency_measured-cpu.png)" if png.is_file() else "")
 
 
+#: The accuracy rows of the overview: (label, protocol, results file, variant, goal as a fraction or None, fit
+#: budget in seconds or None). ``results file`` is an ablation results file; ``demo`` and ``nmnist_baseline`` have
+#: their own rows.
+GLANCE_ROWS = (
+    ("`configs/folder.yaml` (VTN, event CNN-S)", "DVS128, 8 recordings, leave-one-recording-out (windows)",
+     "dvs128_loro", "config", 0.90, 900),
+    ("`configs/folder_r3d.yaml` (R3D-18 at 32x32)", "DVS128, 8 recordings, leave-one-recording-out (windows)",
+     "dvs128_loro_r3d", "r3d_32", 0.90, 900),
+    ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
+     "epochs50", 0.97, 900),
+    ("R3D-18 at the same recipe", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_held_r3d", "r3d", 0.97, 900),
+)
+
+#: The L_EC rows: (data set, results file, variant, baseline file, baseline variant): Eq. 2 against alpha = 0.
+GLANCE_LEC = (
+    ("synthetic gestures (`configs/synthetic.yaml`)", "synthetic_lec", "paper", "synthetic_lec", "no_lec"),
+    ("N-MNIST (the 25-epoch recipe, ids 801-1000)", "nmnist_ablation", "lec_paper", "nmnist_ablation", "recipe"),
+    ("DVS128 leave-one-recording-out (`configs/folder.yaml`)", "dvs128_lec", "paper", "dvs128_loro", "config"),
+)
+
+
+def _runs(d: dict, variant: str) -> dict[tuple, float]:
+    """``(seed, fold) -> test accuracy`` of a variant's runs."""
+    return {(r["seed"], r.get("fold")): r["test_acc"] for r in d["rows"] if r["variant"] == variant}
+
+
+def at_a_glance() -> str | None:
+    """One table of where the recipes stand against the goals set for them, and one of what Eq. 2 does, each
+    figure from its results file (the blocks below give the details)."""
+    lines = ["| model | tested on | runs | accuracy % (mean ± sd over seeds) | goal | fit s per model (mean) | "
+             "goal met | results |", "|---|---|---|---|---|---|---|---|"]
+    demo_d = _load("demo.json")
+    if demo_d:
+        lines.append(f"| `configs/synthetic.yaml` (VTN, ResNet-10-T, L_EC) | synthetic gestures, "
+                     f"{demo_d['test_recordings']} unseen recordings | 1 (`make demo`) | {100 * demo_d['test_acc']:.1f} "
+                     f"| - | {demo_d['fit_seconds']:.0f} | - | `demo.json` |")
+    for label, protocol, name, variant, goal, budget in GLANCE_ROWS:
+        d = _load(f"{name}.json")
+        v = (d or {}).get("summary", {}).get("variants", {}).get(variant)
+        if not v:
+            continue
+        folds = f" x {d['folds']} folds" if d.get("folds") else ""
+        (m, sd), fit = v["test_acc"], v["fit_seconds"]
+        met = "yes" if m >= goal and fit <= budget else "no"
+        rec = f"; recordings {100 * v['rec_acc'][0]:.1f} ± {100 * v['rec_acc'][1]:.1f}" if "rec_acc" in v and d.get("folds") else ""
+        lines.append(f"| {label} | {protocol} | {len(v['seeds'])} seeds{folds} | {100 * m:.1f} ± {100 * sd:.1f}{rec} | "
+                     f">= {100 * goal:.0f} %, fit <= {budget // 60} min | {fit:.0f} | {met} | `{name}.json` |")
+    base = _load("nmnist_baseline.json")
+    if base and "ids_1_800" in base["summary"]:
+        b = base["summary"]["ids_1_800"]
+        lines.append(f"| summed-frame CNN (`benchmarks/nmnist_baseline.py`) | N-MNIST ids 801-1000 (trained on 1-800) | "
+                     f"{len(base['seeds'])} seeds | {b['test_acc'][0]:.1f} ± {b['test_acc'][1]:.1f} | the baseline the "
+                     f"VTN must beat | {b['fit_seconds']:.0f} | - | `nmnist_baseline.json` |")
+    if len(lines) == 2:
+        return None
+    from ablation import paired_difference
+
+    lec = ["| data set | runs (pairs) | Eq. 2, alpha = 1 % | alpha = 0 % | difference, points (95 % interval) | "
+           "tested checkpoint | results |", "|---|---|---|---|---|---|---|"]
+    for label, name, variant, base_name, base_variant in GLANCE_LEC:
+        d, b = _load(f"{name}.json"), _load(f"{base_name}.json")
+        if not d or not b:
+            continue
+        new, old = _runs(d, variant), _runs(b, base_variant)
+        keys = sorted(set(new) & set(old), key=str)
+        if len(keys) < 2:
+            continue
+        p = paired_difference([old[k] for k in keys], [new[k] for k in keys])
+        seeds = len({k[0] for k in keys})
+        pairs = f"{seeds} seeds" + (f" x {len(keys) // seeds} folds" if keys[0][1] is not None else "")
+        files = f"`{name}.json`" + (f", `{base_name}.json`" if base_name != name else "")
+        lec.append(f"| {label} | {pairs} | {100 * statistics.mean(new[k] for k in keys):.1f} | "
+                   f"{100 * statistics.mean(old[k] for k in keys):.1f} | {100 * p['mean']:+.1f} "
+                   f"[{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] | {d['checkpoint']} | {files} |")
+    text = "\n".join(lines)
+    if len(lec) > 2:
+        text += ("\n\nThe event-contrastive term as the paper writes it (Eq. 2, `alpha = 1`) against cross-entropy alone, "
+                 "paired by seed (and fold):\n\n" + "\n".join(lec))
+    return text
+
+
 def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
-    blocks = (("DEMO", demo), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
+    blocks = (("DEMO", demo), ("GLANCE", at_a_glance), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
               ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", lambda: nmnist_held_variant("nmnist_final_m")), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
               ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),

@@ -741,3 +741,30 @@ def test_summarize_dvs128_variant_fold_by_fold(tmp_path, monkeypatch):
     assert "| fold | seeds |" in block and "| 0 | 1 |" not in block
     assert "| 1 | 3 | 20.0 ± 20.0 | 33.3 ± 30.6 | 0 of 3 | 1 of 3 |" in block
     assert "over 6 folds of 3 seeds" in block
+
+
+def test_summarize_at_a_glance(tmp_path, monkeypatch):
+    """The overview: a recipe's row against its goal (accuracy and fit budget both), the Eq. 2 rows paired by seed and
+    fold; a missing results file leaves its row out, and no file at all leaves the block as it is."""
+    summarize, ab = _load("summarize"), _load("ablation")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    assert summarize.at_a_glance() is None
+
+    def write(name, variant, accs, folds=None, fit=100.0):
+        rows = [{"variant": variant, "seed": s, "fold": f, "test_acc": a, "test_macro_acc": a, "rec_acc": float(a > 0.5),
+                 "rec_macro_acc": float(a > 0.5), "windows": folds is not None, "tested_epoch": 3, "fit_seconds": fit}
+                for s, by_fold in enumerate(accs) for f, a in (enumerate(by_fold) if folds else [(None, by_fold)])]
+        payload = {"command": f"run {name}", "rows": rows, "folds": folds, "checkpoint": "last",
+                   "summary": ab.summarize(rows, [variant], variant, folds)}
+        (tmp_path / f"{name}.json").write_text(json.dumps(payload))
+
+    write("nmnist_final", "epochs50", [0.97, 0.98, 0.99])
+    write("nmnist_held_r3d", "r3d", [0.98, 0.98, 0.98], fit=1000.0)  # accurate enough, over the 15-minute budget
+    write("dvs128_loro", "config", [[1.0, 0.2], [0.9, 0.0]], folds=2)
+    write("dvs128_lec", "paper", [[0.8, 0.6], [0.9, 0.0]], folds=2)
+    block = summarize.at_a_glance()
+    assert "| 3 seeds | 98.0 ± 1.0 | >= 97 %, fit <= 15 min | 100 | yes | `nmnist_final.json` |" in block
+    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 1000 | no | `nmnist_held_r3d.json` |" in block
+    assert "| 2 seeds x 2 folds | 52.5 ± 10.6; recordings 50.0 ± 0.0 | >= 90 %" in block
+    assert "| 2 seeds x 2 folds | 57.5 | 52.5 | +5.0 [" in block and "`dvs128_lec.json`, `dvs128_loro.json`" in block
+    assert "synthetic gestures" not in block  # no synthetic_lec.json and no demo.json
