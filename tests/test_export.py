@@ -3,6 +3,7 @@ exported model predicts a recording as `eventtransact test` does; the `export` c
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import time
@@ -88,6 +89,45 @@ def test_onnx_export_writes_attention_out_and_keeps_the_models_fused_attention(t
                if "/attn/" in node.name and not node.name.startswith("/temporal/")]
     # timm's SDPA export scales q and k by sqrt(scale) each (Sqrt nodes in every block); written out, q alone is scaled
     assert spatial.count("Softmax") == len(fused) and "Sqrt" not in spatial
+
+
+def test_an_onnx_export_runs_with_openvino(trained, tmp_path):
+    """The same ONNX file under OpenVINO: float32 logits equal PyTorch's at any batch size, bfloat16 ones (where the
+    CPU has bf16 units) within bf16 rounding; a recording is predicted as with ONNX Runtime."""
+    pytest.importorskip("openvino", reason="OpenVINO is not installed (the 'openvino' extra)")
+    from eventtransact.streaming.backends import native_bf16
+
+    path = tmp_path / "vtn.onnx"
+    export_model(trained, "onnx", path, verify=False)
+    gen = torch.Generator().manual_seed(2)
+    runtimes = ["openvino"] + (["openvino-bf16"] if native_bf16("cpu") else [])
+    for runtime in runtimes:
+        exported = ExportedModel(path, runtime=runtime)
+        assert exported.runtime == runtime
+        for b in (1, 3):
+            x = torch.rand((b, 4, 2, 32, 32), generator=gen)
+            with torch.no_grad():
+                ref = trained.model(x).logits.numpy()
+            out = exported(x.numpy())
+            assert out.shape == ref.shape
+            np.testing.assert_allclose(out, ref, atol=1e-4 if runtime == "openvino" else 5e-2, rtol=0)
+    st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)
+    np.save(tmp_path / "rec.npy", st.events)
+    label, probs = ExportedModel(path, runtime="openvino").predict_file(tmp_path / "rec.npy")
+    if importlib.util.find_spec("onnxruntime"):
+        label_ort, probs_ort = ExportedModel(path).predict_file(tmp_path / "rec.npy")
+        assert label == label_ort
+        np.testing.assert_allclose(probs, probs_ort, atol=1e-5)
+
+
+def test_exported_model_runtime_errors(trained, tmp_path):
+    path = tmp_path / "vtn.pt"
+    export_model(trained, "torchscript", path, verify=False)
+    with pytest.raises(ValueError, match="runtime must be one of"):
+        ExportedModel(path, runtime="tensorrt")
+    with pytest.raises(ValueError, match="runs ONNX files; this is a torchscript file"):
+        ExportedModel(path, runtime="openvino")
+    assert ExportedModel(path).runtime == "torch"
 
 
 def test_written_out_attention_is_restored_after_an_error(trained):
@@ -202,3 +242,9 @@ def test_cli_export(tmp_path, capsys):
     assert not failed.exists() and not metadata_path(failed).exists()
     assert main(["export", "--ckpt_path", str(tmp_path / "missing.ckpt"), "--output", str(out)]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
+    assert main(["export", "--ckpt_path", ckpt, "--output", str(out), "--runtime", "openvino"]) == 2
+    assert "--runtime openvino runs ONNX exports; a torchscript export runs with torch" in capsys.readouterr().err
+    if importlib.util.find_spec("openvino"):
+        onnx_out = tmp_path / "vtn.onnx"
+        assert main(["export", "--ckpt_path", ckpt, "--output", str(onnx_out), "--runtime", "openvino"]) == 0
+        assert "OpenVINO" in capsys.readouterr().out

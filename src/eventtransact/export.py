@@ -7,7 +7,8 @@ size. :class:`ExportedModel` reads both and makes clips from a recording exactly
 does (5 uniformly spaced clips, probabilities averaged).
 
 ONNX export uses torch's TorchScript-based exporter (``torch.onnx.export(..., dynamo=False)``), which
-needs no extra package; running and verifying the ONNX file needs ``onnxruntime`` (the ``export`` extra).
+needs no extra package; running and verifying the ONNX file needs ``onnxruntime`` (the ``export`` extra), or
+OpenVINO for ``ExportedModel(path, runtime="openvino" | "openvino-bf16")`` (the ``openvino`` extra).
 TorchScript export traces the model (``torch.jit.trace``).
 """
 
@@ -29,10 +30,13 @@ if TYPE_CHECKING:  # pragma: no cover
     from eventtransact.checkpoint import TrainedModel
     from eventtransact.data.transforms import FrameSpec
 
-__all__ = ["EXPORT_FORMATS", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "format_of",
+__all__ = ["EXPORT_FORMATS", "ONNX_RUNTIMES", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "format_of",
            "metadata_path"]
 
 EXPORT_FORMATS = ("onnx", "torchscript")
+#: What runs an exported ONNX file: ONNX Runtime, or OpenVINO on the CPU in float32 or bfloat16 (on CPUs with bf16
+#: matrix units; logits differ from float32 by bf16 rounding).
+ONNX_RUNTIMES = ("onnxruntime", "openvino", "openvino-bf16")
 _SUFFIX_FORMAT = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript", ".torchscript": "torchscript"}
 _ORT_HINT = "ONNX Runtime is not installed: pip install onnxruntime (or the package's 'export' extra)"
 
@@ -68,6 +72,7 @@ class ExportReport:
     batch_sizes: tuple[int, ...] = ()
     torch_ms: float | None = None
     exported_ms: float | None = None
+    runtime: str | None = None  # what ran the exported model (see ONNX_RUNTIMES); None: the format's own
 
     @property
     def speedup(self) -> float | None:
@@ -81,15 +86,17 @@ class ExportReport:
         if self.max_abs_diff is not None:
             text += (
                 f"\nverified on random clips, batch sizes {list(self.batch_sizes)}: max |logits difference| "
-                f"{self.max_abs_diff:.3g}\none clip: PyTorch {self.torch_ms:.1f} ms, {_runtime_name(self.format)} "
+                f"{self.max_abs_diff:.3g}\none clip: PyTorch {self.torch_ms:.1f} ms, {_runtime_name(self.format, self.runtime)} "
                 f"{self.exported_ms:.1f} ms (median): "
                 + (f"{self.speedup:.2f}x faster" if self.speedup >= 1 else f"{1 / self.speedup:.2f}x slower")
             )
         return text
 
 
-def _runtime_name(fmt: str) -> str:
-    return "ONNX Runtime" if fmt == "onnx" else "TorchScript"
+def _runtime_name(fmt: str, runtime: str | None = None) -> str:
+    if fmt != "onnx":
+        return "TorchScript"
+    return {"openvino": "OpenVINO", "openvino-bf16": "OpenVINO bf16"}.get(runtime or "", "ONNX Runtime")
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -139,18 +146,24 @@ def export_model(
     opset: int = 17,
     seed: int = 0,
     repeats: int = 3,
+    runtime: str = "onnxruntime",
 ) -> ExportReport:
     """Export ``trained.model`` as ``fmt`` (``onnx`` or ``torchscript``) to ``path`` (and ``path.json``).
 
     With ``verify``, the exported model is run on random clips of batch sizes 1 and 3 (the export traced
     batch size 2) and its logits compared with the PyTorch model's; a difference above ``atol``, or a model
     that cannot be run, raises :class:`ExportVerificationError` after removing the model file and its
-    metadata. Both are timed on one clip (median of ``repeats``).
+    metadata. Both are timed on one clip (median of ``repeats``). ``runtime``: what runs an ONNX export for the
+    check (:data:`ONNX_RUNTIMES`; under ``openvino-bf16`` the logits differ by bf16 rounding, so ``atol`` must
+    allow it: about 0.01 for a ViT-Ti VTN).
     """
     import torch
 
     if fmt not in EXPORT_FORMATS:
         raise ValueError(f"format must be one of {EXPORT_FORMATS}, got {fmt!r}")
+    if runtime not in ONNX_RUNTIMES or (fmt != "onnx" and runtime != "onnxruntime"):
+        raise ValueError(f"runtime must be one of {ONNX_RUNTIMES} for an ONNX export (onnxruntime otherwise), "
+                         f"got {runtime!r} for {fmt}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     spec = trained.frames
@@ -177,7 +190,7 @@ def export_model(
     if not verify:
         return report
     try:
-        report = _verify(model, path, fmt, meta, shape, gen, atol, repeats)
+        report = _verify(model, path, fmt, meta, shape, gen, atol, repeats, runtime)
     except Exception as err:  # an unverified model must not be left as if it were good
         removed = _remove_exported(path)
         raise ExportVerificationError(
@@ -190,11 +203,11 @@ def export_model(
 
 
 def _verify(model, path: Path, fmt: str, meta: Path, shape: tuple[int, ...], gen, atol: float,
-            repeats: int) -> ExportReport:
+            repeats: int, runtime: str = "onnxruntime") -> ExportReport:
     """Run the exported file at ``path`` against ``model`` on random clips; raise ``RuntimeError`` above ``atol``."""
     import torch
 
-    exported = ExportedModel(path)
+    exported = ExportedModel(path, runtime=runtime)
     diffs = []
     batch_sizes = (1, 3)
     with torch.no_grad():
@@ -209,10 +222,11 @@ def _verify(model, path: Path, fmt: str, meta: Path, shape: tuple[int, ...], gen
     diff = max(diffs)
     if not diff <= atol:
         raise RuntimeError(
-            f"{path}: the exported {fmt} model's logits differ from the PyTorch model's by up to {diff:.3g} "
-            f"(tolerance atol={atol:g})"
+            f"{path}: the exported {fmt} model's logits ({_runtime_name(fmt, runtime)}) differ from the PyTorch "
+            f"model's by up to {diff:.3g} (tolerance atol={atol:g})"
         )
-    return ExportReport(str(path), fmt, str(meta), shape, diff, batch_sizes, torch_ms, exported_ms)
+    return ExportReport(str(path), fmt, str(meta), shape, diff, batch_sizes, torch_ms, exported_ms,
+                        runtime if fmt == "onnx" else None)
 
 
 def _remove_exported(path: Path) -> str:
@@ -228,12 +242,16 @@ def _remove_exported(path: Path) -> str:
 class ExportedModel:
     """An exported VTN with its metadata: ``model(clip)`` gives logits, :meth:`predict_file` a label.
 
-    ``.onnx`` files run with ONNX Runtime, TorchScript files with ``torch.jit.load``; the metadata comes
-    from ``path.json`` (see :func:`export_model`).
+    ``.onnx`` files run with ``runtime``: ONNX Runtime (default), ``openvino`` or ``openvino-bf16`` (OpenVINO
+    on the CPU, float32 or bfloat16; see :data:`ONNX_RUNTIMES`); TorchScript files with ``torch.jit.load``. The
+    metadata comes from ``path.json`` (see :func:`export_model`).
     """
 
-    def __init__(self, path: str | os.PathLike, *, threads: int | None = None) -> None:
+    def __init__(self, path: str | os.PathLike, *, threads: int | None = None, runtime: str = "onnxruntime") -> None:
         from eventtransact.data.transforms import FrameSpec
+
+        if runtime not in ONNX_RUNTIMES:
+            raise ValueError(f"runtime must be one of {ONNX_RUNTIMES}, got {runtime!r}")
 
         self.path = Path(path)
         if not self.path.is_file():
@@ -251,7 +269,16 @@ class ExportedModel:
             from eventtransact.events.filters import check_filter_us
 
             check_filter_us(self.denoise_us, f"{meta}: denoise_us")
-        if self.format == "onnx":
+        if self.format != "onnx" and runtime != "onnxruntime":
+            raise ValueError(f"{self.path}: runtime {runtime!r} runs ONNX files; this is a {self.format} file")
+        self.runtime = runtime if self.format == "onnx" else "torch"
+        self._request = None
+        if self.format == "onnx" and runtime != "onnxruntime":
+            from eventtransact.streaming.backends import openvino_compile, openvino_core
+
+            precision = "bf16" if runtime == "openvino-bf16" else "f32"
+            self._request = openvino_compile(openvino_core(precision), self.path, precision, threads).create_infer_request()
+        elif self.format == "onnx":
             try:
                 import onnxruntime as ort
             except ImportError as e:
@@ -282,6 +309,9 @@ class ExportedModel:
         want = (spec.n_frames, spec.in_chans, spec.img_size, spec.img_size)
         if x.ndim != 5 or x.shape[1:] != want:
             raise ValueError(f"expected clips of shape (B, {', '.join(map(str, want))}), got {x.shape}")
+        if self._request is not None:  # OpenVINO
+            self._request.infer({0: x})
+            return self._request.get_output_tensor(0).data.copy()
         if self.format == "onnx":
             return self._session.run(["logits"], {"clip": x})[0]
         import torch
