@@ -27,7 +27,7 @@ bench: install
 	$(PY) benchmarks/binning.py
 	$(PY) benchmarks/dataloader.py
 	$(PY) benchmarks/streaming.py
-	$(PY) benchmarks/latency.py --device cpu
+	$(PY) benchmarks/latency.py --device cpu --compile
 	$(PY) benchmarks/train_throughput.py --device cpu
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
 	$(PY) benchmarks/summarize.py

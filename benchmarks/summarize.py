@@ -218,7 +218,9 @@ def bench() -> str | None:
         parts.append("\n".join(lines))
     lat_md = RESULTS / "latency-cpu.md"
     if lat_md.is_file():
-        parts.append("Latency, the paper's protocol (`python benchmarks/latency.py --device cpu`; random weights):\n\n"
+        settings = (_load("latency-cpu.json") or {}).get("settings", {})
+        flag = " --compile" if "compile" in settings.get("backends", []) else ""
+        parts.append(f"Latency, the paper's protocol (`python benchmarks/latency.py --device cpu{flag}`; random weights):\n\n"
                      + lat_md.read_text().strip())
     png = RESULTS / "accuracy_latency-cpu.png"
     if png.is_file() and not (RESULTS / "accuracy_latency.json").is_file():
