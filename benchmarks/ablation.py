@@ -18,11 +18,13 @@ command; ``--merge A B --name C`` joins the results files of one study run in pa
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import math
 import os
 import shlex
 import statistics
+import threading
 import time
 from pathlib import Path
 
@@ -234,10 +236,15 @@ def retest(results: Path, name: str) -> Path:
 
 def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
             extra: list[str], workdir: Path, results: Path, ckpt: str, resume: bool, command: str,
-            baseline: str | None = None, only_folds: list[int] | None = None) -> dict:
+            baseline: str | None = None, only_folds: list[int] | None = None, jobs: int = 1) -> dict:
     """Every (variant, seed, fold); the JSON is rewritten after each run so an interruption keeps them.
     ``only_folds``: run these folds of the ``folds`` only (a study of the folds where a recipe fails); the
-    figures are then means over those folds, which the tables say."""
+    figures are then means over those folds, which the tables say. ``jobs``: runs at once (each in its own
+    child processes; without ``OMP_NUM_THREADS`` set, each gets the CPU's cores divided among the jobs, recorded
+    in the results file with the fit times it explains). A failed run stops the study once the runs under way
+    end; ``--resume`` continues it."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out_json = results / f"{name}.json"
     rows: list[dict] = []
     if resume and out_json.is_file():
@@ -246,29 +253,68 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
             raise SystemExit(f"--resume: {out_json} was made by `{old.get('command')}`, not `{command}`")
         rows = old["rows"]
     done = {(r["variant"], r["seed"], r.get("fold")) for r in rows}
+    fold_list = (sorted(set(only_folds or [])) or list(range(folds))) if folds else [None]
+    order = {(v, seed, fold): i for i, (seed, fold, v) in
+             enumerate((seed, fold, v) for seed in seeds for fold in fold_list for v in variants)}
+    pending = [key for key in order if key not in done]
+    threads = None
+    if jobs > 1 and "OMP_NUM_THREADS" not in os.environ:
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        os.environ["OMP_NUM_THREADS"] = str(threads)  # inherited by every run's child processes
     payload: dict = {}
-    for seed in seeds:
-        for fold in (sorted(set(only_folds or [])) or range(folds)) if folds else [None]:
-            for variant, overrides in variants.items():
-                if (variant, seed, fold) in done:
-                    continue
-                tag = run_tag(variant, seed, fold)
-                args = run_args(config, workdir, tag, seed, extra, overrides, folds, fold)
-                other = [c for c in ("best", "last") if c != ckpt]
-                r = {"variant": variant, "seed": seed, "fold": fold,
-                     **fit_then_test(args, cwd=REPO, ckpt=ckpt, also=other)}
-                r["grad_norms"] = grad_norms(r["run_dir"])
-                rows.append(r)
-                print(f"{tag}: test {100 * r['test_acc']:.1f} % (balanced {100 * r['test_macro_acc']:.1f}, "
-                      f"recordings {100 * r['rec_acc']:.1f}), fit {r['fit_seconds']:.0f} s", flush=True)
-                payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
-                           "load_average_at_end": list(os.getloadavg()), "config": str(config.relative_to(REPO))
-                           if config.is_relative_to(REPO) else str(config), "variants": variants, "seeds": seeds,
-                           "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
-                if only_folds:
-                    payload["only_folds"] = sorted(only_folds)
-                payload["summary"] = summarize(rows, list(variants), baseline or next(iter(variants)), folds)
-                write_json(out_json, payload)
+    lock = threading.Lock()
+
+    def one(key: tuple) -> dict:
+        variant, seed, fold = key
+        tag = run_tag(variant, seed, fold)
+        args = run_args(config, workdir, tag, seed, extra, variants[variant], folds, fold)
+        other = [c for c in ("best", "last") if c != ckpt]
+        r = {"variant": variant, "seed": seed, "fold": fold, **fit_then_test(args, cwd=REPO, ckpt=ckpt, also=other)}
+        r["grad_norms"] = grad_norms(r["run_dir"])
+        return r
+
+    def record(key: tuple, r: dict) -> None:
+        nonlocal payload
+        with lock:
+            rows.append(r)
+            rows.sort(key=lambda row: order.get((row["variant"], row["seed"], row.get("fold")), len(order)))
+            print(f"{run_tag(*key)}: test {100 * r['test_acc']:.1f} % (balanced {100 * r['test_macro_acc']:.1f}, "
+                  f"recordings {100 * r['rec_acc']:.1f}), fit {r['fit_seconds']:.0f} s", flush=True)
+            payload = {"command": command, "machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
+                       "load_average_at_end": list(os.getloadavg()), "config": str(config.relative_to(REPO))
+                       if config.is_relative_to(REPO) else str(config), "variants": variants, "seeds": seeds,
+                       "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
+            if jobs > 1:
+                payload["jobs"] = {"at_once": jobs, "threads_per_run": threads or os.environ.get("OMP_NUM_THREADS")}
+            if only_folds:
+                payload["only_folds"] = sorted(only_folds)
+            payload["summary"] = summarize(rows, list(variants), baseline or next(iter(variants)), folds)
+            write_json(out_json, payload)
+
+    if jobs == 1:
+        for key in pending:
+            record(key, one(key))
+    else:
+        failure: BaseException | None = None
+        with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(one, key): key for key in pending}
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    if future.cancelled():
+                        continue
+                    error = future.exception()
+                    if error is None:
+                        record(futures[future], future.result())  # also a run that ends after a failure
+                    elif failure is None:
+                        failure = error
+                        for f in futures:  # the queued runs never start; those under way end and are kept
+                            f.cancel()
+            except BaseException:  # interrupted: the same, then stop
+                for f in futures:
+                    f.cancel()
+                raise
+        if failure is not None:
+            raise failure
     render(results, name)
     return payload if payload else json.loads(out_json.read_text())
 
@@ -350,6 +396,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="train nothing: join the results files SOURCE.json (one study run in parts) into --name's")
     parser.add_argument("--retest", action="store_true",
                         help="test the other checkpoint (best/last) of every run of <name>.json that lacks it")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs at once (default 1); each gets the cores divided among the jobs unless "
+                        "OMP_NUM_THREADS is set")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
     if args.merge:
@@ -363,6 +412,8 @@ def main(argv: list[str] | None = None) -> None:
         name = args.name or args.config.stem
         print((retest if args.retest else render)(args.results, name).read_text())
         return
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.only_folds and (not args.folds or any(not 0 <= f < args.folds for f in args.only_folds)):
         parser.error(f"--only-folds needs --folds K and folds in 0..K-1, got {args.only_folds} with --folds {args.folds}")
     variants = dict(args.variant or [("config", [])])
@@ -374,7 +425,7 @@ def main(argv: list[str] | None = None) -> None:
     command = command.replace(" --resume", "")
     payload = run_all(args.config.resolve(), variants, args.seeds, args.folds, name, args.extra,
                       args.workdir / name, args.results, args.checkpoint, args.resume, command, args.baseline,
-                      args.only_folds)
+                      args.only_folds, args.jobs)
     print((args.results / f"{name}.md").read_text())
     del payload
 

@@ -13,6 +13,8 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -768,3 +770,60 @@ def test_summarize_at_a_glance(tmp_path, monkeypatch):
     assert "| 2 seeds x 2 folds | 52.5 ± 10.6; recordings 50.0 ± 0.0 | >= 90 %" in block
     assert "| 2 seeds x 2 folds | 57.5 | 52.5 | +5.0 [" in block and "`dvs128_lec.json`, `dvs128_loro.json`" in block
     assert "synthetic gestures" not in block  # no synthetic_lec.json and no demo.json
+
+
+@pytest.mark.parametrize("jobs", [1, 3])
+def test_ablation_runs_every_variant_seed_and_fold_once_in_order(tmp_path, monkeypatch, jobs):
+    """The runs of a study, one at a time or several at once: each (variant, seed, fold) once, the rows in the
+    study's order whatever order they end in, the JSON rewritten after each run; with jobs, each run's children get
+    the cores divided among the jobs (unless OMP_NUM_THREADS is set) and the file says so."""
+    ab = _load("ablation")
+    seen, lock = [], threading.Lock()
+
+    def fake_fit_then_test(args, *, cwd=None, ckpt="best", also=()):
+        opts = dict(a.lstrip("-").split("=", 1) for a in args if a.startswith("--") and "=" in a)
+        seed, fold = int(opts["seed_everything"]), int(opts["data.init_args.fold"])
+        time.sleep(0.05 * ((seed + fold) % 3))  # runs end out of order
+        with lock:
+            seen.append((opts["trainer.logger.init_args.name"], os.environ.get("OMP_NUM_THREADS")))
+        acc = 0.5 + 0.1 * fold + 0.01 * seed + (0.05 if "--model.alpha=1" in args else 0.0)
+        return {"run_dir": str(tmp_path / "run"), "test_acc": acc, "test_macro_acc": acc, "rec_acc": acc,
+                "rec_macro_acc": acc, "windows": True, "tested_epoch": 1, "fit_seconds": 1.0}
+
+    monkeypatch.setattr(ab, "fit_then_test", fake_fit_then_test)
+    monkeypatch.setattr(ab, "grad_norms", lambda run_dir: None)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setattr(ab.os, "cpu_count", lambda: 6)
+    variants = {"config": [], "lec": ["--model.alpha=1"]}
+    payload = ab.run_all(ROOT / "configs" / "folder.yaml", variants, [0, 1], 3, "study", [], tmp_path / "w",
+                         tmp_path, "last", False, "cmd", jobs=jobs)
+    keys = [(r["variant"], r["seed"], r["fold"]) for r in payload["rows"]]
+    assert keys == [(v, s, f) for s in (0, 1) for f in range(3) for v in ("config", "lec")]
+    assert sorted(tag for tag, _ in seen) == sorted(f"{v}_s{s}_f{f}" for v, s, f in keys)
+    assert {threads for _, threads in seen} == ({None} if jobs == 1 else {"2"})
+    assert ("jobs" in payload) == (jobs > 1) and payload.get("jobs", {}).get("threads_per_run") in (None, 2)
+    assert json.loads((tmp_path / "study.json").read_text())["rows"] == payload["rows"]
+    assert payload["summary"]["variants"]["lec"]["paired"]["test_acc"]["mean"] == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="jobs must be an integer >= 1"):
+        ab.run_all(ROOT / "configs" / "folder.yaml", variants, [0], 3, "x", [], tmp_path, tmp_path, "last", False,
+                   "cmd", jobs=0)
+
+
+def test_ablation_jobs_stop_on_a_failed_run_and_keep_the_finished_ones(tmp_path, monkeypatch):
+    ab = _load("ablation")
+
+    def fake_fit_then_test(args, *, cwd=None, ckpt="best", also=()):
+        name = next(a.split("=", 1)[1] for a in args if a.startswith("--trainer.logger.init_args.name="))
+        if name == "config_s0_f1":
+            raise RuntimeError("eventtransact fit failed (exit 1)")
+        time.sleep(0.3 if name == "config_s0_f0" else 0.0)  # under way when its neighbour fails
+        return {"run_dir": str(tmp_path), "test_acc": 0.5, "test_macro_acc": 0.5, "rec_acc": 0.5,
+                "rec_macro_acc": 0.5, "windows": True, "tested_epoch": 1, "fit_seconds": 1.0}
+
+    monkeypatch.setattr(ab, "fit_then_test", fake_fit_then_test)
+    monkeypatch.setattr(ab, "grad_norms", lambda run_dir: None)
+    with pytest.raises(RuntimeError, match="fit failed"):
+        ab.run_all(ROOT / "configs" / "folder.yaml", {"config": []}, [0, 1, 2], 4, "study", [], tmp_path / "w",
+                   tmp_path, "last", False, "cmd", jobs=2)
+    kept = {(r["seed"], r["fold"]) for r in json.loads((tmp_path / "study.json").read_text())["rows"]}
+    assert (0, 0) in kept and (0, 1) not in kept and len(kept) < 11  # the run under way kept, the queued never started
