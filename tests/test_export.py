@@ -248,3 +248,10 @@ def test_cli_export(tmp_path, capsys):
         onnx_out = tmp_path / "vtn.onnx"
         assert main(["export", "--ckpt_path", ckpt, "--output", str(onnx_out), "--runtime", "openvino"]) == 0
         assert "OpenVINO" in capsys.readouterr().out
+
+
+def test_the_export_command_offers_the_runtimes_exported_models_take():
+    from eventtransact import export
+    from eventtransact.commands import export as command
+
+    assert command.ONNX_RUNTIMES == export.ONNX_RUNTIMES and command.FORMATS == export.EXPORT_FORMATS
