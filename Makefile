@@ -32,9 +32,10 @@ bench: install
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
 	$(PY) benchmarks/summarize.py
 
-# The README's accuracy figures: make demo's (a few minutes), the N-MNIST recipe against L_EC (10 fits, 5 paired
-# seeds; the N-MNIST samples are read from the folder beside the checkout, see the script) and the DVS128
-# leave-one-recording-out (8 fits) on the folder DVS128_ROOT of those 8 recordings (not shipped).
+# bench-results: make demo's figures (a few minutes). ablation: the N-MNIST recipe on the held-out ids (5 seeds), the
+# development-split studies (the N-MNIST samples are read from the folder beside the checkout, see the script) and
+# the DVS128 leave-one-recording-out of the config and of Eq. 2 (5 seeds x 8 folds each) on the folder DVS128_ROOT
+# of those 8 recordings (not shipped): 115 fits.
 DVS128_ROOT ?= $(error set DVS128_ROOT=PATH, the folder of the 8 DVS128 recordings)
 bench-results: install
 	$(PY) benchmarks/demo.py
@@ -44,8 +45,10 @@ ablation: install
 	$(PY) benchmarks/nmnist_ablation.py --name nmnist_final --variants epochs50 --checkpoint last --seeds 0 1 2 3 4
 	$(PY) benchmarks/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
 	$(PY) benchmarks/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small lec_a0.3
-	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 --name dvs128_loro \
+	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_loro \
 		-- --data.init_args.root=$(DVS128_ROOT)
+	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_lec \
+		--variant 'paper=--model.alpha=1 --model.grad_norm_every=10' -- --data.init_args.root=$(DVS128_ROOT)
 	$(PY) benchmarks/summarize.py
 
 bench-gpu: install
