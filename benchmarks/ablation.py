@@ -234,6 +234,37 @@ def retest(results: Path, name: str) -> Path:
     return render(results, name)
 
 
+def _run_at_once(one, record, keys: list[tuple], jobs: int, threads: int | None) -> None:
+    """``record(key, one(key))`` for every key, ``jobs`` at a time (``threads``: ``OMP_NUM_THREADS`` for the runs'
+    child processes while they run). A failure cancels the queued keys, records those under way, then is raised."""
+    if threads is not None:
+        os.environ["OMP_NUM_THREADS"] = str(threads)
+    try:
+        failure: BaseException | None = None
+        with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(one, key): key for key in keys}
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    if future.cancelled():
+                        continue
+                    error = future.exception()
+                    if error is None:
+                        record(futures[future], future.result())  # also a run that ends after a failure
+                    elif failure is None:
+                        failure = error
+                        for f in futures:  # the queued runs never start; those under way end and are kept
+                            f.cancel()
+            except BaseException:  # interrupted: the same, then stop
+                for f in futures:
+                    f.cancel()
+                raise
+        if failure is not None:
+            raise failure
+    finally:
+        if threads is not None:
+            del os.environ["OMP_NUM_THREADS"]
+
+
 def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
             extra: list[str], workdir: Path, results: Path, ckpt: str, resume: bool, command: str,
             baseline: str | None = None, only_folds: list[int] | None = None, jobs: int = 1) -> dict:
@@ -257,10 +288,7 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
     order = {(v, seed, fold): i for i, (seed, fold, v) in
              enumerate((seed, fold, v) for seed in seeds for fold in fold_list for v in variants)}
     pending = [key for key in order if key not in done]
-    threads = None
-    if jobs > 1 and "OMP_NUM_THREADS" not in os.environ:
-        threads = max(1, (os.cpu_count() or 1) // jobs)
-        os.environ["OMP_NUM_THREADS"] = str(threads)  # inherited by every run's child processes
+    threads = max(1, (os.cpu_count() or 1) // jobs) if jobs > 1 and "OMP_NUM_THREADS" not in os.environ else None
     payload: dict = {}
     lock = threading.Lock()
 
@@ -295,26 +323,7 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
         for key in pending:
             record(key, one(key))
     else:
-        failure: BaseException | None = None
-        with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(one, key): key for key in pending}
-            try:
-                for future in concurrent.futures.as_completed(futures):
-                    if future.cancelled():
-                        continue
-                    error = future.exception()
-                    if error is None:
-                        record(futures[future], future.result())  # also a run that ends after a failure
-                    elif failure is None:
-                        failure = error
-                        for f in futures:  # the queued runs never start; those under way end and are kept
-                            f.cancel()
-            except BaseException:  # interrupted: the same, then stop
-                for f in futures:
-                    f.cancel()
-                raise
-        if failure is not None:
-            raise failure
+        _run_at_once(one, record, pending, jobs, threads)
     render(results, name)
     return payload if payload else json.loads(out_json.read_text())
 

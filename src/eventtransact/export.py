@@ -93,6 +93,15 @@ class ExportReport:
         return text
 
 
+def _check_runtime(runtime: str, fmt: str, where: str = "") -> None:
+    """Refuse a ``runtime`` that is not one of :data:`ONNX_RUNTIMES`, or one other than the default for a format
+    other than ONNX (``where``: the file, as the message's prefix)."""
+    if runtime not in ONNX_RUNTIMES:
+        raise ValueError(f"runtime must be one of {ONNX_RUNTIMES}, got {runtime!r}")
+    if fmt != "onnx" and runtime != "onnxruntime":
+        raise ValueError(f"{where}runtime {runtime!r} runs ONNX files; this is a {fmt} file")
+
+
 def _runtime_name(fmt: str, runtime: str | None = None) -> str:
     if fmt != "onnx":
         return "TorchScript"
@@ -155,15 +164,13 @@ def export_model(
     that cannot be run, raises :class:`ExportVerificationError` after removing the model file and its
     metadata. Both are timed on one clip (median of ``repeats``). ``runtime``: what runs an ONNX export for the
     check (:data:`ONNX_RUNTIMES`; under ``openvino-bf16`` the logits differ by bf16 rounding, so ``atol`` must
-    allow it: about 0.01 for a ViT-Ti VTN).
+    allow it; ``eventtransact export`` then defaults to 0.05).
     """
     import torch
 
     if fmt not in EXPORT_FORMATS:
         raise ValueError(f"format must be one of {EXPORT_FORMATS}, got {fmt!r}")
-    if runtime not in ONNX_RUNTIMES or (fmt != "onnx" and runtime != "onnxruntime"):
-        raise ValueError(f"runtime must be one of {ONNX_RUNTIMES} for an ONNX export (onnxruntime otherwise), "
-                         f"got {runtime!r} for {fmt}")
+    _check_runtime(runtime, fmt)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     spec = trained.frames
@@ -250,8 +257,6 @@ class ExportedModel:
     def __init__(self, path: str | os.PathLike, *, threads: int | None = None, runtime: str = "onnxruntime") -> None:
         from eventtransact.data.transforms import FrameSpec
 
-        if runtime not in ONNX_RUNTIMES:
-            raise ValueError(f"runtime must be one of {ONNX_RUNTIMES}, got {runtime!r}")
 
         self.path = Path(path)
         if not self.path.is_file():
@@ -269,8 +274,7 @@ class ExportedModel:
             from eventtransact.events.filters import check_filter_us
 
             check_filter_us(self.denoise_us, f"{meta}: denoise_us")
-        if self.format != "onnx" and runtime != "onnxruntime":
-            raise ValueError(f"{self.path}: runtime {runtime!r} runs ONNX files; this is a {self.format} file")
+        _check_runtime(runtime, self.format, f"{self.path}: ")
         self.runtime = runtime if self.format == "onnx" else "torch"
         self._request = None
         if self.format == "onnx" and runtime != "onnxruntime":
