@@ -13,6 +13,8 @@ mean difference with a 95 % t interval.
 
 Writes ``benchmarks/results/<name>.json`` and ``.md``; ``--resume`` keeps finished runs of the same
 command; ``--merge A B --name C`` joins the results files of one study run in parts (e.g. seeds added later). Overrides of a variant are separated by spaces (``NAME="--a=1 --b=2"``).
+``--test-variant NAME=OVERRIDES`` tests every run's checkpoint again under a test protocol (e.g. test-time
+augmentation, ``--model.test_shifts=...``), paired by run with the protocol as it is.
 """
 
 from __future__ import annotations
@@ -184,6 +186,7 @@ def markdown(payload: dict) -> str:
                          f"{statistics.median(n['ratio_ec_to_c'] for n in g):.3g} |")
     other = "last" if payload.get("checkpoint", "best") == "best" else "best"
     lines += checkpoint_table(payload, other)
+    lines += test_variant_tables(payload)
     lines += ["", "Per run:", "", f"| variant | seed | fold | tested epoch | test acc % | recording acc % | "
               f"{other} epoch | {other} test acc % | fit s |", "|---|---|---|---|---|---|---|---|---|"]
     for r in payload["rows"]:
@@ -211,20 +214,61 @@ def run_args(config: Path, workdir: Path, tag: str, seed: int, extra: list[str],
     return args
 
 
-def retest(results: Path, name: str) -> Path:
+def test_with(args: list[str], overrides: list[str], run_dir: Path, ckpt: str) -> dict:
+    """The run's ``ckpt`` checkpoint tested again with the test ``overrides`` (a test variant)."""
+    return {**evaluate_checkpoint([*args, *overrides], run_dir / "checkpoints" / f"{ckpt}.ckpt", cwd=REPO),
+            "overrides": overrides}
+
+
+def test_variant_tables(payload: dict) -> list[str]:
+    """Markdown lines: per test variant, each variant's runs as tested and tested with it, paired by run."""
+    tested = payload.get("checkpoint", "best")
+    lines: list[str] = []
+    for tv, overrides in (payload.get("test_variants") or {}).items():
+        rows = [r for r in payload["rows"] if tv in r.get("test_variants", {})]
+        if not rows:
+            continue
+        lines += ["", f"The same runs' `{tested}` checkpoints tested again with `{tv}` (`{' '.join(overrides)}`; paired "
+                  f"by run: `{tv}` minus as tested):", "",
+                  f"| variant | runs | as tested % | {tv} % | {tv} - as tested (95 % interval) |", "|---|---|---|---|---|"]
+        for v in payload["variants"]:
+            rs = [r for r in rows if r["variant"] == v]
+            if not rs:
+                continue
+            a = [r["test_acc"] for r in rs]
+            b = [r["test_variants"][tv]["test_acc"] for r in rs]
+            p = paired_difference(a, b)
+            (ma, sa), (mb, sb) = mean_sd(a), mean_sd(b)
+            lines.append(f"| {v} | {len(rs)} | {100 * ma:.1f} ± {100 * sa:.1f} | {100 * mb:.1f} ± {100 * sb:.1f} | "
+                         f"{100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
+    return lines
+
+
+def retest(results: Path, name: str, test_variants: dict[str, list[str]] | None = None) -> Path:
     """Test the other checkpoint (``last`` when ``best`` was tested, and the reverse) of every run of
-    ``<name>.json`` that lacks it, store it under ``also_<ckpt>`` and rewrite the tables."""
+    ``<name>.json`` that lacks it, store it under ``also_<ckpt>``, test the tested checkpoint with every test
+    variant (the file's and ``test_variants``, added to it) the run lacks, and rewrite the tables."""
     path = results / f"{name}.json"
     payload = json.loads(path.read_text())
+    for tv, overrides in (test_variants or {}).items():
+        known = payload.setdefault("test_variants", {}).setdefault(tv, overrides)
+        if known != overrides:
+            raise SystemExit(f"--test-variant {tv!r}: {path} has it with other overrides ({known})")
     other = "last" if payload["checkpoint"] == "best" else "best"
     config = Path(payload["config"])
     config = config if config.is_absolute() else REPO / config
     for r in payload["rows"]:
-        if f"also_{other}" in r:
-            continue
         run = Path(r["run_dir"])
         args = run_args(config, run.parents[1], run.parent.name, r["seed"], payload["overrides"],
                         payload["variants"][r["variant"]], payload.get("folds"), r.get("fold"))
+        for tv, overrides in (payload.get("test_variants") or {}).items():
+            if tv not in r.get("test_variants", {}):
+                r.setdefault("test_variants", {})[tv] = test_with(args, overrides, run, payload["checkpoint"])
+                print(f"{run.parent.name}: {tv} {100 * r['test_variants'][tv]['test_acc']:.1f} % "
+                      f"(as tested: {100 * r['test_acc']:.1f} %)", flush=True)
+                write_json(path, payload)
+        if f"also_{other}" in r:
+            continue
         ckpt = run / "checkpoints" / f"{other}.ckpt"
         r[f"also_{other}"] = {**evaluate_checkpoint(args, ckpt, cwd=REPO),
                               "tested_epoch": int(read_checkpoint(ckpt)["epoch"])}
@@ -267,13 +311,15 @@ def _run_at_once(one, record, keys: list[tuple], jobs: int, threads: int | None)
 
 def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], folds: int | None, name: str,
             extra: list[str], workdir: Path, results: Path, ckpt: str, resume: bool, command: str,
-            baseline: str | None = None, only_folds: list[int] | None = None, jobs: int = 1) -> dict:
+            baseline: str | None = None, only_folds: list[int] | None = None, jobs: int = 1,
+            test_variants: dict[str, list[str]] | None = None) -> dict:
     """Every (variant, seed, fold); the JSON is rewritten after each run so an interruption keeps them.
     ``only_folds``: run these folds of the ``folds`` only (a study of the folds where a recipe fails); the
     figures are then means over those folds, which the tables say. ``jobs``: runs at once (each in its own
     child processes; without ``OMP_NUM_THREADS`` set, each gets the CPU's cores divided among the jobs, recorded
-    in the results file with the fit times it explains). A failed run stops the study once the runs under way
-    end; ``--resume`` continues it."""
+    in the results file with the fit times it explains). ``test_variants``: test protocols (name: ``test``
+    overrides, e.g. test-time augmentation) each run's tested checkpoint is also tested with, paired by run in the
+    tables. A failed run stops the study once the runs under way end; ``--resume`` continues it."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out_json = results / f"{name}.json"
@@ -299,6 +345,8 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
         other = [c for c in ("best", "last") if c != ckpt]
         r = {"variant": variant, "seed": seed, "fold": fold, **fit_then_test(args, cwd=REPO, ckpt=ckpt, also=other)}
         r["grad_norms"] = grad_norms(r["run_dir"])
+        for tv, overrides in (test_variants or {}).items():
+            r.setdefault("test_variants", {})[tv] = test_with(args, overrides, Path(r["run_dir"]), ckpt)
         return r
 
     def record(key: tuple, r: dict) -> None:
@@ -312,6 +360,8 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
                        "load_average_at_end": list(os.getloadavg()), "config": str(config.relative_to(REPO))
                        if config.is_relative_to(REPO) else str(config), "variants": variants, "seeds": seeds,
                        "folds": folds, "checkpoint": ckpt, "overrides": extra, "rows": rows}
+            if test_variants:
+                payload["test_variants"] = test_variants
             if jobs > 1:
                 payload["jobs"] = {"at_once": jobs, "threads_per_run": threads or os.environ.get("OMP_NUM_THREADS")}
             if only_folds:
@@ -333,7 +383,7 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
     added later) into ``<name>.json`` and render it. They must share the config, the tested checkpoint, the
     folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may appear once."""
     payloads = [json.loads((results / f"{src}.json").read_text()) for src in sources]
-    for key in ("config", "checkpoint", "folds", "only_folds", "overrides"):
+    for key in ("config", "checkpoint", "folds", "only_folds", "overrides", "test_variants"):
         found = {json.dumps(p.get(key)) for p in payloads}
         if len(found) > 1:
             raise SystemExit(f"--merge: the files differ in {key!r} ({', '.join(sorted(found))}): not one study")
@@ -361,8 +411,9 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
                "summary": {"baseline": first["summary"]["baseline"]}}
     if notes:
         payload["note"] = "; ".join(notes)
-    if first.get("only_folds"):
-        payload["only_folds"] = first["only_folds"]
+    for key in ("only_folds", "test_variants"):
+        if first.get(key):
+            payload[key] = first[key]
     write_json(results / f"{name}.json", payload)
     return render(results, name)
 
@@ -408,8 +459,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--jobs", type=int, default=1,
                         help="runs at once (default 1); each gets the cores divided among the jobs unless "
                         "OMP_NUM_THREADS is set")
+    parser.add_argument("--test-variant", type=parse_variant, action="append", default=None,
+                        help="NAME=TEST_OVERRIDES (repeatable): every run's tested checkpoint is also tested with "
+                        "these overrides (e.g. test-time augmentation), paired by run; with --retest, added to a study")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
+    test_variants = dict(args.test_variant or [])
     if args.merge:
         if not args.name:
             parser.error("--merge needs --name (the joined file's name)")
@@ -419,7 +474,9 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--config is required")
     if args.render or args.retest:
         name = args.name or args.config.stem
-        print((retest if args.retest else render)(args.results, name).read_text())
+        if args.test_variant and not args.retest:
+            parser.error("--test-variant with --render: add it with --retest")
+        print((retest(args.results, name, test_variants) if args.retest else render(args.results, name)).read_text())
         return
     if args.jobs < 1:
         parser.error(f"--jobs must be >= 1, got {args.jobs}")
@@ -434,7 +491,7 @@ def main(argv: list[str] | None = None) -> None:
     command = command.replace(" --resume", "")
     payload = run_all(args.config.resolve(), variants, args.seeds, args.folds, name, args.extra,
                       args.workdir / name, args.results, args.checkpoint, args.resume, command, args.baseline,
-                      args.only_folds, args.jobs)
+                      args.only_folds, args.jobs, test_variants)
     print((args.results / f"{name}.md").read_text())
     del payload
 

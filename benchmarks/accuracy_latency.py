@@ -41,7 +41,8 @@ CONFIGS = REPO / "configs" / "accuracy_latency"
 RESULTS = REPO / "benchmarks" / "results"
 DATASETS = ("synthetic", "nmnist")
 MODELS = ("vtn_vit_tiny_patch16_224", "vtn_vit_small_patch16_224", "vtn_resnet18", "vtn_resnet18_coords",
-          "vtn_resnet18_fn", "vtn_resnet18_fn_pos", "vtn_vit_tiny_fn", "vtn_event_cnn_s", "r3d_18", "r2plus1d_18", "s3d", "swin3d_t")
+          "vtn_resnet18_fn", "vtn_resnet18_fn_pos", "vtn_vit_tiny_fn", "vtn_vit_small_fn", "vtn_event_cnn_s",
+          "r3d_18", "r2plus1d_18", "s3d", "swin3d_t")
 QUICK_MODELS = ("vtn_resnet18", "r3d_18")
 PAPER_FRAMES, PAPER_SIZE = 16, 224
 QUICK_DATA = ["--data.init_args.sensor_size=[32,32]", "--data.init_args.train_per_class=2",
@@ -52,6 +53,7 @@ LABELS = {"vtn_vit_tiny_patch16_224": "VTN ViT-Ti", "vtn_vit_small_patch16_224":
           "vtn_resnet18": "VTN ResNet-18", "vtn_resnet18_coords": "VTN ResNet-18 + xy",
           "vtn_resnet18_fn": "VTN ResNet-18 + frame norm",
           "vtn_resnet18_fn_pos": "VTN ResNet-18 + frame norm + order", "vtn_vit_tiny_fn": "VTN ViT-Ti + frame norm",
+          "vtn_vit_small_fn": "VTN ViT-S + frame norm",
           "vtn_event_cnn_s": "VTN event CNN-S",
           "r3d_18": "R3D-18", "r2plus1d_18": "R(2+1)D-18", "s3d": "S3D", "swin3d_t": "Video Swin-T"}
 

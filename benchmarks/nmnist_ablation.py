@@ -30,6 +30,9 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
   the split only draws a curve);
 * ``ema``: an exponential moving average of the weights (decay 0.99) is validated, tested and saved;
 * ``no_smoothing``: label smoothing off;
+* ``rho_aug``: the paper's random aggregation window on the training view (``data.view_aug``: half the clips
+  take a window of 0.5-2x ``rho``, log-uniform; no events dropped);
+* ``bs16``: batches of 16 instead of 32 (twice the optimiser steps per epoch);
 * ``cutmix``: CutMix on events (``data.mix``: half the training clips take a box of 10-50 % of the sensor from
   another training recording, the labels weighted by their shares of the events);
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
@@ -87,6 +90,9 @@ VARIANTS = {
     "ema": ["--trainer.callbacks+=lightning.pytorch.callbacks.EMAWeightAveraging",
             "--trainer.callbacks.decay=0.99"],
     "no_smoothing": ["--model.label_smoothing=0"],
+    # the paper's random aggregation window on the training view (half the clips, 0.5-2x), no events dropped
+    "rho_aug": ["--data.init_args.view_aug={rho_prob: 0.5, rho_scale: [0.5, 2.0], drop_prob: 0}"],
+    "bs16": ["--data.init_args.batch_size=16"],  # twice the optimiser steps of batch 32, noisier ones
     "cutmix": ["--data.init_args.mix={prob: 0.5, area: [0.1, 0.5]}"],
     # EventDrop (Gu et al., 2021) on the training view: random events, a time span or a box of the sensor
     "eventdrop": ["--data.init_args.view_aug={rho_prob: 0, drop_prob: 0.3, time_drop_prob: 0.3, area_drop_prob: 0.3}"],
@@ -175,18 +181,29 @@ def main() -> None:
                         help="test the last checkpoint of every finished run that lacks it, then the tables")
     parser.add_argument("--train-ids", type=int, nargs="+", default=[], metavar="N",
                         help="learning curve: a variant train<N> trained on ids 1-N (N < 800), tested on 801-1000")
+    parser.add_argument("--test-variant", action="append", default=None, metavar="NAME=OVERRIDES",
+                        help="every run's tested checkpoint also tested with these test overrides "
+                        "(see benchmarks/ablation.py --test-variant); with --retest, added to the study")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs at once (default 1; see benchmarks/ablation.py --jobs)")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
     name = args.name or ("nmnist_dev" if args.dev else "nmnist_ablation")
     ids = DEV_IDS if args.dev else TEST_IDS
+    test_variants = dict(_ablation().parse_variant(t) for t in args.test_variant or [])
     if args.render or args.retest:
-        (_ablation().retest if args.retest else _ablation().render)(args.results, name)
+        if args.retest:
+            _ablation().retest(args.results, name, test_variants)
+        else:
+            _ablation().render(args.results, name)
         add_gap(args.results / f"{name}.json")
         print((args.results / f"{name}.md").read_text())
         return
     if args.make_tree:
         print(f"N-MNIST tree: {make_tree(args.make_tree, ids)}")
         return
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.train_ids and args.dev:
         parser.error("--train-ids is a learning curve on the held-out ids 801-1000: leave out --dev")
     if any(not 10 <= n < len(TEST_IDS[0]) for n in args.train_ids):
@@ -204,7 +221,8 @@ def main() -> None:
     args.results.mkdir(parents=True, exist_ok=True)
     ab = _ablation()
     ab.run_all(CONFIG, variants, args.seeds, None, name, extra,
-               args.workdir / name, args.results, args.checkpoint, args.resume, command)
+               args.workdir / name, args.results, args.checkpoint, args.resume, command, jobs=args.jobs,
+               test_variants=test_variants)
     add_gap(args.results / f"{name}.json")
     print((args.results / f"{name}.md").read_text())
 

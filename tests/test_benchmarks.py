@@ -827,3 +827,57 @@ def test_ablation_jobs_stop_on_a_failed_run_and_keep_the_finished_ones(tmp_path,
                    tmp_path, "last", False, "cmd", jobs=2)
     kept = {(r["seed"], r["fold"]) for r in json.loads((tmp_path / "study.json").read_text())["rows"]}
     assert (0, 0) in kept and (0, 1) not in kept and len(kept) < 11  # the run under way kept, the queued never started
+
+
+def test_ablation_test_variants_retest_each_run_and_pair_by_run(tmp_path, monkeypatch):
+    """--test-variant: every run's tested checkpoint is tested again with the test overrides (e.g. test-time
+    augmentation), stored per run and tabled paired by run; --retest adds one to a finished study; files made with
+    other test variants are not merged."""
+    ab = _load("ablation")
+    tested: list[tuple[str, tuple[str, ...]]] = []
+
+    def fake_fit_then_test(args, *, cwd=None, ckpt="best", also=()):
+        seed = int(next(a.split("=", 1)[1] for a in args if a.startswith("--seed_everything=")))
+        acc = 0.90 + 0.01 * seed
+        return {"run_dir": str(tmp_path / f"run{seed}"), "test_acc": acc, "test_macro_acc": acc, "rec_acc": acc,
+                "rec_macro_acc": acc, "windows": False, "tested_epoch": 3, "fit_seconds": 1.0}
+
+    def fake_evaluate(args, ckpt_path, *, cwd=None):
+        seed = int(next(a.split("=", 1)[1] for a in args if a.startswith("--seed_everything=")))
+        gain = 0.02 if any(a.startswith("--model.test_shifts=") for a in args) else 0.0
+        tested.append((Path(ckpt_path).name, tuple(a for a in args if a.startswith("--model.test_shifts"))))
+        acc = 0.90 + 0.01 * seed + gain + 0.001 * seed
+        return {"test_acc": acc, "test_macro_acc": acc, "rec_acc": acc, "rec_macro_acc": acc, "windows": False}
+
+    monkeypatch.setattr(ab, "fit_then_test", fake_fit_then_test)
+    monkeypatch.setattr(ab, "evaluate_checkpoint", fake_evaluate)
+    monkeypatch.setattr(ab, "grad_norms", lambda run_dir: None)
+    tta = {"tta": ["--model.test_shifts=[[0,0],[1,0]]"]}
+    payload = ab.run_all(ROOT / "configs" / "nmnist.yaml", {"recipe": []}, [0, 1, 2], None, "study", [], tmp_path / "w",
+                         tmp_path, "last", False, "cmd", test_variants=tta)
+    assert payload["test_variants"] == tta
+    assert tested == [("last.ckpt", ("--model.test_shifts=[[0,0],[1,0]]",))] * 3
+    assert [r["test_variants"]["tta"]["test_acc"] for r in payload["rows"]] == pytest.approx([0.92, 0.931, 0.942])
+    md = (tmp_path / "study.md").read_text()
+    assert "tested again with `tta` (`--model.test_shifts=[[0,0],[1,0]]`" in md
+    assert "| recipe | 3 | 91.0 ± 1.0 | 93.1 ± 1.1 | +2.1 [" in md
+
+    # a finished study without it: --retest adds it to every run, once
+    plain = ab.run_all(ROOT / "configs" / "nmnist.yaml", {"recipe": []}, [0, 1], None, "plain", [], tmp_path / "w",
+                       tmp_path, "last", False, "cmd")
+    assert "test_variants" not in plain and "tested again" not in (tmp_path / "plain.md").read_text()
+    for r in plain["rows"]:  # the other checkpoint is there, so --retest only adds the test variant
+        r["also_best"] = {"test_acc": r["test_acc"], "tested_epoch": 1}
+    (tmp_path / "plain.json").write_text(json.dumps(plain))
+    monkeypatch.setattr(ab, "read_checkpoint", lambda path: {"epoch": 1})
+    tested.clear()
+    ab.retest(tmp_path, "plain", tta)
+    again = json.loads((tmp_path / "plain.json").read_text())
+    assert again["test_variants"] == tta and all("tta" in r["test_variants"] for r in again["rows"]) and len(tested) == 2
+    ab.retest(tmp_path, "plain", tta)
+    assert len(tested) == 2  # nothing left to test
+    with pytest.raises(SystemExit, match="other overrides"):
+        ab.retest(tmp_path, "plain", {"tta": ["--model.test_shifts=[[0,0]]"]})
+    (tmp_path / "other.json").write_text(json.dumps({**again, "test_variants": {"tta": ["x"]}}))
+    with pytest.raises(SystemExit, match="test_variants"):
+        ab.merge(tmp_path, "joined", ["plain", "other"])

@@ -180,3 +180,60 @@ def test_grad_norms_of_both_loss_terms_are_logged() -> None:
     assert "train/loss_ec" in logged and "train/grad_norm_ec" not in logged
     with pytest.raises(ValueError, match="grad_norm_every"):
         EventTransAct(vtn, grad_norm_every=-1)
+
+
+def test_shifted_views_move_each_clip_by_whole_pixels_with_empty_borders() -> None:
+    from eventtransact.inference import shifted_views
+
+    clips = torch.arange(2 * 3 * 4, dtype=torch.float32).view(1, 1, 1, 2, 3, 4) + 1  # (B, k, n, C, H, W), no zeros
+    views = shifted_views(clips, [(0, 0), (1, 0), (-2, 0), (0, 1), (1, -1)])
+    assert views.shape == (1, 5, 1, 2, 3, 4)
+    x = clips[0, 0, 0]
+    assert torch.equal(views[0, 0, 0], x)
+    right = views[0, 1, 0]  # dx = 1: column j holds column j - 1, the first column empty
+    assert torch.equal(right[..., 1:], x[..., :-1]) and not right[..., 0].any()
+    left2 = views[0, 2, 0]
+    assert torch.equal(left2[..., :2], x[..., 2:]) and not left2[..., 2:].any()
+    down = views[0, 3, 0]  # dy = 1: row i holds row i - 1
+    assert torch.equal(down[:, 1:], x[:, :-1]) and not down[:, 0].any()
+    diag = views[0, 4, 0]  # dx = 1, dy = -1
+    assert torch.equal(diag[:, :-1, 1:], x[:, 1:, :-1]) and not diag[:, -1].any() and not diag[..., 0].any()
+    two = torch.stack([clips[:, 0], clips[:, 0] * 2], dim=1)  # k = 2 clips: the views of clip 0, then of clip 1
+    assert torch.equal(shifted_views(two, [(0, 0), (1, 0)])[0, 2:], 2 * shifted_views(clips, [(0, 0), (1, 0)])[0])
+    with pytest.raises(ValueError, match="out of view"):
+        shifted_views(clips, [(4, 0)])
+
+
+def test_check_shifts_refuses_what_is_not_a_list_of_pixel_offsets() -> None:
+    from eventtransact.inference import check_shifts
+
+    assert check_shifts([[0, 0], [1, -1]]) == [(0, 0), (1, -1)]
+    for bad, match in [("01", "list of"), ([[1]], "entry"), ([[0.5, 0]], "entry"), ([[True, 0]], "entry"),
+                       ([], "empty"), ([[0, 0], [0, 0]], "repeats")]:
+        with pytest.raises(ValueError, match=match):
+            check_shifts(bad)
+
+
+def test_test_shifts_average_the_probabilities_over_the_shifted_clips() -> None:
+    """test_shifts: a test batch's probabilities are the mean softmax over every clip moved by every offset;
+    validation reads each clip once."""
+    from eventtransact.inference import shifted_views
+    from eventtransact.models import VTN
+    from eventtransact.module import EventTransAct
+
+    torch.manual_seed(0)
+    vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
+    shifts = [[0, 0], [2, 0], [0, -1]]
+    m = EventTransAct(vtn, alpha=0.0, test_shifts=shifts).eval()
+    clips = torch.rand(2, 1, 2, 2, 16, 16)
+    with torch.no_grad():
+        got = m.clip_probabilities(clips, m.test_shifts)
+        views = shifted_views(clips, [tuple(s) for s in shifts])  # (2, 3, n, C, H, W)
+        want = torch.stack([m(views[:, i]).softmax(-1) for i in range(3)], 1).mean(1)
+        plain = m.clip_probabilities(clips)
+    assert torch.allclose(got, want, atol=1e-6) and not torch.allclose(got, plain, atol=1e-4)
+    m.log = lambda *a, **k: None  # outside a Trainer
+    m.test_step({"clip": clips, "label": torch.tensor([0, 1]), "index": torch.tensor([0, 1])}, 0)
+    assert torch.allclose(m._test_outputs[-1][2], got, atol=1e-6)
+    with pytest.raises(ValueError, match="test_shifts"):
+        EventTransAct(vtn, alpha=0.0, test_shifts=[[0, 0.5]])

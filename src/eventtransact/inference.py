@@ -4,7 +4,7 @@ LightningModule's test/predict steps, ``eventtransact predict``, ``show-errors``
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -14,7 +14,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from eventtransact.data.transforms import FrameSpec
 
-__all__ = ["average_clip_probabilities", "predict_recording", "recording_clips"]
+__all__ = ["average_clip_probabilities", "check_shifts", "predict_recording", "recording_clips", "shifted_views"]
 
 
 def average_clip_probabilities(logits: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
@@ -27,6 +27,41 @@ def average_clip_probabilities(logits: torch.Tensor | np.ndarray) -> torch.Tenso
     z = np.asarray(logits, dtype=np.float64)
     z = np.exp(z - z.max(-1, keepdims=True))
     return (z / z.sum(-1, keepdims=True)).mean(-2)
+
+
+def check_shifts(shifts: Any, name: str = "test_shifts") -> list[tuple[int, int]]:
+    """``shifts`` as a list of whole-pixel ``(dx, dy)`` pairs; anything else is refused, naming ``name``."""
+    if isinstance(shifts, (str, bytes)) or not hasattr(shifts, "__iter__"):
+        raise ValueError(f"{name} must be a list of [dx, dy] pixel offsets, got {shifts!r}")
+    out = []
+    for s in shifts:
+        pair = list(s) if hasattr(s, "__iter__") and not isinstance(s, (str, bytes)) else None
+        if pair is None or len(pair) != 2 or any(
+                isinstance(v, bool) or not isinstance(v, (int, float, np.integer)) or int(v) != v for v in pair):
+            raise ValueError(f"{name} must be a list of [dx, dy] whole-pixel offsets, got the entry {s!r}")
+        out.append((int(pair[0]), int(pair[1])))
+    if not out:
+        raise ValueError(f"{name} is empty: give at least one [dx, dy] offset ([0, 0] is the clip as it is)")
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name} repeats an offset: {out}")
+    return out
+
+
+def shifted_views(clips: torch.Tensor, shifts: Sequence[tuple[int, int]]) -> torch.Tensor:
+    """Clips ``(B, k, n, C, H, W)`` -> ``(B, k * len(shifts), n, C, H, W)``: every clip moved by each whole-pixel
+    ``(dx, dy)`` (x to the right, y down), the pixels moved in from outside the frame empty. Empty is 0 in every
+    frame normalisation (no events), so a shift of the frames is a shift of the events at the frame's scale."""
+    import torch
+    import torch.nn.functional as F
+
+    H, W = int(clips.shape[-2]), int(clips.shape[-1])
+    views = []
+    for dx, dy in shifts:
+        if abs(dx) >= W or abs(dy) >= H:
+            raise ValueError(f"shift ({dx}, {dy}) moves a {H}x{W} frame out of view: offsets must be below its sides")
+        padded = F.pad(clips, (max(dx, 0), max(-dx, 0), max(dy, 0), max(-dy, 0)))
+        views.append(padded[..., max(-dy, 0):max(-dy, 0) + H, max(-dx, 0):max(-dx, 0) + W])
+    return torch.stack(views, dim=2).flatten(1, 2)
 
 
 def recording_clips(

@@ -11,6 +11,7 @@ from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
+from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
 from eventtransact.reports import evaluation_report
@@ -58,6 +59,11 @@ class EventTransAct(L.LightningModule):
             which term drives the frame embeddings (an extra backward pass on those steps; 0: off).
         alpha_warmup_epochs: ramp ``alpha`` linearly from 0 over this many epochs (0: the full weight from
             the start), so the contrastive pull starts once the classifier has begun to learn.
+        test_shifts: test-time augmentation: every clip of ``test`` (and of Lightning's ``predict`` step) is also
+            read moved by each of these whole-pixel ``[dx, dy]`` offsets (``[0, 0]``: as it is; list it to keep
+            the clip itself), and the class probabilities are averaged over the offsets and clips
+            (:func:`~eventtransact.inference.shifted_views`). ``None``: each clip once. Validation, streaming
+            and exported models read each clip once.
     """
 
     def __init__(
@@ -74,6 +80,7 @@ class EventTransAct(L.LightningModule):
         class_names: list[str] | None = None,
         grad_norm_every: int = 0,
         alpha_warmup_epochs: float = 0.0,
+        test_shifts: list[list[int]] | None = None,
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -103,6 +110,7 @@ class EventTransAct(L.LightningModule):
         if alpha_warmup_epochs < 0:
             raise ValueError(f"alpha_warmup_epochs must be >= 0, got {alpha_warmup_epochs}")
         self.alpha_warmup_epochs = alpha_warmup_epochs
+        self.test_shifts = None if test_shifts is None else check_shifts(test_shifts)
         self.grad_norm_every = grad_norm_every
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
@@ -185,10 +193,13 @@ class EventTransAct(L.LightningModule):
             norm = torch.sqrt(sum((g.detach().float() ** 2).sum() for g in grads if g is not None))
             self.log(f"train/grad_norm_{name}", norm, batch_size=batch_size)
 
-    def clip_probabilities(self, clips: torch.Tensor) -> torch.Tensor:
-        """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``."""
+    def clip_probabilities(self, clips: torch.Tensor, shifts: list[tuple[int, int]] | None = None) -> torch.Tensor:
+        """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``; with
+        ``shifts``, over each clip moved by each offset too."""
         from eventtransact.inference import average_clip_probabilities
 
+        if shifts is not None:
+            clips = shifted_views(clips, shifts)
         B, k = clips.shape[:2]
         return average_clip_probabilities(self(clips.flatten(0, 1)).view(B, k, -1))
 
@@ -204,7 +215,7 @@ class EventTransAct(L.LightningModule):
                  batch_size=y.shape[0])
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
-        probs = self.clip_probabilities(batch["clip"])
+        probs = self.clip_probabilities(batch["clip"], self.test_shifts)
         y = batch["label"]
         self.test_acc(probs, y)
         self.test_macro_acc(probs, y)
@@ -213,7 +224,7 @@ class EventTransAct(L.LightningModule):
         self._test_outputs.append((batch["index"].detach().cpu(), y.detach().cpu(), probs.detach().float().cpu()))
 
     def predict_step(self, batch: dict, batch_idx: int) -> dict:
-        probs = self.clip_probabilities(batch["clip"])
+        probs = self.clip_probabilities(batch["clip"], self.test_shifts)
         return {"index": batch["index"], "label": batch["label"], "probs": probs, "pred": probs.argmax(-1)}
 
     # -- test artefacts ------------------------------------------------------------------------
