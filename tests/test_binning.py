@@ -286,3 +286,34 @@ def test_event_dtypes_bin_alike():
     floats = np.zeros(3, dtype=[("x", "<f4"), ("y", "<f4"), ("t", "<i8"), ("p", "<i1")])
     with pytest.raises(EventFormatError, match="must be integers"):
         to_frames(floats, (4, 4), [1.0], 1.0)
+
+
+def test_time_bins_tile_each_window_into_consecutive_parts() -> None:
+    """bin_frames with time bins: part j of a frame counts the events of its share of the window's integer
+    microseconds, OFF then ON of each part; the parts sum to the frame, and 1 bin is to_frames itself."""
+    from eventtransact.data.transforms import FrameSpec, bin_frames
+    from eventtransact.events import make_events, to_frames, to_frames_reference
+
+    rng = np.random.default_rng(3)
+    n = 5000
+    ev = make_events(rng.integers(0, 9, n), rng.integers(0, 7, n), np.sort(rng.integers(0, 100_000, n)),
+                     rng.integers(0, 2, n))
+    centers = np.array([20_000.0, 50_000.5, 70_001.25])
+    whole = to_frames(ev, (9, 7), centers, 30_001.0)
+    assert np.array_equal(bin_frames(ev, (9, 7), centers, 30_001.0, 1), whole)
+    for k in (2, 3, 5):
+        parts = bin_frames(ev, (9, 7), centers, 30_001.0, k)
+        assert parts.shape == (3, 2 * k, 7, 9) and parts.dtype == np.float32
+        assert np.array_equal(parts.reshape(3, k, 2, 7, 9).sum(1), whole)
+    lo = int(np.ceil(centers[0] - 15_000.5))  # 3 parts of frame 0, by hand: edges lo + round(j * 30001 / 3)
+    edges = [lo + round(j * 30_001 / 3) for j in range(4)]
+    parts = bin_frames(ev, (9, 7), centers[:1], 30_001.0, 3)[0].reshape(3, 2, 7, 9)
+    for j in range(3):
+        ref = to_frames_reference(ev, (9, 7), np.array([(edges[j] + edges[j + 1]) / 2]), edges[j + 1] - edges[j])
+        assert np.array_equal(parts[j], ref[0])
+    assert FrameSpec(time_bins=4).channels == 8 and FrameSpec(in_chans=3).channels == 3
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="time_bins"):
+            FrameSpec(time_bins=bad)
+    with pytest.raises(ValueError, match="in_chans: 3"):
+        FrameSpec(in_chans=3, time_bins=2)

@@ -485,3 +485,26 @@ def test_mixed_cross_entropy_weighs_the_two_labels():
     torch.testing.assert_close(mixed_cross_entropy(logits, y), ce(logits, y))
     with pytest.raises(ValueError, match="needs its per-sample weight"):
         mixed_cross_entropy(logits, y, y2)
+
+
+def test_time_bins_make_every_view_and_split_with_their_channels():
+    """frames.time_bins: training views (augmented window and twin included) and test clips have 2 x bins channels,
+    each frame's parts summing to its one-bin frame; the data module reports them as in_chans for the model."""
+    from dataclasses import replace
+
+    from eventtransact.data.transforms import make_clip
+
+    spec = replace(SPEC, time_bins=3, normalize="none")
+    ds = ClipDataset(recordings(), (32, 24), spec, train=True, seed=1, twin=EventAugment(drop_prob=0.0),
+                     view_aug=EventAugment(rho_prob=1.0, drop_prob=0.0))
+    item = ds[(0, 2)]
+    assert item["clip"].shape == (6, 6, 16, 16) and item["twin"].shape == (6, 6, 16, 16)
+    events = ds.recordings[2].load().events
+    one_bin = make_clip(events, (32, 24), item["centers_us"].numpy(), replace(SPEC, normalize="none"),
+                        rho_us=item["clip_rho_us"])
+    resized_sum = make_clip(events, (32, 24), item["centers_us"].numpy(), spec, rho_us=item["clip_rho_us"])
+    torch.testing.assert_close(resized_sum.view(6, 3, 2, 16, 16).sum(1), one_bin)  # resize is linear
+    test = ClipDataset(recordings(), (32, 24), spec, train=False, n_clips=2)
+    assert test[0]["clip"].shape == (2, 6, 6, 16, 16)
+    dm = TinyModule(frames=spec, batch_size=2)
+    assert dm.in_chans == 6

@@ -255,3 +255,33 @@ def test_the_export_command_offers_the_runtimes_exported_models_take():
     from eventtransact.commands import export as command
 
     assert command.ONNX_RUNTIMES == export.ONNX_RUNTIMES and command.FORMATS == export.EXPORT_FORMATS
+
+
+def test_time_bins_export_with_their_channels_and_numpy_input(tmp_path):
+    """A model of time-binned frames exports with its channel count and order in FILE.json, and the NumPy-only
+    input rebuilds the clips the exported model and the training path make (at 24x24, resized from 32x32)."""
+    from eventtransact import numpy_input
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+    from eventtransact.data.transforms import FrameSpec
+    from eventtransact.export import ExportedModel, export_model
+    from eventtransact.inference import recording_clips
+    from eventtransact.models import VTN
+
+    torch.manual_seed(0)
+    spec = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=100_000, img_size=24, time_bins=3)
+    model = VTN("event_cnn_s", num_classes=3, in_chans=spec.channels, img_size=24, num_frames=4, proj_dim=None).eval()
+    trained = TrainedModel(model, ("a", "b", "c"), spec, (32, 32), "<memory>")
+    export_model(trained, "torchscript", tmp_path / "vtn.pt", verify=False)
+    meta = json.loads((tmp_path / "vtn.pt.json").read_text())
+    assert meta["input"]["channels"] == 6 and meta["binning"]["time_bins"] == 3
+    assert meta["input"]["channel_order"][:3] == ["OFF (p=0) of part 1/3 of the window", "ON (p=1) of part 1/3 of "
+                                                  "the window", "OFF (p=0) of part 2/3 of the window"]
+    st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)
+    clips = recording_clips(st.events, (32, 32), spec, 3).numpy()
+    assert clips.shape == (3, 4, 6, 24, 24)
+    np.testing.assert_allclose(numpy_input.clips(st.events, meta, 3), clips, atol=1e-5)
+    exported = ExportedModel(tmp_path / "vtn.pt")
+    np.testing.assert_allclose(exported.clips_from_events(st.events, (32, 32), 3), clips, atol=1e-5)
+    with torch.no_grad():
+        want = model(torch.from_numpy(clips)).logits.numpy()
+    np.testing.assert_allclose(exported(clips), want, atol=1e-4)

@@ -810,3 +810,25 @@ def test_summary_splits_the_processing_into_model_and_the_rest(trained, recordin
     assert len(decisions) > 5 and Slow.calls >= len(decisions)
     assert s.model_s >= 0.002 * Slow.calls and s.processing_s > s.model_s
     assert s.as_dict()["model_s"] == s.model_s
+
+
+def test_time_bins_stream_as_training_clips(recording):
+    """A model of frames cut into time bins (2 x 3 channels): the recogniser's decisions, cached and recomputed,
+    are the model on make_clip's training clips at the grid centres."""
+    spec = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=150_000, img_size=32, time_bins=3)
+    torch.manual_seed(0)
+    vtn = VTN("vit_tiny_patch16_224", num_classes=3, in_chans=spec.channels, img_size=32, num_frames=4,
+              attention_window=2, backbone_kwargs={"patch_size": 8, "depth": 1}, proj_dim=None, dropout=0.0,
+              head_dropout=0.0).eval()
+    tm = TrainedModel(vtn, ("a", "b", "c"), spec, SENSOR, "<memory>")
+    runs = {cache: list(StreamingRecognizer(tm, hop_us=200_000, cache_embeddings=cache).run(
+        packets_of(recording.events))) for cache in (True, False)}
+    assert len(runs[True]) > 5
+    np.testing.assert_allclose(probs(runs[True]), probs(runs[False]), atol=1e-5)
+    for d in runs[True][::3]:
+        centers = d.t_us - spec.rho_us / 2 - spec.spacing_us * np.arange(3, -1, -1)
+        clip = make_clip(recording.events, SENSOR, centers, spec)
+        assert clip.shape == (4, 6, 32, 32)
+        with torch.no_grad():
+            p = vtn(clip[None]).logits.softmax(-1)[0]
+        np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)

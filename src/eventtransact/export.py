@@ -118,6 +118,14 @@ def _median_ms(fn, repeats: int) -> float:
     return float(np.median(times)) * 1e3
 
 
+def _channel_order(spec) -> list[str]:
+    """What each input channel holds (:attr:`~eventtransact.data.transforms.FrameSpec.time_bins` parts in order)."""
+    if spec.time_bins == 1:
+        return ["OFF (p=0)", "ON (p=1)"] + (["zeros"] if spec.in_chans == 3 else [])
+    return [f"{pol} of part {j + 1}/{spec.time_bins} of the window" for j in range(spec.time_bins)
+            for pol in ("OFF (p=0)", "ON (p=1)")]
+
+
 def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[str, Any]:
     """Everything a deployment without torch needs to rebuild the input (see :mod:`eventtransact.numpy_input`)."""
     spec = trained.frames
@@ -128,11 +136,12 @@ def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[s
         "frames": asdict(spec),
         "sensor_size": [width, height],
         "input": {"name": "clip", "shape": ["batch", *shape[1:]], "dtype": "float32",
-                  "layout": "(batch, n_frames, channels, height, width)", "channels": spec.in_chans,
-                  "channel_order": ["OFF (p=0)", "ON (p=1)"] + (["zeros"] if spec.in_chans == 3 else [])},
+                  "layout": "(batch, n_frames, channels, height, width)", "channels": spec.channels,
+                  "channel_order": _channel_order(spec)},
         "output": {"name": "logits", "shape": ["batch", len(trained.classes)],
                    "probabilities": "softmax over classes, averaged over the test clips"},
         "binning": {"n_frames": spec.n_frames, "spacing_us": spec.spacing_us, "rho_us": spec.rho_us,
+                    "time_bins": spec.time_bins,
                     "window": "[center - rho_us/2, center + rho_us/2), half-open, microseconds",
                     "counts": "events per pixel and polarity, float32", "test_clips": 5,
                     "clip_centers": "n_frames centres spacing_us apart; test_clips clips uniformly spaced from "
@@ -178,7 +187,7 @@ def export_model(
     from eventtransact.models.logits import ClipLogits, written_out_attention
 
     wrapper = ClipLogits(model).eval()
-    shape = (2, spec.n_frames, spec.in_chans, spec.img_size, spec.img_size)
+    shape = (2, spec.n_frames, spec.channels, spec.img_size, spec.img_size)
     gen = torch.Generator().manual_seed(seed)
     example = torch.rand(shape, generator=gen)
     with torch.no_grad(), warnings.catch_warnings(), written_out_attention(model):
@@ -310,7 +319,7 @@ class ExportedModel:
         x = clip.detach().cpu().numpy() if hasattr(clip, "detach") else np.asarray(clip)
         x = np.ascontiguousarray(x, dtype=np.float32)
         spec = self.frames
-        want = (spec.n_frames, spec.in_chans, spec.img_size, spec.img_size)
+        want = (spec.n_frames, spec.channels, spec.img_size, spec.img_size)
         if x.ndim != 5 or x.shape[1:] != want:
             raise ValueError(f"expected clips of shape (B, {', '.join(map(str, want))}), got {x.shape}")
         if self._request is not None:  # OpenVINO

@@ -25,19 +25,23 @@ def clip_centers(t_start: float, t_end: float, binning: dict, n_clips: int) -> n
     return starts[:, None] + spacing * np.arange(n, dtype=np.float64)[None, :]
 
 
-def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float) -> np.ndarray:
-    """Events counted into ``(len(centers), 2, H, W)`` float32 frames: window ``[c - rho/2, c + rho/2)``,
-    channel = polarity (0 OFF, 1 ON)."""
+def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float,
+                 time_bins: int = 1) -> np.ndarray:
+    """Events counted into ``(len(centers), 2 * time_bins, H, W)`` float32 frames: window ``[c - rho/2, c + rho/2)``,
+    channel = polarity (0 OFF, 1 ON); with ``time_bins`` > 1 the window's integer microseconds are cut into that
+    many consecutive parts (their edges ``lo + round(j * (hi - lo) / time_bins)``), OFF and ON of each in turn."""
     width, height = int(sensor_size[0]), int(sensor_size[1])
-    out = np.zeros((len(centers), 2, height, width), np.float32)
+    out = np.zeros((len(centers), time_bins, 2, height, width), np.float32)
     t = events["t"]
     lo = np.ceil(np.asarray(centers, np.float64) - rho_us / 2.0).astype(np.int64)
     hi = np.ceil(np.asarray(centers, np.float64) + rho_us / 2.0).astype(np.int64)
     for k in range(len(centers)):
-        a, b = np.searchsorted(t, lo[k], "left"), np.searchsorted(t, hi[k], "left")
-        e = events[a:b]
-        np.add.at(out[k], (e["p"].astype(np.intp), e["y"].astype(np.intp), e["x"].astype(np.intp)), 1.0)
-    return out
+        edges = lo[k] + np.round(np.arange(time_bins + 1) * ((hi[k] - lo[k]) / time_bins)).astype(np.int64)
+        for j in range(time_bins):
+            a, b = np.searchsorted(t, edges[j], "left"), np.searchsorted(t, edges[j + 1], "left")
+            e = events[a:b]
+            np.add.at(out[k, j], (e["p"].astype(np.intp), e["y"].astype(np.intp), e["x"].astype(np.intp)), 1.0)
+    return out.reshape(len(centers), 2 * time_bins, height, width)
 
 
 def normalize(frames: np.ndarray, normalization: dict) -> np.ndarray:
@@ -118,7 +122,8 @@ def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
     if meta.get("denoise_us") is not None:
         events = events[background_activity_mask(events, meta["sensor_size"], float(meta["denoise_us"]))]
     centers = clip_centers(t_range[0], t_range[1], binning, n_clips)
-    x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]))
+    x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]),
+                     int(binning.get("time_bins", 1)))
     x = resize(normalize(x, meta["normalization"]), int(meta["resize"]["size"]))
     if int(layout["channels"]) == 3:
         x = np.concatenate([x, np.zeros_like(x[:, :1])], axis=1)

@@ -132,7 +132,7 @@ class EventDataModule(L.LightningDataModule):
 
     @property
     def in_chans(self) -> int:
-        return self.frames.in_chans
+        return self.frames.channels
 
     # -- Lightning hooks -----------------------------------------------------------------------
     def setup(self, stage: str | None = None) -> None:

@@ -18,6 +18,7 @@ import torch.nn.functional as F
 
 from eventtransact.data.augment import add_noise, drop_area, drop_random, drop_time_span, flip_polarity
 from eventtransact.events import to_frames
+from eventtransact.events.binning import window_edges
 
 NORMALIZATIONS = ("log1p", "clip", "binary", "none")
 
@@ -40,6 +41,10 @@ class FrameSpec:
     ``clip`` (min(count, clip_max) / clip_max), ``binary`` (count > 0) or ``none`` (raw counts, as
     the authors' released code). Frames are resized to ``img_size`` x ``img_size`` (bilinear,
     antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty channel for 3-channel weights.
+    ``time_bins``: each frame's window cut into this many equal consecutive parts, each counted per polarity,
+    as the frame's channels (OFF, ON of the first part, then of the next...: ``2 * time_bins`` channels, the
+    stacked histograms of RVT), so that a frame encoder sees the order of events within a frame, e.g. which way an
+    edge moved; 1 (default): one count per polarity. The model's input channels are :attr:`channels`.
     """
 
     n_frames: int = 16
@@ -49,6 +54,7 @@ class FrameSpec:
     in_chans: int = 2
     normalize: str = "log1p"
     clip_max: float = 4.0
+    time_bins: int = 1
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
@@ -65,6 +71,16 @@ class FrameSpec:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         if not self.clip_max > 0:
             raise ValueError(f"clip_max must be > 0, got {self.clip_max}")
+        if isinstance(self.time_bins, bool) or not isinstance(self.time_bins, int) or self.time_bins < 1:
+            raise ValueError(f"time_bins must be an integer >= 1 (parts of a frame's window), got {self.time_bins!r}")
+        if self.time_bins > 1 and self.in_chans == 3:
+            raise ValueError("in_chans: 3 (an empty third channel for 3-channel weights) takes time_bins: 1; "
+                             f"with time_bins: {self.time_bins} the frames have {2 * self.time_bins} channels")
+
+    @property
+    def channels(self) -> int:
+        """The model's input channels: ``in_chans`` (2, or 3 with the empty channel), ``2 * time_bins`` with time bins."""
+        return self.in_chans if self.time_bins == 1 else 2 * self.time_bins
 
 
 @dataclass(frozen=True)
@@ -257,8 +273,24 @@ def crop_resize(x: torch.Tensor, img_size: int, spatial: dict | None = None) -> 
     return x
 
 
+def bin_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float,
+               time_bins: int = 1) -> np.ndarray:
+    """Count frames ``(n, 2 * time_bins, H, W)`` float32 of windows ``rho_us`` at ``centers``: with ``time_bins``
+    > 1 each window is cut into that many consecutive parts (:attr:`FrameSpec.time_bins`), counted per polarity;
+    the parts tile the window's integer microseconds exactly (equal to a microsecond), so they sum to the frame of
+    :func:`~eventtransact.events.to_frames`, which ``time_bins = 1`` is."""
+    if time_bins == 1:
+        return to_frames(events, sensor_size, centers, rho_us)
+    centers = np.asarray(centers, dtype=np.float64).reshape(-1)
+    lo, hi = window_edges(centers, rho_us)  # the frame counts lo <= t < hi
+    edges = lo[:, None] + np.round(np.arange(time_bins + 1) * ((hi - lo)[:, None] / time_bins)).astype(np.int64)
+    a, b = edges[:, :-1].reshape(-1), edges[:, 1:].reshape(-1)
+    parts = to_frames(events, sensor_size, (a + b) / 2.0, (b - a).astype(np.float64))  # integer edges: exact
+    return parts.reshape(centers.shape[0], 2 * time_bins, *parts.shape[-2:])
+
+
 def frames_to_input(frames: np.ndarray, spec: FrameSpec, spatial: dict | None = None) -> torch.Tensor:
-    """Normalised count frames ``(n, 2, H, W)`` -> model input ``(n, in_chans, img, img)`` float32."""
+    """Normalised count frames ``(n, 2 * time_bins, H, W)`` -> model input ``(n, channels, img, img)`` float32."""
     x = crop_resize(torch.from_numpy(normalize_counts(frames, spec.normalize, spec.clip_max)), spec.img_size, spatial)
     if spec.in_chans == 3:
         x = torch.cat([x, x.new_zeros(x.shape[0], 1, *x.shape[-2:])], dim=1)
@@ -275,5 +307,5 @@ def make_clip(
     spatial: dict | None = None,
 ) -> torch.Tensor:
     """Bin ``events`` at ``centers`` with window ``rho_us`` (default ``spec.rho_us``) into a model input."""
-    frames = to_frames(events, sensor_size, centers, spec.rho_us if rho_us is None else rho_us)
+    frames = bin_frames(events, sensor_size, centers, spec.rho_us if rho_us is None else rho_us, spec.time_bins)
     return frames_to_input(frames, spec, spatial)

@@ -5,7 +5,7 @@ Time is the stream's clock in microseconds. Frame ``k`` is the window ``[k * s -
 ``FrameSpec.spacing_us``, ``rho`` = ``FrameSpec.rho_us``), i.e. centred at ``k * s - rho / 2``: frames lie
 on one fixed grid in absolute stream time. Every ``hop_us`` (a multiple of ``s``) a decision is made at
 ``T = K * s`` on the clip of the last ``n`` frames ``K - n + 1 .. K``, binned with
-:func:`~eventtransact.events.to_frames` and turned into model input by
+:func:`~eventtransact.data.transforms.bin_frames` and turned into model input by
 :func:`~eventtransact.data.transforms.frames_to_input`, exactly as training clips are. Consecutive clips
 share ``n - hop / s`` frames, and the VTN's spatial encoder sees each frame on its own, so each frame's
 embedding is computed once (cached by its grid index ``k``, i.e. its centre time) and a decision costs the
@@ -51,8 +51,8 @@ import numpy as np
 import torch
 
 from eventtransact.checkpoint import TrainedModel, load_trained
-from eventtransact.data.transforms import frames_to_input
-from eventtransact.events.binning import to_frames, window_edges, window_start
+from eventtransact.data.transforms import bin_frames, frames_to_input
+from eventtransact.events.binning import window_edges, window_start
 from eventtransact.events.filters import BackgroundActivityFilter
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
@@ -331,7 +331,7 @@ class StreamingRecognizer:
                              "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
         self.engine = backend if isinstance(backend, Backend) else make_backend(
-            backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.in_chans), img_size=int(spec.img_size),
+            backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.channels), img_size=int(spec.img_size),
             compile=compile)
         self.backend = self.engine.name
         self._buf = np.empty(1 << 15, dtype=EVENT_DTYPE)
@@ -365,7 +365,7 @@ class StreamingRecognizer:
         one = make_events([0], [0], [0], [0])  # one event, so that the kernels themselves run
         _scan_packet(one["x"], one["y"], one["t"], one["p"], 1, 1, np.nan, -math.inf, -1.0)
         centers = np.arange(self.n, dtype=np.float64) * self.spacing
-        frames = to_frames(one, self.sensor_size, centers, self.rho)
+        frames = bin_frames(one, self.sensor_size, centers, self.rho, self.spec.time_bins)
         with torch.inference_mode():  # inputs made as in a decision (a compiled backend guards on that)
             x = frames_to_input(frames, self.spec).to(self.device)
             for _ in range(2):  # twice: lazily filled state (the attention-mask cache) settles after one call
@@ -623,7 +623,7 @@ class StreamingRecognizer:
         number of events counted into each."""
         centers = np.asarray(ks, dtype=np.float64) * self.spacing - self.rho / 2.0
         view = self._view()
-        frames = to_frames(view, self.sensor_size, centers, self.rho)  # (m, 2, H, W) counts
+        frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins)  # (m, 2 * bins, H, W)
         lo, hi = window_edges(centers, self.rho)  # every buffered event is on the sensor: a frame's total is its window's events
         counts = (np.searchsorted(view["t"], hi) - np.searchsorted(view["t"], lo)).tolist()
         return frames_to_input(frames, self.spec).to(self.device), counts
