@@ -33,6 +33,8 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``rho_aug``: the paper's random aggregation window on the training view (``data.view_aug``: half the clips
   take a window of 0.5-2x ``rho``, log-uniform; no events dropped);
 * ``bs16``: batches of 16 instead of 32 (twice the optimiser steps per epoch);
+* ``tbins4``: each frame's 100 ms window cut into 4 parts of 25 ms counted per polarity (``frames.time_bins``: 8
+  channels), so that the frame encoder sees which way the strokes moved within a frame;
 * ``cutmix``: CutMix on events (``data.mix``: half the training clips take a box of 10-50 % of the sensor from
   another training recording, the labels weighted by their shares of the events);
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
@@ -93,6 +95,7 @@ VARIANTS = {
     # the paper's random aggregation window on the training view (half the clips, 0.5-2x), no events dropped
     "rho_aug": ["--data.init_args.view_aug={rho_prob: 0.5, rho_scale: [0.5, 2.0], drop_prob: 0}"],
     "bs16": ["--data.init_args.batch_size=16"],  # twice the optimiser steps of batch 32, noisier ones
+    "tbins4": ["--data.init_args.frames.time_bins=4"],  # each 100 ms frame as 4 parts of 25 ms: 8 channels
     "cutmix": ["--data.init_args.mix={prob: 0.5, area: [0.1, 0.5]}"],
     # EventDrop (Gu et al., 2021) on the training view: random events, a time span or a box of the sensor
     "eventdrop": ["--data.init_args.view_aug={rho_prob: 0, drop_prob: 0.3, time_drop_prob: 0.3, area_drop_prob: 0.3}"],
