@@ -320,13 +320,24 @@ def nmnist_held_variant(name: str) -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
-def nmnist_dev_variant(name: str, *variants: str) -> str | None:
-    """Changes on the development split (results ``name``, its ``variants``), each paired by seed with ``epochs50``
-    of ``nmnist_dev`` tested at its final epoch (the recipe of ``configs/nmnist.yaml``: 50 epochs, the last kept)."""
-    text, d, dev = _against(name, "nmnist_dev")
+def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
+    """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
+    ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
+    with ``base``, the ``recipe`` runs of that file (run in the same session as the change)."""
+    text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
         return text
-    before = {r["seed"]: r["also_last"]["test_acc"] for r in dev["rows"] if r["variant"] == "epochs50" and "also_last" in r}
+    if base == "nmnist_dev":
+        before = {r["seed"]: r["also_last"]["test_acc"] for r in dev["rows"]
+                  if r["variant"] == "epochs50" and "also_last" in r}
+        head = ("Paired by seed with `epochs50` of the development table above tested at its final epoch (the "
+                "recipe of `configs/nmnist.yaml`: 50 epochs, the last kept; the same split and seeds)")
+    else:
+        if dev.get("checkpoint") != "last":
+            return text
+        before = {r["seed"]: r["test_acc"] for r in dev["rows"] if r["variant"] == "recipe"}
+        head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run in the same session (`recipe` of "
+                f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
         paired = _paired_by_seed(before, {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == variant})
@@ -334,8 +345,6 @@ def nmnist_dev_variant(name: str, *variants: str) -> str | None:
             lines.append((f"`{variant}`: " if len(variants) > 1 else "") + paired)
     if not lines:
         return text
-    head = ("Paired by seed with `epochs50` of the development table above tested at its final epoch (the "
-            "recipe of `configs/nmnist.yaml`: 50 epochs, the last kept; the same split and seeds)")
     if len(lines) == 1:
         return text + f"\n\n{head}: {lines[0]}."
     return text + f"\n\n{head}:\n\n" + "\n".join(f"- {line}." for line in lines)
@@ -623,7 +632,9 @@ def main() -> None:
               ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
               ("NMNIST-EVENTDROP", lambda: nmnist_dev_variant("nmnist_dev_eventdrop", "eventdrop")),
               ("NMNIST-POOL4", lambda: nmnist_dev_variant("nmnist_dev_pool4", "pool4")),
-              ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16")),
+              ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16", base="nmnist_dev_tta")),
+              ("NMNIST-TTA", lambda: ablation("nmnist_dev_tta")),
+              ("NMNIST-TBINS", lambda: nmnist_dev_variant("nmnist_dev_tbins", "tbins4", base="nmnist_dev_tta")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 from eventtransact.data import FrameSpec, SyntheticGesturesDataModule
 from eventtransact.models import VTN
@@ -63,6 +64,13 @@ def test_cli_fit_then_test(tmp_path, synthetic_config, tiny_overrides):
     proc = _cli(["test", "--config", str(synthetic_config), f"--ckpt_path={ckpts[0]}", *tiny_overrides(tmp_path)], tmp_path)
     assert "test/acc" in proc.stdout
     assert list(tmp_path.rglob("confusion_matrix.png")) and list(tmp_path.rglob("confusion_matrix.csv"))
+    # a test-time option on the command line holds over the checkpoint's hyperparameters (LightningCLI reads them back)
+    before = set(tmp_path.rglob("predictions.csv"))
+    _cli(["test", "--config", str(synthetic_config), f"--ckpt_path={ckpts[0]}", "--model.test_shifts=[[0,0],[3,0]]",
+          *tiny_overrides(tmp_path)], tmp_path)
+    (shifted,) = set(tmp_path.rglob("predictions.csv")) - before
+    assert yaml.safe_load((shifted.parent / "config.yaml").read_text())["model"]["test_shifts"] == [[0, 0], [3, 0]]
+    assert shifted.read_text() != next(iter(before)).read_text()
 
 
 def test_cli_fit_with_event_cutmix(tmp_path, synthetic_config, tiny_overrides):

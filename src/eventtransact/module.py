@@ -94,7 +94,9 @@ class EventTransAct(L.LightningModule):
                              "set alpha: 0")
         if alpha > 0 and model.projector is None:
             raise ValueError("alpha > 0 needs a projection head: build the VTN with proj_dim (e.g. 128)")
-        self.save_hyperparameters(ignore=["model", "optimizer", "scheduler"])
+        # test_shifts is a test protocol, not part of the trained model: kept out of the checkpoint's hyperparameters,
+        # which LightningCLI reads back over the command line, so `test --ckpt_path ... --model.test_shifts=...` holds
+        self.save_hyperparameters(ignore=["model", "optimizer", "scheduler", "test_shifts"])
         self.model = model
         self.alpha = alpha
         self.tau = tau
