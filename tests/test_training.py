@@ -71,6 +71,16 @@ def test_cli_fit_then_test(tmp_path, synthetic_config, tiny_overrides):
     (shifted,) = set(tmp_path.rglob("predictions.csv")) - before
     assert yaml.safe_load((shifted.parent / "config.yaml").read_text())["model"]["test_shifts"] == [[0, 0], [3, 0]]
     assert shifted.read_text() != next(iter(before)).read_text()
+    # a checkpoint that holds the option among its hyperparameters (as earlier versions saved it) does not override it
+    old = torch.load(ckpts[0], weights_only=False)
+    old["hyper_parameters"]["test_shifts"] = None
+    torch.save(old, tmp_path / "old.ckpt")
+    before = set(tmp_path.rglob("predictions.csv"))
+    _cli(["test", "--config", str(synthetic_config), f"--ckpt_path={tmp_path / 'old.ckpt'}",
+          "--model.test_shifts=[[0,0],[3,0]]", *tiny_overrides(tmp_path)], tmp_path)
+    (again,) = set(tmp_path.rglob("predictions.csv")) - before
+    assert yaml.safe_load((again.parent / "config.yaml").read_text())["model"]["test_shifts"] == [[0, 0], [3, 0]]
+    assert again.read_text() == shifted.read_text()
 
 
 def test_cli_fit_with_event_cutmix(tmp_path, synthetic_config, tiny_overrides):

@@ -46,6 +46,11 @@ __all__ = ["EXIT_SIGINT", "EXIT_SIGTERM", "EventTransActCLI", "FitInterrupted", 
            "run_lightning_cli"]
 
 
+#: Options of the LightningModule that say how a model is tested, not how it was trained: a checkpoint's saved value
+#: never replaces the one of the config or command line.
+TEST_TIME_OPTIONS = ("test_shifts",)
+
+
 class FitInterrupted(SystemExit):
     """A fit stopped by a signal after saving ``last.ckpt``; its ``code`` is the exit status."""
 
@@ -79,6 +84,18 @@ class EventTransActCLI(LightningCLI):
         ):
             parser.link_arguments(source, target, apply_on="instantiate")
         parser.link_arguments("model.alpha", "data.init_args.make_twin", compute_fn=_alpha_needs_twin, apply_on="parse")
+
+    def _parse_ckpt_path(self) -> None:
+        """LightningCLI reads a checkpoint's hyperparameters back over the config and the command line; the test-time
+        options of :data:`TEST_TIME_OPTIONS` keep the run's values instead (checkpoints saved before these options
+        were kept out of the hyperparameters still hold them)."""
+        sub = self.config.get("subcommand") if hasattr(self.config, "get") else None
+        model = self.config[sub].get("model") if sub else None
+        kept = {k: model.get(k) for k in TEST_TIME_OPTIONS} if hasattr(model, "get") else {}
+        super()._parse_ckpt_path()
+        model = self.config[sub].get("model") if sub else None
+        for key, value in kept.items():
+            model[key] = value
 
     def after_instantiate_classes(self) -> None:
         super().after_instantiate_classes()
