@@ -323,7 +323,7 @@ def nmnist_held_variant(name: str) -> str | None:
 def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
     ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
-    with ``base``, the ``recipe`` runs of that file (run in the same session as the change)."""
+    with ``base``, the ``recipe`` runs of that file (run with the same code as the change)."""
     text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
         return text
@@ -336,7 +336,7 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
         if dev.get("checkpoint") != "last":
             return text
         before = {r["seed"]: r["test_acc"] for r in dev["rows"] if r["variant"] == "recipe"}
-        head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run in the same session (`recipe` of "
+        head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code on the same day (`recipe` of "
                 f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
@@ -348,6 +348,24 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     if len(lines) == 1:
         return text + f"\n\n{head}: {lines[0]}."
     return text + f"\n\n{head}:\n\n" + "\n".join(f"- {line}." for line in lines)
+
+
+def nmnist_rerun(name: str, old: str = "nmnist_final", old_variant: str = "epochs50") -> str | None:
+    """A results file that runs the recipe again (its ``recipe`` rows, e.g. with test variants), with each seed's
+    test accuracy beside the same seed's in ``old`` (whether a seed's run repeats)."""
+    text = ablation(name)
+    d, before = _load(f"{name}.json"), _load(f"{old}.json")
+    if text is None or not before:
+        return text
+    then = {r["seed"]: r["test_acc"] for r in before["rows"] if r["variant"] == old_variant}
+    now = {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == "recipe"}
+    seeds = sorted(set(then) & set(now))
+    if not seeds:
+        return text
+    same = sum(abs(then[k] - now[k]) < 1e-9 for k in seeds)
+    pairs = ", ".join(f"seed {k}: {100 * then[k]:.1f} -> {100 * now[k]:.1f} %" for k in seeds)
+    return (text + f"\n\nSeed by seed against `{old_variant}` of `benchmarks/results/{old}.md` (the same config values, "
+            f"an earlier run): {pairs}; {same} of {len(seeds)} seeds repeated their accuracy exactly.")
 
 
 def nmnist_3d(dev_name: str = "accuracy_latency_nmnist_dev", panel: str = "accuracy_latency") -> str | None:
@@ -618,7 +636,8 @@ def main() -> None:
     readme = REPO / "README.md"
     text = readme.read_text()
     blocks = (("DEMO", demo), ("GLANCE", at_a_glance), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", lambda: nmnist_held_variant("nmnist_final_m")), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
+              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", lambda: nmnist_held_variant("nmnist_final_m")),
+              ("NMNIST-FINAL-TTA", lambda: nmnist_rerun("nmnist_final_tta")), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
               ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
               ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
               ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
