@@ -219,6 +219,16 @@ def test_show_clip_with_its_twin(tiny_cache, tmp_path, tiny_data):
     w = 32 + 2 + 32  # the view, a 2-pixel gap, the twin
     up = -(-512 // w)  # enlarged to >= 512 px wide
     assert len(frames) == 4 and frames[0].shape == (32 * up + render.gif_strip_px(w * up), w * up, 3)
+    # time-binned frames (8 channels) are drawn as their OFF/ON sums, the same picture as without bins
+    binned = tmp_path / "binned.png"
+    assert show_clip_main(["--config", str(CONFIG), "--index", "1", "--epoch", "3", "--out", str(binned),
+                           *tiny_data(tiny_cache), "--data.frames.time_bins=4", "--data.frames.normalize=none"]) == 0
+    plain = tmp_path / "plain.png"
+    assert show_clip_main(["--config", str(CONFIG), "--index", "1", "--epoch", "3", "--out", str(plain),
+                           *tiny_data(tiny_cache), "--data.frames.normalize=none"]) == 0
+    assert _png_size(binned) == _png_size(plain)
+    a, b = (np.asarray(Image.open(p).convert("RGB"), dtype=float) for p in (binned, plain))
+    assert np.abs(a - b).mean() < 1.0  # resized counts add up: only rounding differs
 
 
 def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tiny_overrides, tiny_data):
@@ -237,3 +247,15 @@ def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tin
     assert rows[0].startswith("index,name,true,predicted")
     w, h, _ = render.errors_figsize(7, min(3, n_err), 4)
     assert _png_size(out) == (round(w * render.DPI), round(h * render.DPI))
+
+
+def test_time_binned_frames_are_pictured_as_their_summed_polarities():
+    from eventtransact.viz.render import polarity_frames
+
+    rng = np.random.default_rng(0)
+    parts = rng.random((3, 4, 2, 5, 6)).astype(np.float32)  # 3 frames, 4 time bins, OFF/ON
+    np.testing.assert_allclose(polarity_frames(parts.reshape(3, 8, 5, 6)), parts.sum(1), rtol=1e-6)
+    two = rng.random((3, 2, 5, 6))
+    assert np.array_equal(polarity_frames(two), two)
+    three = rng.random((3, 3, 5, 6))
+    assert np.array_equal(polarity_frames(three), three[:, :2])

@@ -161,8 +161,9 @@ def show_clip(argv: list[str]) -> int:
     centers = item["centers_us"].numpy()
     cls = dm.classes[rec.label] if 0 <= rec.label < len(dm.classes) else str(rec.label)
     if out.suffix.lower() == ".gif":
-        vmax = render.auto_vmax(np.stack(views))
-        rgbs = [render.frames_to_rgb(v[:, :2], vmax, log=False) for v in views]
+        shown = [render.polarity_frames(v) for v in views]
+        vmax = render.auto_vmax(np.stack(shown))
+        rgbs = [render.frames_to_rgb(v, vmax, log=False) for v in shown]
         gap = np.full((rgbs[0].shape[1], 2, 3), 255, dtype=np.uint8)
         images = []
         for k in range(len(centers)):

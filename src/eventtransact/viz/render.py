@@ -48,6 +48,7 @@ __all__ = [
     "auto_vmax",
     "frame_to_rgb",
     "frames_to_rgb",
+    "polarity_frames",
     "grid_layout",
     "grid_figure",
     "twin_layout",
@@ -120,6 +121,17 @@ def frame_to_rgb(
     mix = share_on * ON_COLOR + (1.0 - share_on) * OFF_COLOR  # (H, W, 3)
     rgb = (1.0 - a) * BACKGROUND + a * mix
     return np.round(rgb * 255.0).astype(np.uint8)
+
+
+def polarity_frames(frames: np.ndarray) -> np.ndarray:
+    """Model-input frames ``(T, C, H, W)`` -> ``(T, 2, H, W)`` OFF/ON for a picture: 2 channels as they are, the
+    ``2 * time_bins`` channels of time-binned frames summed over their parts, 3 (an empty third channel, or N-EPIC's
+    voxel bins) the first two."""
+    frames = np.asarray(frames)
+    c = frames.shape[1]
+    if c > 3 and c % 2 == 0:
+        return frames.reshape(frames.shape[0], c // 2, 2, *frames.shape[2:]).sum(1)
+    return frames[:, :2]
 
 
 def frames_to_rgb(frames: np.ndarray, vmax: float | None = None, *, log: bool = True,
@@ -338,8 +350,9 @@ def twin_figure(
         raise ValueError(f"{len(view_labels)} view labels for {len(views)} views, {len(frame_labels)} frame labels for {n} frames")
     H, W = views[0].shape[2:]
     lay = twin_layout(n, (H, W), ncols, cell_in, views=len(views))
+    views = [polarity_frames(v) for v in views]
     vmax = auto_vmax(np.stack(views)) if vmax is None else float(vmax)
-    rgbs = [frames_to_rgb(v[:, :2], vmax, log=log) for v in views]
+    rgbs = [frames_to_rgb(v, vmax, log=log) for v in views]
     fig = _figure(lay.width, lay.height, dpi)
     fw, fh = fig.get_size_inches()
     nv = len(views)
@@ -471,7 +484,7 @@ def errors_figure(
     for r, ex in enumerate(examples):
         fr = np.asarray(ex.frames)
         idx = _spread(fr.shape[0], frames_per_clip)
-        rgb = frames_to_rgb(fr[idx, :2], log=False)
+        rgb = frames_to_rgb(polarity_frames(fr[idx]), log=False)
         top = TITLE_IN + 0.1 + r * (cell_h + ERR_LABEL_IN + GAP_IN) + ERR_LABEL_IN
         text = (f"{ex.name}\n" if ex.name else "") + f"true {ex.true}, predicted {ex.pred} (p = {ex.prob:.2f})"
         fig.text(x0 / width, 1.0 - (top - 0.03) / height, text, ha="left", va="bottom", fontsize=FONT_PT,
