@@ -661,6 +661,7 @@ def main() -> None:
               ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")),
               ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")),
               ("DVS128-POOL4", lambda: dvs128_variant("dvs128_loro_pool4", "pool4")),
+              ("DVS128-TBINS", lambda: dvs128_variant("dvs128_loro_tbins", "tbins4")),
               ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
               ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),

@@ -197,11 +197,12 @@ class EventTransAct(L.LightningModule):
 
     def clip_probabilities(self, clips: torch.Tensor, shifts: list[tuple[int, int]] | None = None) -> torch.Tensor:
         """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``; with
-        ``shifts``, over each clip moved by each offset too."""
+        ``shifts``, over each clip moved by each offset too (one offset at a time: the batch's memory, not times
+        the offsets)."""
         from eventtransact.inference import average_clip_probabilities
 
         if shifts is not None:
-            clips = shifted_views(clips, shifts)
+            return torch.stack([self.clip_probabilities(shifted_views(clips, [s])) for s in shifts]).mean(0)
         B, k = clips.shape[:2]
         return average_clip_probabilities(self(clips.flatten(0, 1)).view(B, k, -1))
 
