@@ -128,13 +128,16 @@ def checkpoint_table(payload: dict, other: str) -> list[str]:
         rs = [r for r in rows if r["variant"] == v]
         if not rs:
             continue
-        a = [r["test_acc"] for r in rs]
-        b = [r[f"also_{other}"]["test_acc"] for r in rs]
-        p = paired_difference(a, b)
-        (ma, sa), (mb, sb) = mean_sd(a), mean_sd(b)
-        lines.append(f"| {v} | {len(rs)} | {100 * ma:.1f} ± {100 * sa:.1f} | {100 * mb:.1f} ± {100 * sb:.1f} | "
-                     f"{100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
+        lines.append(_paired_row(v, [r["test_acc"] for r in rs], [r[f"also_{other}"]["test_acc"] for r in rs]))
     return lines
+
+
+def _paired_row(variant: str, a: list[float], b: list[float]) -> str:
+    """A table row: the runs, ``a`` and ``b`` (mean ± sd, %), and ``b - a`` paired by run with its 95 % interval."""
+    p = paired_difference(a, b)
+    (ma, sa), (mb, sb) = mean_sd(a), mean_sd(b)
+    return (f"| {variant} | {len(a)} | {100 * ma:.1f} ± {100 * sa:.1f} | {100 * mb:.1f} ± {100 * sb:.1f} | "
+            f"{100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
 
 
 def verdict(p: dict) -> str:
@@ -235,12 +238,7 @@ def test_variant_tables(payload: dict) -> list[str]:
             rs = [r for r in rows if r["variant"] == v]
             if not rs:
                 continue
-            a = [r["test_acc"] for r in rs]
-            b = [r["test_variants"][tv]["test_acc"] for r in rs]
-            p = paired_difference(a, b)
-            (ma, sa), (mb, sb) = mean_sd(a), mean_sd(b)
-            lines.append(f"| {v} | {len(rs)} | {100 * ma:.1f} ± {100 * sa:.1f} | {100 * mb:.1f} ± {100 * sb:.1f} | "
-                         f"{100 * p['mean']:+.1f} [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
+            lines.append(_paired_row(v, [r["test_acc"] for r in rs], [r["test_variants"][tv]["test_acc"] for r in rs]))
     return lines
 
 
