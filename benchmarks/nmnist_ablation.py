@@ -103,6 +103,11 @@ VARIANTS = {
     # 128 for the temporal encoder; no projection head (alpha = 0 does not use it)
     "pool4": ["--model.model.init_args.backbone_kwargs={pool: 4}", "--model.model.init_args.temporal_dim=128",
               "--model.model.init_args.proj_dim=null"],
+    # bf16 autocast for the fit (the CPU's matrix units): a speed change, measured for what it costs in accuracy
+    "bf16": ["--trainer.precision=bf16-mixed"],
+    # a residual encoder (ResNet basic blocks, two per stage at the same widths: 7x the parameters), fitted in bf16
+    # to stay within the fit budget; paired with ``bf16`` it is the encoder alone
+    "resnet_bf16": ["--model.model.init_args.backbone=event_resnet_s", "--trainer.precision=bf16-mixed"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

@@ -654,6 +654,8 @@ def main() -> None:
               ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16", base="nmnist_dev_tta")),
               ("NMNIST-TTA", lambda: ablation("nmnist_dev_tta")),
               ("NMNIST-TBINS", lambda: nmnist_dev_variant("nmnist_dev_tbins", "tbins4", base="nmnist_dev_tta")),
+              ("NMNIST-RESNET", lambda: nmnist_dev_variant("nmnist_dev_resnet", "bf16", "resnet_bf16",
+                                                           base="nmnist_dev_tta")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),

@@ -74,7 +74,7 @@ def test_coordinate_channels_by_hand() -> None:
     assert coordinate_channels(torch.zeros(1, 2, 1, 1)).flatten().tolist() == [-1.0, -1.0]  # one pixel: no division by 0
 
 
-@pytest.mark.parametrize("backbone", [VIT, "resnet18", "event_cnn_s"])
+@pytest.mark.parametrize("backbone", [VIT, "resnet18", "event_cnn_s", "event_resnet_s"])
 def test_coord_channels_reach_the_backbone(backbone: str) -> None:
     torch.manual_seed(0)
     model = tiny_vtn(backbone, coord_channels=True).eval()
@@ -454,6 +454,36 @@ def test_event_cnn_encoders_are_timm_models() -> None:
     assert vtn(torch.zeros(2, 3, 2, 32, 32)).logits.shape == (2, 4)
     with pytest.raises(ValueError, match="no published weights"):
         timm.create_model("event_cnn_s", pretrained=True)
+
+
+def test_event_resnet_adds_its_shortcuts() -> None:
+    """``event_resnet_s``: the EventCNN geometry (full-resolution first stage, 2x2 poolings, the same pooled
+    widths) with two residual blocks per stage; a block whose body is switched off (its last BatchNorm's scale
+    and shift at 0) passes ReLU(shortcut(x)) on: the identity where the width stays, a 1x1 conv where it grows."""
+    import timm
+
+    from eventtransact.models import VTN
+    from eventtransact.models.encoders import ResidualBlock
+
+    enc = timm.create_model("event_resnet_s", num_classes=0, in_chans=2).eval()
+    assert enc(torch.zeros(3, 2, 34, 34)).shape == (3, 128) and enc.num_features == 128
+    blocks = [m for m in enc.features if isinstance(m, ResidualBlock)]
+    assert [b.body[0].out_channels for b in blocks] == [32, 32, 64, 64, 128, 128]
+    assert 0.6e6 < sum(p.numel() for p in enc.parameters()) < 0.8e6
+    torch.manual_seed(0)
+    x = torch.randn(2, 32, 9, 9)
+    same, wider = ResidualBlock(32, 32).eval(), ResidualBlock(32, 64).eval()
+    for block in (same, wider):
+        torch.nn.init.zeros_(block.body[-1].weight)
+        torch.nn.init.zeros_(block.body[-1].bias)
+    with torch.no_grad():
+        assert torch.equal(same(x), x.relu())
+        assert torch.allclose(wider(x), wider.shortcut(x).relu()) and isinstance(wider.shortcut[0], torch.nn.Conv2d)
+        torch.nn.init.ones_(same.body[-1].weight)  # the body back on: the output is no longer the shortcut alone
+        assert not torch.allclose(same(x), x.relu())
+    vtn = VTN(backbone="event_resnet_s", num_classes=10, img_size=34, num_frames=4, attention_window=None,
+              backbone_kwargs={"pool": 2}, temporal_dim=64, proj_dim=None)
+    assert vtn.embed_dim == 512 and vtn(torch.zeros(2, 4, 2, 34, 34)).logits.shape == (2, 10)
 
 
 def test_event_cnn_grid_pooling_keeps_where() -> None:

@@ -15,11 +15,30 @@ import torch
 from timm.models import register_model
 from torch import Tensor, nn
 
-__all__ = ["EventCNN", "event_cnn_s", "event_cnn_m"]
+__all__ = ["EventCNN", "ResidualBlock", "event_cnn_s", "event_cnn_m", "event_resnet_s"]
+
+
+class ResidualBlock(nn.Module):
+    """Two 3x3 conv-BN layers and an identity (or 1x1 conv-BN, where the width changes) shortcut, then
+    ReLU: ResNet's basic block at stride 1 (He et al. 2016)."""
+
+    def __init__(self, c_in: int, c_out: int) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True),
+            nn.Conv2d(c_out, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out),
+        )
+        self.shortcut = (nn.Identity() if c_in == c_out else
+                         nn.Sequential(nn.Conv2d(c_in, c_out, 1, bias=False), nn.BatchNorm2d(c_out)))
+        self.act = nn.ReLU(inplace=True)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.act(self.body(x) + self.shortcut(x))
 
 
 class EventCNN(nn.Module):
-    """Stages of ``depth`` 3x3 conv-BN-ReLU blocks (widths ``widths``), 2x2 max pooling between stages,
+    """Stages of ``depth`` 3x3 conv-BN-ReLU blocks (widths ``widths``; with ``residual``, ``depth``
+    :class:`ResidualBlock` of two convs each), 2x2 max pooling between stages,
     average pooling to a ``pool`` x ``pool`` grid (1: global); ``num_classes = 0`` returns the pooled
     ``(N, widths[-1] * pool**2)`` features. A grid keeps where in the frame the strokes are, which a global
     average discards; the last feature map's side must be a multiple of ``pool`` (an exact, exportable pooling),
@@ -34,6 +53,7 @@ class EventCNN(nn.Module):
         drop_rate: float = 0.0,
         pool: int = 1,
         img_size: int | None = None,
+        residual: bool = False,
     ) -> None:
         super().__init__()
         if not widths or depth < 1:
@@ -46,7 +66,10 @@ class EventCNN(nn.Module):
             if i:
                 layers.append(nn.MaxPool2d(2))
             for _ in range(depth):
-                layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
+                if residual:
+                    layers.append(ResidualBlock(c, w))
+                else:
+                    layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
                 c = w
         self.features = nn.Sequential(*layers)
         self.pool = pool
@@ -61,7 +84,7 @@ class EventCNN(nn.Module):
         self.num_features = c * pool * pool
         self.head_drop = nn.Dropout(drop_rate)
         self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
-        self.pretrained_cfg = {"first_conv": "features.0", "classifier": "head"}
+        self.pretrained_cfg = {"first_conv": "features.0.body.0" if residual else "features.0", "classifier": "head"}
 
     def forward_features(self, x: Tensor) -> Tensor:
         """``(N, C, H, W)`` -> feature map ``(N, D, H', W')``."""
@@ -115,3 +138,9 @@ def event_cnn_s(pretrained: bool = False, **kwargs: Any) -> EventCNN:
 def event_cnn_m(pretrained: bool = False, **kwargs: Any) -> EventCNN:
     """64-128-256 channels, two convs per stage (1.1 M parameters)."""
     return _build(((64, 128, 256), 2), pretrained, **kwargs)
+
+
+@register_model
+def event_resnet_s(pretrained: bool = False, **kwargs: Any) -> EventCNN:
+    """32-64-128 channels, two residual blocks (four convs) per stage (0.7 M parameters)."""
+    return _build(((32, 64, 128), 2), pretrained, residual=True, **kwargs)
