@@ -350,6 +350,36 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     return text + f"\n\n{head}:\n\n" + "\n".join(f"- {line}." for line in lines)
 
 
+def _accuracies(variant: str, *names: str) -> dict[int, float]:
+    """Seed -> final-epoch test accuracy of ``variant`` over the results files ``names`` (development split), which
+    must not hold a seed twice."""
+    found: dict[int, float] = {}
+    for name in names:
+        d = _load(f"{name}.json") or {}
+        for r in d.get("rows", []):
+            if r["variant"] == variant:
+                if r["seed"] in found:
+                    raise SystemExit(f"{name}.json: seed {r['seed']} of {variant!r} is in another file too")
+                found[r["seed"]] = r["test_acc"]
+    return found
+
+
+def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmnist_dev_tta") -> str | None:
+    """More seeds of a development-split change (results ``name``: ``recipe`` and ``variant`` at new seeds), pooled
+    with the first seeds (``variant`` in ``first``, ``recipe`` in ``base``) and paired by seed."""
+    text = ablation(name)
+    if text is None:
+        return None
+    before = _accuracies("recipe", base, name)
+    after = _accuracies(variant, first, name)
+    paired = _paired_by_seed(before, after)
+    if paired is None:
+        return text
+    return (text + f"\n\nPooled with the first seeds (`recipe` of `benchmarks/results/{base}.md`, `{variant}` of "
+            f"`benchmarks/results/{first}.md`; seeds {', '.join(map(str, sorted(set(before) & set(after))))}), "
+            f"`{variant}` against the recipe: {paired}.")
+
+
 def nmnist_rerun(name: str, old: str = "nmnist_final", old_variant: str = "epochs50") -> str | None:
     """A results file that runs the recipe again (its ``recipe`` rows, e.g. with test variants), with each seed's
     test accuracy beside the same seed's in ``old`` (whether a seed's run repeats)."""
@@ -656,6 +686,8 @@ def main() -> None:
               ("NMNIST-TBINS", lambda: nmnist_dev_variant("nmnist_dev_tbins", "tbins4", base="nmnist_dev_tta")),
               ("NMNIST-RESNET", lambda: nmnist_dev_variant("nmnist_dev_resnet", "bf16", "resnet_bf16",
                                                            base="nmnist_dev_tta")),
+              ("NMNIST-RESNET5", lambda: nmnist_dev_more_seeds("nmnist_dev_resnet_s34", "resnet_bf16",
+                                                               first="nmnist_dev_resnet")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
