@@ -371,6 +371,35 @@ def test_summarize_pairs_the_lec_study_by_seed_across_files(tmp_path, monkeypatc
     assert summarize.nmnist_lec5() is None
 
 
+def test_summarize_pools_more_seeds_of_a_dev_change(tmp_path, monkeypatch):
+    """More seeds of a development change: the recipe's first seeds from one file, the variant's from another,
+    the new seeds of both from a third, paired by seed; a seed in two files is refused."""
+    summarize = _load("summarize")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    ab = _load("ablation")
+    machine = {"cpu": "T", "cpu_count": 2, "torch": "x"}
+
+    def rows(variant, accs, seeds):
+        return [{"variant": variant, "seed": s, "fold": None, "test_acc": a, "test_macro_acc": a, "rec_acc": a, "rec_macro_acc": a, "windows": False,
+                 "tested_epoch": 3, "fit_seconds": 1.0} for s, a in zip(seeds, accs, strict=True)]
+
+    new = rows("recipe", [0.90, 0.92], [3, 4]) + rows("resnet", [0.91, 0.94], [3, 4])
+    payload = {"command": "run more", "machine": machine, "date": "2026-01-01", "checkpoint": "last", "rows": new,
+               "folds": None, "summary": ab.summarize(new, ["recipe", "resnet"], "recipe", None)}
+    (tmp_path / "more.json").write_text(json.dumps(payload))
+    (tmp_path / "more.md").write_text("# more\n\nMeasured by ...\n\n" + ab.markdown(payload))
+    (tmp_path / "base.json").write_text(json.dumps({"rows": rows("recipe", [0.95, 0.96, 0.97], [0, 1, 2])}))
+    (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.97, 0.98], [0, 1, 2])
+                                                      + rows("other", [0.1], [0])}))
+    block = summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base")
+    assert "`run more`" in block and "seeds 0, 1, 2, 3, 4" in block
+    # recipe 90, 92, 95, 96, 97 (mean 94.0); resnet 91, 94, 96, 97, 98 (mean 95.2): +1.2 on average
+    assert "`resnet` against the recipe: 94.0 % -> 95.2 %, paired difference +1.2 points [" in block
+    (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.5], [0, 3])}))
+    with pytest.raises(SystemExit, match="seed 3 of 'resnet'"):
+        summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base")
+
+
 def test_summarize_pairs_the_3d_cnns_with_the_nmnist_recipe(tmp_path, monkeypatch):
     """The 3D CNN block: development runs paired by seed with the recipe's final epochs, held-out runs with
     nmnist_final; a model without runs on a split has no row for it."""
