@@ -1,9 +1,10 @@
 """Small convolutional frame encoders for low-resolution sensors, registered as timm models.
 
 timm's image models start with a stride-4 stem built for 224-pixel photographs; at a sensor of 34x34
-(N-MNIST) or 64x64 that leaves a few pixels after the first layer. These plain VGG-style encoders keep
-full resolution in their first stage. Being registered in timm's model registry, they are used like any
-other spatial encoder: ``--model.model.init_args.backbone=event_cnn_s``.
+(N-MNIST) or 64x64 that leaves a few pixels after the first layer. These VGG-style encoders keep full
+resolution in their first stage (``event_resnet_s``: the same stages built of ResNet basic blocks). Being
+registered in timm's model registry, they are used like any other spatial encoder:
+``--model.model.init_args.backbone=event_cnn_s``.
 """
 
 from __future__ import annotations
@@ -143,4 +144,5 @@ def event_cnn_m(pretrained: bool = False, **kwargs: Any) -> EventCNN:
 @register_model
 def event_resnet_s(pretrained: bool = False, **kwargs: Any) -> EventCNN:
     """32-64-128 channels, two residual blocks (four convs) per stage (0.7 M parameters)."""
-    return _build(((32, 64, 128), 2), pretrained, residual=True, **kwargs)
+    kwargs.setdefault("residual", True)
+    return _build(((32, 64, 128), 2), pretrained, **kwargs)
