@@ -320,6 +320,20 @@ def nmnist_held_variant(name: str) -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
+def _accuracies(variant: str, *names: str) -> dict[int, float]:
+    """Seed -> test accuracy (at the file's tested checkpoint) of ``variant`` over the results files ``names``, which
+    must not hold a seed twice."""
+    found: dict[int, float] = {}
+    for name in names:
+        d = _load(f"{name}.json") or {}
+        for r in d.get("rows", []):
+            if r["variant"] == variant:
+                if r["seed"] in found:
+                    raise SystemExit(f"{name}.json: seed {r['seed']} of {variant!r} is in another file too")
+                found[r["seed"]] = r["test_acc"]
+    return found
+
+
 def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
     ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
@@ -335,12 +349,12 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     else:
         if dev.get("checkpoint") != "last":
             return text
-        before = {r["seed"]: r["test_acc"] for r in dev["rows"] if r["variant"] == "recipe"}
+        before = _accuracies("recipe", base)
         head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code on the same day (`recipe` of "
                 f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
-        paired = _paired_by_seed(before, {r["seed"]: r["test_acc"] for r in d["rows"] if r["variant"] == variant})
+        paired = _paired_by_seed(before, _accuracies(variant, name))
         if paired is not None:
             lines.append((f"`{variant}`: " if len(variants) > 1 else "") + paired)
     if not lines:
@@ -348,20 +362,6 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     if len(lines) == 1:
         return text + f"\n\n{head}: {lines[0]}."
     return text + f"\n\n{head}:\n\n" + "\n".join(f"- {line}." for line in lines)
-
-
-def _accuracies(variant: str, *names: str) -> dict[int, float]:
-    """Seed -> final-epoch test accuracy of ``variant`` over the results files ``names`` (development split), which
-    must not hold a seed twice."""
-    found: dict[int, float] = {}
-    for name in names:
-        d = _load(f"{name}.json") or {}
-        for r in d.get("rows", []):
-            if r["variant"] == variant:
-                if r["seed"] in found:
-                    raise SystemExit(f"{name}.json: seed {r['seed']} of {variant!r} is in another file too")
-                found[r["seed"]] = r["test_acc"]
-    return found
 
 
 def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmnist_dev_tta") -> str | None:
