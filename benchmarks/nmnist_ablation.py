@@ -108,6 +108,9 @@ VARIANTS = {
     # a residual encoder (ResNet basic blocks, two per stage at the same widths: 7x the parameters), fitted in bf16
     # to stay within the fit budget; paired with ``bf16`` it is the encoder alone
     "resnet_bf16": ["--model.model.init_args.backbone=event_resnet_s", "--trainer.precision=bf16-mixed"],
+    # TSM (Lin et al. 2019): a quarter of the channels entering each conv but the first shifted to the neighbouring
+    # frames (an eighth each way): the per-frame encoder sees motion as R3D-18's 3D convolutions do, at no cost
+    "tsm": ["--model.model.init_args.backbone_kwargs={temporal_shift: 0.25}"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

@@ -364,18 +364,21 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     return text + f"\n\n{head}:\n\n" + "\n".join(f"- {line}." for line in lines)
 
 
-def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmnist_dev_tta") -> str | None:
-    """More seeds of a development-split change (results ``name``: ``recipe`` and ``variant`` at new seeds), pooled
-    with the first seeds (``variant`` in ``first``, ``recipe`` in ``base``) and paired by seed."""
+def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmnist_dev_tta",
+                          recipe_also: tuple[str, ...] = ()) -> str | None:
+    """More seeds of a development-split change (results ``name``: ``variant``, and ``recipe`` unless ``recipe_also``
+    holds its new seeds, at new seeds), pooled with the first seeds (``variant`` in ``first``, ``recipe`` in ``base``)
+    and paired by seed."""
     text = ablation(name)
     if text is None:
         return None
-    before = _accuracies("recipe", base, name)
+    before = _accuracies("recipe", base, name, *recipe_also)
     after = _accuracies(variant, first, name)
     paired = _paired_by_seed(before, after)
     if paired is None:
         return text
-    return (text + f"\n\nPooled with the first seeds (`recipe` of `benchmarks/results/{base}.md`, `{variant}` of "
+    recipes = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
+    return (text + f"\n\nPooled with the first seeds (`recipe` of {recipes}, `{variant}` of "
             f"`benchmarks/results/{first}.md`; seeds {', '.join(map(str, sorted(set(before) & set(after))))}), "
             f"`{variant}` against the recipe: {paired}.")
 
@@ -688,6 +691,9 @@ def main() -> None:
                                                            base="nmnist_dev_tta")),
               ("NMNIST-RESNET5", lambda: nmnist_dev_more_seeds("nmnist_dev_resnet_s34", "resnet_bf16",
                                                                first="nmnist_dev_resnet")),
+              ("NMNIST-TSM", lambda: nmnist_dev_variant("nmnist_dev_tsm", "tsm", base="nmnist_dev_tta")),
+              ("NMNIST-TSM5", lambda: nmnist_dev_more_seeds("nmnist_dev_tsm_s34", "tsm", first="nmnist_dev_tsm",
+                                                            recipe_also=("nmnist_dev_resnet_s34",))),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),

@@ -398,6 +398,15 @@ def test_summarize_pools_more_seeds_of_a_dev_change(tmp_path, monkeypatch):
     (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.5], [0, 3])}))
     with pytest.raises(SystemExit, match="seed 3 of 'resnet'"):
         summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base")
+    # the recipe's new seeds from another file (the variant's run alone): the same pooling
+    (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.97, 0.98], [0, 1, 2])}))
+    alone = [r for r in new if r["variant"] == "resnet"]
+    payload.update(rows=alone, summary=ab.summarize(alone, ["resnet"], "resnet", None))
+    (tmp_path / "more.json").write_text(json.dumps(payload))
+    (tmp_path / "recipe34.json").write_text(json.dumps({"rows": rows("recipe", [0.90, 0.92], [3, 4])}))
+    block = summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base", recipe_also=("recipe34",))
+    assert "`recipe` of `benchmarks/results/base.md` and `benchmarks/results/recipe34.md`" in block
+    assert "`resnet` against the recipe: 94.0 % -> 95.2 %, paired difference +1.2 points [" in block
 
 
 def test_summarize_pairs_the_3d_cnns_with_the_nmnist_recipe(tmp_path, monkeypatch):

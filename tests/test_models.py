@@ -512,3 +512,52 @@ def test_event_cnn_grid_pooling_keeps_where() -> None:
     vtn = VTN(backbone="event_cnn_s", num_classes=10, img_size=34, num_frames=4, attention_window=None,
               backbone_kwargs={"pool": 2}, temporal_dim=64, proj_dim=None)
     assert vtn.embed_dim == 512 and vtn(torch.zeros(2, 4, 2, 34, 34)).logits.shape == (2, 10)
+
+
+def test_temporal_shift_moves_channels_between_neighbouring_frames() -> None:
+    """TSM's shift by hand: 2 clips of 3 frames, 4 channels, fold 1: channel 0 comes from the frame before,
+    channel 1 from the frame after (zeros past a clip's ends, never from the other clip), channels 2-3 stay."""
+    from eventtransact.models.encoders import temporal_shift
+
+    x = torch.arange(24.0).reshape(6, 4, 1, 1)
+    y = temporal_shift(x, 3, 1).reshape(2, 3, 4)
+    assert y[0].tolist() == [[0, 5, 2, 3], [0, 9, 6, 7], [4, 0, 10, 11]]
+    assert y[1].tolist() == [[0, 17, 14, 15], [12, 21, 18, 19], [16, 0, 22, 23]]
+    with pytest.raises(ValueError, match="whole number of clips"):
+        temporal_shift(x, 4, 1)
+
+
+def test_temporal_shift_encoder_sees_its_neighbours_only_in_clips() -> None:
+    """``EventCNN(temporal_shift=...)``: in a VTN a frame's embedding changes with a neighbour's frame (two shifts
+    in event_cnn_s: up to two frames away), not with a frame further off; without the shift only the changed
+    frame's does. Frames alone are refused (their neighbours are unknown); the fraction is checked."""
+    import timm
+
+    from eventtransact.models import VTN
+
+    def changed(shift: float) -> list[bool]:
+        torch.manual_seed(0)
+        vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=5, attention_window=None,
+                  temporal_heads=4, backbone_kwargs={"temporal_shift": shift}, proj_dim=None).eval()
+        clip = torch.rand(2, 5, 2, 16, 16)
+        other = clip.clone()
+        other[0, 4] = 0.0  # the last frame of the first clip
+        with torch.no_grad():
+            diff = (vtn.forward_features(other) - vtn.forward_features(clip)).abs().amax(-1)
+        assert torch.all(diff[1] == 0)  # the second clip never sees the first
+        return (diff[0] > 0).tolist()
+
+    assert changed(0.0) == [False, False, False, False, True]
+    assert changed(0.25) == [False, False, True, True, True]
+    enc = timm.create_model("event_cnn_s", num_classes=0, in_chans=2, temporal_shift=0.25)
+    assert not enc.frames_independent and timm.create_model("event_cnn_s", num_classes=0).frames_independent
+    with pytest.raises(ValueError, match="whole clips"):
+        enc(torch.zeros(4, 2, 16, 16))
+    with enc.clip_frames(2):
+        assert enc(torch.zeros(4, 2, 16, 16)).shape == (4, 128)
+    with pytest.raises(ValueError, match="whole clips"):  # the clip length is not kept past the block
+        enc(torch.zeros(4, 2, 16, 16))
+    res = timm.create_model("event_resnet_s", num_classes=0, temporal_shift=0.25)
+    assert len(res._shifts) == 5 and not res.frames_independent  # every block's body but the first
+    with pytest.raises(ValueError, match="temporal_shift"):
+        timm.create_model("event_cnn_s", temporal_shift=1.5)

@@ -832,3 +832,25 @@ def test_time_bins_stream_as_training_clips(recording):
         with torch.no_grad():
             p = vtn(clip[None]).logits.softmax(-1)[0]
         np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)
+
+
+def test_temporal_shift_model_streams_without_the_cache(recording):
+    """A VTN whose encoder shifts channels between frames (TSM) has no per-frame embeddings to reuse: the cache
+    is refused with the reason and the way out, and without it each decision equals the model on that clip."""
+    torch.manual_seed(0)
+    vtn = VTN("event_cnn_s", num_classes=3, img_size=32, num_frames=4, attention_window=None, temporal_heads=4,
+              backbone_kwargs={"temporal_shift": 0.25}, proj_dim=None).eval()
+    tm = TrainedModel(vtn, ("a", "b", "c"), SPEC, SENSOR, "<memory>")
+    with pytest.raises(ValueError, match="mixes neighbouring frames.*cache_embeddings=False"):
+        StreamingRecognizer(tm, hop_us=200_000)
+    decisions = list(StreamingRecognizer(tm, hop_us=200_000, cache_embeddings=False).run(packets_of(recording.events)))
+    assert len(decisions) > 5 and all(d.new_frames == 4 for d in decisions)
+    for d in decisions[::3]:  # each equals the model on make_clip at the grid centres (the training path)
+        centers = d.t_us - SPEC.rho_us / 2 - SPEC.spacing_us * np.arange(3, -1, -1)
+        with torch.no_grad():
+            p = vtn(make_clip(recording.events, SENSOR, centers, SPEC)[None]).logits.softmax(-1)[0]
+        np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)
+    if importlib.util.find_spec("onnxruntime") is not None:  # the exported clip shifts as the model does
+        onnx = list(StreamingRecognizer(tm, hop_us=200_000, cache_embeddings=False, backend="onnx").run(
+            packets_of(recording.events)))
+        np.testing.assert_allclose(probs(onnx), probs(decisions), atol=1e-5)

@@ -115,10 +115,15 @@ def main(argv: list[str]) -> int:
         print(f"note: the recording's sensor is {sensor[0]}x{sensor[1]}, the model was trained on "
               f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
               file=sys.stderr)
+    cache = not args.no_cache
+    if cache and hasattr(trained.model, "spatial") and not trained.model.spatial.frames_independent:
+        print("note: this model's spatial encoder mixes neighbouring frames (temporal shift), so frame embeddings "
+              "cannot be reused: every decision embeds its whole clip (as --no-cache)", file=sys.stderr)
+        cache = False
     try:
         rec = StreamingRecognizer(
             trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
-            cache_embeddings=not args.no_cache, sensor_size=sensor,
+            cache_embeddings=cache, sensor_size=sensor,
             max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
             backend=args.backend, compile=args.compile,
         )

@@ -4,28 +4,65 @@ timm's image models start with a stride-4 stem built for 224-pixel photographs; 
 (N-MNIST) or 64x64 that leaves a few pixels after the first layer. These VGG-style encoders keep full
 resolution in their first stage (``event_resnet_s``: the same stages built of ResNet basic blocks). Being
 registered in timm's model registry, they are used like any other spatial encoder:
-``--model.model.init_args.backbone=event_cnn_s``.
+``--model.model.init_args.backbone=event_cnn_s``. ``temporal_shift`` (``backbone_kwargs``) shifts a fraction of
+the channels between neighbouring frames before each convolution (TSM), so that the encoder sees motion.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import torch
 from timm.models import register_model
 from torch import Tensor, nn
 
-__all__ = ["EventCNN", "ResidualBlock", "event_cnn_s", "event_cnn_m", "event_resnet_s"]
+__all__ = ["EventCNN", "ResidualBlock", "TemporalShift", "temporal_shift", "event_cnn_s", "event_cnn_m",
+           "event_resnet_s"]
+
+
+def temporal_shift(x: Tensor, n_frames: int, fold: int) -> Tensor:
+    """TSM's shift (Lin et al. 2019) on the frames of clips folded into the batch, ``(B * n, C, H, W)``: the
+    first ``fold`` channels of each frame are taken from the frame before it, the next ``fold`` from the frame
+    after it (zeros past a clip's ends), the rest are left. No weights and no arithmetic: the convolution after
+    it then mixes each frame with its neighbours."""
+    if x.shape[0] % n_frames:
+        raise ValueError(f"temporal shift over clips of {n_frames} frames got {x.shape[0]} frames, "
+                         f"not a whole number of clips")
+    clips = x.unflatten(0, (-1, n_frames))  # (B, n, C, H, W)
+    zero = torch.zeros_like(clips[:, :1, :fold])
+    back = torch.cat([zero, clips[:, :-1, :fold]], dim=1)  # frame t gets frame t-1's channels
+    ahead = torch.cat([clips[:, 1:, fold:2 * fold], zero], dim=1)  # frame t gets frame t+1's channels
+    return torch.cat([back, ahead, clips[:, :, 2 * fold:]], dim=2).flatten(0, 1)
+
+
+class TemporalShift(nn.Module):
+    """:func:`temporal_shift` of ``fraction`` of the channels (half each way) over clips of ``n_frames``
+    frames, the count :class:`EventCNN` sets for each clip (frames cannot be shifted alone)."""
+
+    def __init__(self, channels: int, fraction: float) -> None:
+        super().__init__()
+        self.fold = max(1, int(channels * fraction / 2))
+        self.n_frames: int | None = None
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.n_frames is None:
+            raise ValueError("a temporal-shift encoder embeds whole clips, not frames alone: its frames see "
+                             "their neighbours (EventCNN.clip_frames sets the clip length)")
+        return temporal_shift(x, self.n_frames, self.fold)
 
 
 class ResidualBlock(nn.Module):
     """Two 3x3 conv-BN layers and an identity (or 1x1 conv-BN, where the width changes) shortcut, then
-    ReLU: ResNet's basic block at stride 1 (He et al. 2016)."""
+    ReLU: ResNet's basic block at stride 1 (He et al. 2016). ``shift``: a fraction of the channels entering
+    the body shifted in time first (:class:`TemporalShift`, TSM's residual shift; 0: none)."""
 
-    def __init__(self, c_in: int, c_out: int) -> None:
+    def __init__(self, c_in: int, c_out: int, shift: float = 0.0) -> None:
         super().__init__()
+        first = [TemporalShift(c_in, shift)] if shift else []
         self.body = nn.Sequential(
+            *first,
             nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True),
             nn.Conv2d(c_out, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out),
         )
@@ -43,7 +80,12 @@ class EventCNN(nn.Module):
     average pooling to a ``pool`` x ``pool`` grid (1: global); ``num_classes = 0`` returns the pooled
     ``(N, widths[-1] * pool**2)`` features. A grid keeps where in the frame the strokes are, which a global
     average discards; the last feature map's side must be a multiple of ``pool`` (an exact, exportable pooling),
-    checked here when ``img_size`` (the frame side) is given, else at the first frame."""
+    checked here when ``img_size`` (the frame side) is given, else at the first frame.
+
+    ``temporal_shift``: the fraction of channels shifted between neighbouring frames before every convolution
+    but the first (:class:`TemporalShift`; TSM, Lin et al. 2019): the encoder then sees motion across frames as
+    a 3D CNN does, at no extra cost, but a frame's embedding depends on its clip, so frames are embedded a clip
+    at a time (:meth:`clip_frames`) and a stream cannot reuse them. 0 (default): frames are independent."""
 
     def __init__(
         self,
@@ -55,8 +97,12 @@ class EventCNN(nn.Module):
         pool: int = 1,
         img_size: int | None = None,
         residual: bool = False,
+        temporal_shift: float = 0.0,
     ) -> None:
         super().__init__()
+        if not 0.0 <= float(temporal_shift) <= 1.0:
+            raise ValueError(f"EventCNN temporal_shift is the fraction of channels shifted in time, from 0 to 1, "
+                             f"got {temporal_shift!r}")
         if not widths or depth < 1:
             raise ValueError(f"EventCNN needs at least one stage and depth >= 1, got widths={widths}, depth={depth}")
         if isinstance(pool, bool) or not isinstance(pool, int) or pool < 1:
@@ -67,9 +113,11 @@ class EventCNN(nn.Module):
             if i:
                 layers.append(nn.MaxPool2d(2))
             for _ in range(depth):
+                shift = float(temporal_shift) if layers else 0.0  # not the raw polarity channels
                 if residual:
-                    layers.append(ResidualBlock(c, w))
+                    layers.append(ResidualBlock(c, w, shift))
                 else:
+                    layers += [TemporalShift(c, shift)] if shift else []
                     layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
                 c = w
         self.features = nn.Sequential(*layers)
@@ -86,6 +134,23 @@ class EventCNN(nn.Module):
         self.head_drop = nn.Dropout(drop_rate)
         self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
         self.pretrained_cfg = {"first_conv": "features.0.body.0" if residual else "features.0", "classifier": "head"}
+        self._shifts = [m for m in self.modules() if isinstance(m, TemporalShift)]
+
+    @property
+    def frames_independent(self) -> bool:
+        """Whether a frame's embedding depends on that frame alone (False with ``temporal_shift``)."""
+        return not self._shifts
+
+    @contextlib.contextmanager
+    def clip_frames(self, n_frames: int) -> Iterator[None]:
+        """Inside: the batch is clips of ``n_frames`` frames, in order (the temporal shift's unit)."""
+        for m in self._shifts:
+            m.n_frames = int(n_frames)
+        try:
+            yield
+        finally:
+            for m in self._shifts:
+                m.n_frames = None
 
     def forward_features(self, x: Tensor) -> Tensor:
         """``(N, C, H, W)`` -> feature map ``(N, D, H', W')``."""

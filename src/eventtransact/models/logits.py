@@ -46,5 +46,5 @@ class ClipLogits(nn.Module):
             out = m(clip)
             return getattr(out, "logits", out)
         n, c, h, w = clip.shape[1:]
-        emb = m.spatial.forward_frames(clip.reshape(-1, c, h, w)).reshape(-1, n, m.embed_dim)  # (B, n, D)
+        emb = m.spatial.forward_frames(clip.reshape(-1, c, h, w), clip_frames=n).reshape(-1, n, m.embed_dim)  # (B, n, D)
         return m.forward_head(m.forward_temporal(emb))

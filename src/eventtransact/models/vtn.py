@@ -12,6 +12,7 @@ embedding once (:meth:`VTN.forward_features` or :meth:`SpatialEncoder.forward_fr
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import logging
 from collections.abc import Iterable
@@ -344,13 +345,28 @@ class SpatialEncoder(nn.Module):
             self.model.eval()
         return self
 
-    def forward_frames(self, frames: Tensor) -> Tensor:
-        """Embed independent frames: ``(N, C, H, W)`` -> ``(N, D)``."""
+    @property
+    def frames_independent(self) -> bool:
+        """Whether each frame is embedded alone (False: the backbone mixes a clip's frames, e.g.
+        ``EventCNN(temporal_shift=...)``; :meth:`forward_frames` then needs whole clips)."""
+        return bool(getattr(self.model, "frames_independent", True))
+
+    def forward_frames(self, frames: Tensor, clip_frames: int | None = None) -> Tensor:
+        """Embed frames: ``(N, C, H, W)`` -> ``(N, D)``; independent frames, or, with ``clip_frames``, clips of that
+        many frames folded into the batch (what a backbone that mixes a clip's frames needs)."""
         if frames.ndim != 4 or frames.shape[1] != self.in_chans:
             raise ValueError(f"expected frames (N, {self.in_chans}, H, W), got {tuple(frames.shape)}")
+        if self.frames_independent:
+            clips = contextlib.nullcontext()
+        elif clip_frames is None:
+            raise ValueError(f"the spatial encoder {self.name!r} mixes neighbouring frames (temporal shift): embed "
+                             "whole clips (forward, or forward_frames with clip_frames), not frames alone")
+        else:
+            clips = self.model.clip_frames(clip_frames)
         if self.coord_channels:
             frames = torch.cat([frames, coordinate_channels(frames)], dim=1)
-        out = self.model(frames)
+        with clips:
+            out = self.model(frames)
         if out.ndim != 2:
             raise RuntimeError(
                 f"timm model {self.name!r} returned {tuple(out.shape)}, expected pooled (N, D)"
@@ -362,7 +378,7 @@ class SpatialEncoder(nn.Module):
         if x.ndim != 5 or x.shape[2] != self.in_chans:
             raise ValueError(f"expected a clip (B, n, {self.in_chans}, H, W), got {tuple(x.shape)}")
         b, n = x.shape[:2]
-        return self.forward_frames(x.flatten(0, 1)).unflatten(0, (b, n))
+        return self.forward_frames(x.flatten(0, 1), clip_frames=n).unflatten(0, (b, n))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -131,7 +131,7 @@ def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: in
     timm's attention is exported written out (:func:`~eventtransact.models.logits.written_out_attention`)."""
     model = model.eval()
     parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
-    if hasattr(model, "spatial"):  # a VTN: its encoder and temporal part too, for the embedding cache
+    if hasattr(model, "spatial") and model.spatial.frames_independent:  # a VTN: its parts, for the embedding cache
         frames = torch.zeros(2, in_chans, img_size, img_size)
         with torch.no_grad():
             dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])

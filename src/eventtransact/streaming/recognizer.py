@@ -329,6 +329,10 @@ class StreamingRecognizer:
         if self.cache_embeddings and not hasattr(self.model, "spatial"):
             raise ValueError(f"{type(self.model).__name__} has no per-frame embeddings to cache: use "
                              "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
+        if self.cache_embeddings and not self.model.spatial.frames_independent:
+            raise ValueError(f"the spatial encoder {self.model.spatial.name!r} mixes neighbouring frames (temporal "
+                             "shift), so a frame's embedding changes with its clip and cannot be reused: use "
+                             "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
         self.engine = backend if isinstance(backend, Backend) else make_backend(
             backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.channels), img_size=int(spec.img_size),
