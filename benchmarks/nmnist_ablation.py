@@ -111,6 +111,8 @@ VARIANTS = {
     # TSM (Lin et al. 2019): a quarter of the channels entering each conv but the first shifted to the neighbouring
     # frames (an eighth each way): the per-frame encoder sees motion as R3D-18's 3D convolutions do, at no cost
     "tsm": ["--model.model.init_args.backbone_kwargs={temporal_shift: 0.25}"],
+    # ``r3d`` as a config of its own (configs/nmnist_r3d.yaml, after configs/nmnist.yaml): the same model and precision
+    "nmnist_r3d": ["--config=configs/nmnist_r3d.yaml"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

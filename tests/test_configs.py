@@ -78,3 +78,22 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
     assert printed["trainer"]["max_epochs"] == folder["trainer"]["max_epochs"]
     assert printed["data"]["init_args"]["spatial"]["scale"] == folder["data"]["init_args"]["spatial"]["scale"]
 
+
+
+def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> None:
+    """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16, the N-MNIST clips and schedule kept."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / "nmnist.yaml"),
+                           "--config", str(ROOT / "configs" / "nmnist_r3d.yaml"), f"--data.init_args.root={tmp_path}",
+                           "--print_config"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    printed, nmnist = yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / "nmnist.yaml").read_text())
+    assert printed["model"]["model"]["class_path"] == "eventtransact.models.VideoClassifier"
+    assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
+    assert printed["trainer"]["precision"] == "bf16-mixed"
+    assert printed["data"]["init_args"]["frames"] == {**printed["data"]["init_args"]["frames"],
+                                                      **nmnist["data"]["init_args"]["frames"]}
+    assert printed["trainer"]["max_epochs"] == nmnist["trainer"]["max_epochs"]
+    assert printed["model"]["label_smoothing"] == nmnist["model"]["label_smoothing"]

@@ -1,0 +1,15 @@
+# A 3D CNN on N-MNIST: R3D-18 (torchvision, random weights, 2-channel stem) on the clips of configs/nmnist.yaml
+# (4 frames of 100 ms at 34x34, random shifts, label smoothing, 50 epochs, the final epoch kept), added after it:
+#   eventtransact fit --config configs/nmnist.yaml --config configs/nmnist_r3d.yaml --data.root /data/N-MNIST
+# It convolves over time as well as space; on N-MNIST it scores above the VTN of configs/nmnist.yaml at several
+# times its fit time (README, "Accuracy on real recordings"). Fitted with bf16 autocast (the CPU's bf16 matrix
+# units; on a CPU without them set --trainer.precision=32-true, slower). It has no per-frame embeddings, so L_EC is
+# off (alpha: 0) and `stream` needs --no-cache.
+trainer:
+  precision: bf16-mixed
+model:
+  alpha: 0.0
+  model:
+    class_path: eventtransact.models.VideoClassifier
+    init_args:
+      arch: r3d_18
