@@ -113,6 +113,9 @@ VARIANTS = {
     "tsm": ["--model.model.init_args.backbone_kwargs={temporal_shift: 0.25}"],
     # ``r3d`` as a config of its own (configs/nmnist_r3d.yaml, after configs/nmnist.yaml): the same model and precision
     "nmnist_r3d": ["--config=configs/nmnist_r3d.yaml"],
+    # the input size: the 34x34 frames resized to 48x48 (bilinear) before the encoder, whose stages then keep twice
+    # the positions (24x24 and 12x12 maps after its poolings instead of 17x17 and 8x8): the same events, more compute
+    "img48": ["--data.init_args.frames.img_size=48"],
 }
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,

@@ -320,6 +320,29 @@ def nmnist_held_variant(name: str) -> str | None:
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
+def fit_alone(name: str, variant: str, before: str, before_variant: str, budget_s: float = 900.0) -> str | None:
+    """A configuration fitted again with nothing else running (results ``name``, ``variant``): each seed's fit time
+    against ``budget_s`` and its test accuracy beside the same seed's run in ``before`` (``before_variant``)."""
+    d = _load(f"{name}.json")
+    if not d or not d.get("rows"):
+        return None
+    then = {r["seed"]: r for r in (_load(f"{before}.json") or {}).get("rows", []) if r["variant"] == before_variant}
+    runs = []
+    for r in sorted((r for r in d["rows"] if r["variant"] == variant), key=lambda r: r["seed"]):
+        old = then.get(r["seed"])
+        was = (f"; the same seed in `{before}.json`: {100 * old['test_acc']:.1f} %, fit {old['fit_seconds']:.0f} s"
+               if old else "")
+        verdict = "within" if r["fit_seconds"] <= budget_s else "over"
+        runs.append(f"seed {r['seed']}: fit {r['fit_seconds']:.0f} s ({r['fit_seconds'] / 60:.1f} min, {verdict} the "
+                    f"{budget_s / 60:.0f}-minute budget), test accuracy {100 * r['test_acc']:.1f} %{was}")
+    if not runs:
+        return None
+    load = d.get("load_average_at_end", [float("nan")])[0]
+    return (f"Fitted alone by `{d['command']}` on {d['machine']['cpu']} ({d['machine']['cpu_count']} cores), torch "
+            f"{d['machine']['torch']}, {d['date']}, {d['machine'].get('torch_threads')} torch threads, one fit at a "
+            f"time (load average {load:.1f} when it ended):\n\n" + "\n".join(f"- {run}." for run in runs))
+
+
 def _accuracies(variant: str, *names: str) -> dict[int, float]:
     """Seed -> test accuracy (at the file's tested checkpoint) of ``variant`` over the results files ``names``, which
     must not hold a seed twice."""
@@ -682,6 +705,7 @@ def main() -> None:
               ("NMNIST-F8", lambda: nmnist_dev_variant("nmnist_dev_frames8", "frames8")),
               ("NMNIST-R3D-DEV", lambda: nmnist_dev_variant("nmnist_dev_r3d", "r3d")),
               ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
+              ("NMNIST-R3D-ALONE", lambda: fit_alone("nmnist_held_r3d_alone", "nmnist_r3d", "nmnist_held_r3d", "r3d")),
               ("NMNIST-EVENTDROP", lambda: nmnist_dev_variant("nmnist_dev_eventdrop", "eventdrop")),
               ("NMNIST-POOL4", lambda: nmnist_dev_variant("nmnist_dev_pool4", "pool4")),
               ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16", base="nmnist_dev_tta")),

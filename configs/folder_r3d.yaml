@@ -3,7 +3,8 @@
 #   eventtransact fit --config configs/folder.yaml --config configs/folder_r3d.yaml --data.root PATH
 # It convolves over time and keeps where motion happens, which the VTN's pooled frame embeddings do not; on the
 # 8 DVS128 recordings it was measured by leave-one-recording-out against configs/folder.yaml (README, "The two
-# walking folds"). It has no per-frame embeddings, so L_EC is off (alpha: 0) and `stream` needs --no-cache.
+# walking folds"). It has no per-frame embeddings, so L_EC is off (alpha: 0) and `stream` recomputes each clip
+# (it says so).
 model:
   alpha: 0.0
   model:

@@ -4,7 +4,7 @@
 # It convolves over time as well as space; on N-MNIST it scores above the VTN of configs/nmnist.yaml at several
 # times its fit time (README, "Accuracy on real recordings"). Fitted with bf16 autocast (the CPU's bf16 matrix
 # units; on a CPU without them set --trainer.precision=32-true, slower). It has no per-frame embeddings, so L_EC is
-# off (alpha: 0) and `stream` needs --no-cache.
+# off (alpha: 0) and `stream` recomputes each clip (it says so).
 trainer:
   precision: bf16-mixed
 model:

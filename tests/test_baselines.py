@@ -170,7 +170,7 @@ def test_video_classifier_checks_its_clip_and_refuses_lec():
     assert loss.item() > 0 and model.net.model.fc.weight.grad is not None
 
 
-def test_fit_test_and_load_a_baseline_from_its_config(tmp_path, synthetic_config, tiny_overrides):
+def test_fit_test_and_load_a_baseline_from_its_config(tmp_path, synthetic_config, tiny_overrides, capsys):
     """configs/models/r3d_18.yaml after the data config: fit, test, then load_trained rebuilds it strictly."""
     import subprocess
     import sys
@@ -197,3 +197,15 @@ def test_fit_test_and_load_a_baseline_from_its_config(tmp_path, synthetic_config
     with pytest.raises(ValueError, match="no per-frame embeddings to cache"):
         StreamingRecognizer(trained)
     assert StreamingRecognizer(trained, cache_embeddings=False).backend == "torch"
+    # the command turns the cache off for it and says so (no --no-cache needed)
+    import numpy as np
+
+    from eventtransact.cli import main
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+
+    np.save(tmp_path / "rec.npy", simulate_gesture(0, 7, sensor_size=trained.sensor_size, duration_us=1_500_000).events)
+    out = tmp_path / "out.jsonl"
+    assert main(["stream", "--ckpt_path", str(ckpt), "--input", str(tmp_path / "rec.npy"), "--output", str(out),
+                 "--backend", "torch"]) == 0
+    assert "VideoClassifier) has no per-frame embeddings" in capsys.readouterr().err
+    assert len(out.read_text().splitlines()) >= 1

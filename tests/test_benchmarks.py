@@ -919,3 +919,25 @@ def test_ablation_test_variants_retest_each_run_and_pair_by_run(tmp_path, monkey
     (tmp_path / "other.json").write_text(json.dumps({**again, "test_variants": {"tta": ["x"]}}))
     with pytest.raises(SystemExit, match="test_variants"):
         ab.merge(tmp_path, "joined", ["plain", "other"])
+
+
+def test_summarize_fit_alone_names_the_budget_and_the_earlier_run(tmp_path, monkeypatch):
+    """A configuration refitted alone: each seed's fit time against the budget (within / over) and its accuracy
+    beside the same seed's earlier run; nothing is written without the file."""
+    summarize = _load("summarize")
+    monkeypatch.setattr(summarize, "RESULTS", tmp_path)
+    assert summarize.fit_alone("alone", "new", "before", "old") is None
+    machine = {"cpu": "T", "cpu_count": 2, "torch": "x", "torch_threads": 2}
+    row = {"fold": None, "test_macro_acc": 0.9, "rec_acc": 0.9, "rec_macro_acc": 0.9, "windows": False, "tested_epoch": 3}
+    (tmp_path / "alone.json").write_text(json.dumps({
+        "command": "run alone", "machine": machine, "date": "2026-01-01", "load_average_at_end": [1.04, 1, 1],
+        "rows": [{**row, "variant": "new", "seed": 1, "test_acc": 0.975, "fit_seconds": 1000.0},
+                 {**row, "variant": "new", "seed": 0, "test_acc": 0.97, "fit_seconds": 840.0}]}))
+    (tmp_path / "before.json").write_text(json.dumps({"rows": [
+        {**row, "variant": "old", "seed": 0, "test_acc": 0.98, "fit_seconds": 1400.0}]}))
+    block = summarize.fit_alone("alone", "new", "before", "old")
+    assert "`run alone`" in block and "2 torch threads" in block and "load average 1.0" in block
+    lines = block.splitlines()[2:]
+    assert lines[0] == ("- seed 0: fit 840 s (14.0 min, within the 15-minute budget), test accuracy 97.0 %; the same seed "
+                        "in `before.json`: 98.0 %, fit 1400 s.")
+    assert lines[1] == "- seed 1: fit 1000 s (16.7 min, over the 15-minute budget), test accuracy 97.5 %."

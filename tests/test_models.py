@@ -557,7 +557,35 @@ def test_temporal_shift_encoder_sees_its_neighbours_only_in_clips() -> None:
         assert enc(torch.zeros(4, 2, 16, 16)).shape == (4, 128)
     with pytest.raises(ValueError, match="whole clips"):  # the clip length is not kept past the block
         enc(torch.zeros(4, 2, 16, 16))
+    with pytest.raises(RuntimeError, match="inside"), enc.clip_frames(2):
+        raise RuntimeError("inside")
+    with pytest.raises(ValueError, match="whole clips"):  # nor past an error inside it
+        enc(torch.zeros(4, 2, 16, 16))
+    with enc.clip_frames(2), enc.clip_frames(4):  # nested: the outer length comes back
+        pass
+    assert {m.n_frames for m in enc._shifts()} == {None}
     res = timm.create_model("event_resnet_s", num_classes=0, temporal_shift=0.25)
-    assert len(res._shifts) == 5 and not res.frames_independent  # every block's body but the first
-    with pytest.raises(ValueError, match="temporal_shift"):
-        timm.create_model("event_cnn_s", temporal_shift=1.5)
+    assert len(res._shifts()) == 5 and not res.frames_independent  # every block's body but the first
+    for bad, match in (({"temporal_shift": 1.5}, "from 0 to 1"), ({"temporal_shift": 0.01}, "shifts no channel"),
+                       ({"temporal_shift": 0.25, "widths": (8,)}, "no convolution to shift")):
+        with pytest.raises(ValueError, match=match):
+            timm.create_model("event_cnn_s", **bad)
+
+
+def test_temporal_shift_encoder_takes_the_plain_encoders_weights() -> None:
+    """The shift has no weights and its convolutions keep their names: a plain event_cnn_s / event_resnet_s
+    state dict loads strictly into the shifted encoder (TSM fine-tuned from a 2D network), which then gives the
+    plain encoder's embeddings for the middle of a clip of equal frames (not at its ends, where it reads zeros)."""
+    import timm
+
+    for name in ("event_cnn_s", "event_resnet_s"):
+        torch.manual_seed(0)
+        plain = timm.create_model(name, num_classes=0).eval()
+        shifted = timm.create_model(name, num_classes=0, temporal_shift=0.25).eval()
+        shifted.load_state_dict(plain.state_dict(), strict=True)
+        n = 2 * len(shifted._shifts()) + 1  # the middle frame reads no further than the clip's ends
+        frames = torch.rand(1, 2, 16, 16).expand(n, -1, -1, -1)  # one clip of n equal frames
+        with torch.no_grad(), shifted.clip_frames(n):
+            got = shifted(frames)
+            assert torch.allclose(got[n // 2], plain(frames[:1])[0], atol=1e-5)
+            assert not torch.allclose(got[0], got[n // 2])  # the first frame reads zeros from before the clip

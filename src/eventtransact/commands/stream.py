@@ -116,9 +116,12 @@ def main(argv: list[str]) -> int:
               f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
               file=sys.stderr)
     cache = not args.no_cache
-    if cache and hasattr(trained.model, "spatial") and not trained.model.spatial.frames_independent:
-        print("note: this model's spatial encoder mixes neighbouring frames (temporal shift), so frame embeddings "
-              "cannot be reused: every decision embeds its whole clip (as --no-cache)", file=sys.stderr)
+    spatial = getattr(trained.model, "spatial", None)
+    if cache and (spatial is None or not spatial.frames_independent):
+        why = ("has no per-frame embeddings" if spatial is None else
+               "mixes neighbouring frames in its spatial encoder (temporal shift)")
+        print(f"note: this model ({type(trained.model).__name__}) {why}, so no embedding can be reused: every "
+              "decision runs its whole clip (as --no-cache)", file=sys.stderr)
         cache = False
     try:
         rec = StreamingRecognizer(

@@ -18,7 +18,7 @@ import torch
 from timm.models import register_model
 from torch import Tensor, nn
 
-__all__ = ["EventCNN", "ResidualBlock", "TemporalShift", "temporal_shift", "event_cnn_s", "event_cnn_m",
+__all__ = ["EventCNN", "ResidualBlock", "ShiftConv2d", "temporal_shift", "event_cnn_s", "event_cnn_m",
            "event_resnet_s"]
 
 
@@ -37,33 +37,40 @@ def temporal_shift(x: Tensor, n_frames: int, fold: int) -> Tensor:
     return torch.cat([back, ahead, clips[:, :, 2 * fold:]], dim=2).flatten(0, 1)
 
 
-class TemporalShift(nn.Module):
-    """:func:`temporal_shift` of ``fraction`` of the channels (half each way) over clips of ``n_frames``
-    frames, the count :class:`EventCNN` sets for each clip (frames cannot be shifted alone)."""
+class ShiftConv2d(nn.Conv2d):
+    """A 3x3 convolution (padding 1, no bias) whose input is first :func:`temporal_shift`-ed: ``fraction`` of its
+    channels, half each way, over clips of ``n_frames`` frames (the count :meth:`EventCNN.clip_frames` sets for
+    each batch of clips; frames cannot be shifted alone). Its parameters are an ``nn.Conv2d``'s, under the same
+    names, so weights of the encoder without the shift load into it (TSM is often fine-tuned from a 2D network)."""
 
-    def __init__(self, channels: int, fraction: float) -> None:
-        super().__init__()
-        self.fold = max(1, int(channels * fraction / 2))
+    def __init__(self, c_in: int, c_out: int, fraction: float) -> None:
+        super().__init__(c_in, c_out, 3, padding=1, bias=False)
+        self.fold = int(c_in * fraction / 2)
+        if self.fold < 1:
+            raise ValueError(f"temporal_shift={fraction} shifts no channel of a {c_in}-channel layer (it needs at "
+                             f"least {2 / c_in:.3g}: one channel each way)")
         self.n_frames: int | None = None
 
     def forward(self, x: Tensor) -> Tensor:
         if self.n_frames is None:
             raise ValueError("a temporal-shift encoder embeds whole clips, not frames alone: its frames see "
                              "their neighbours (EventCNN.clip_frames sets the clip length)")
-        return temporal_shift(x, self.n_frames, self.fold)
+        return super().forward(temporal_shift(x, self.n_frames, self.fold))
+
+
+def _conv3x3(c_in: int, c_out: int, shift: float) -> nn.Conv2d:
+    return ShiftConv2d(c_in, c_out, shift) if shift else nn.Conv2d(c_in, c_out, 3, padding=1, bias=False)
 
 
 class ResidualBlock(nn.Module):
     """Two 3x3 conv-BN layers and an identity (or 1x1 conv-BN, where the width changes) shortcut, then
     ReLU: ResNet's basic block at stride 1 (He et al. 2016). ``shift``: a fraction of the channels entering
-    the body shifted in time first (:class:`TemporalShift`, TSM's residual shift; 0: none)."""
+    the body shifted in time first (:class:`ShiftConv2d`, TSM's residual shift; 0: none)."""
 
     def __init__(self, c_in: int, c_out: int, shift: float = 0.0) -> None:
         super().__init__()
-        first = [TemporalShift(c_in, shift)] if shift else []
         self.body = nn.Sequential(
-            *first,
-            nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True),
+            _conv3x3(c_in, c_out, shift), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True),
             nn.Conv2d(c_out, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out),
         )
         self.shortcut = (nn.Identity() if c_in == c_out else
@@ -82,8 +89,8 @@ class EventCNN(nn.Module):
     average discards; the last feature map's side must be a multiple of ``pool`` (an exact, exportable pooling),
     checked here when ``img_size`` (the frame side) is given, else at the first frame.
 
-    ``temporal_shift``: the fraction of channels shifted between neighbouring frames before every convolution
-    but the first (:class:`TemporalShift`; TSM, Lin et al. 2019): the encoder then sees motion across frames as
+    ``temporal_shift``: the fraction of channels shifted between neighbouring frames before every 3x3 convolution
+    but the first (:class:`ShiftConv2d`; TSM, Lin et al. 2019): the encoder then sees motion across frames as
     a 3D CNN does, at no extra cost, but a frame's embedding depends on its clip, so frames are embedded a clip
     at a time (:meth:`clip_frames`) and a stream cannot reuse them. 0 (default): frames are independent."""
 
@@ -117,8 +124,7 @@ class EventCNN(nn.Module):
                 if residual:
                     layers.append(ResidualBlock(c, w, shift))
                 else:
-                    layers += [TemporalShift(c, shift)] if shift else []
-                    layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
+                    layers += [_conv3x3(c, w, shift), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
                 c = w
         self.features = nn.Sequential(*layers)
         self.pool = pool
@@ -134,23 +140,31 @@ class EventCNN(nn.Module):
         self.head_drop = nn.Dropout(drop_rate)
         self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
         self.pretrained_cfg = {"first_conv": "features.0.body.0" if residual else "features.0", "classifier": "head"}
-        self._shifts = [m for m in self.modules() if isinstance(m, TemporalShift)]
+        if temporal_shift and self.frames_independent:
+            raise ValueError(f"EventCNN temporal_shift={temporal_shift} has no convolution to shift before: it "
+                             f"needs more than one convolution (widths={tuple(widths)}, depth={depth})")
+
+    def _shifts(self) -> list[ShiftConv2d]:
+        return [m for m in self.modules() if isinstance(m, ShiftConv2d)]
 
     @property
     def frames_independent(self) -> bool:
         """Whether a frame's embedding depends on that frame alone (False with ``temporal_shift``)."""
-        return not self._shifts
+        return not self._shifts()
 
     @contextlib.contextmanager
     def clip_frames(self, n_frames: int) -> Iterator[None]:
-        """Inside: the batch is clips of ``n_frames`` frames, in order (the temporal shift's unit)."""
-        for m in self._shifts:
+        """Inside: the batch is clips of ``n_frames`` frames, in order (the temporal shift's unit); the clip
+        length before is restored on leaving, also after an error."""
+        shifts = self._shifts()
+        before = [m.n_frames for m in shifts]
+        for m in shifts:
             m.n_frames = int(n_frames)
         try:
             yield
         finally:
-            for m in self._shifts:
-                m.n_frames = None
+            for m, n in zip(shifts, before, strict=True):
+                m.n_frames = n
 
     def forward_features(self, x: Tensor) -> Tensor:
         """``(N, C, H, W)`` -> feature map ``(N, D, H', W')``."""

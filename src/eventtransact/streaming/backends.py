@@ -11,7 +11,7 @@ A backend offers the three computations the streaming recogniser needs, all on f
 runs a bfloat16 copy of the model (weights, activations, LayerNorm and softmax in bfloat16): no weight is
 cast at each call, which is what autocast spends most of its time on with a small encoder and a few frames;
 its outputs differ from float32 a little more than autocast's. ``onnx`` exports
-the two parts once (float32, torch's TorchScript-based exporter, into a temporary folder) and runs them
+the two parts once (the whole clip alone where the encoder's frames are not independent) (float32, torch's TorchScript-based exporter, into a temporary folder) and runs them
 with ONNX Runtime (needs ``onnxruntime``, the ``export`` extra); outputs equal PyTorch's to float32
 rounding. ``openvino`` and ``openvino-bf16`` compile the same exported parts with OpenVINO (the ``openvino``
 extra) in float32 or, on CPUs with bf16 matrix units, in bfloat16. ``benchmarks/streaming.py`` measures all of them side by side.
@@ -126,8 +126,8 @@ class _Classify(nn.Module):
 
 def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: int, img_size: int,
                   opset: int = 17) -> dict[str, Path]:
-    """The model as ONNX files in ``folder``: ``clip`` (the whole model) and, for a VTN, ``embed`` (the spatial
-    encoder, dynamic batch) and ``classify`` (the temporal part and head); float32, input ``x``, output ``y``.
+    """The model as ONNX files in ``folder``: ``clip`` (the whole model) and, for a VTN whose encoder embeds each
+    frame alone, ``embed`` (the spatial encoder, dynamic batch) and ``classify`` (the temporal part and head); float32, input ``x``, output ``y``.
     timm's attention is exported written out (:func:`~eventtransact.models.logits.written_out_attention`)."""
     model = model.eval()
     parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
@@ -151,10 +151,18 @@ class _ExportedBackend(Backend):
     """The three computations as exported ONNX parts run by some runtime (:meth:`_run` per part)."""
 
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        self._check_part("embed")
         return self._run("embed", frames)
 
     def classify(self, embeddings: torch.Tensor) -> torch.Tensor:
+        self._check_part("classify")
         return self._run("classify", embeddings)
+
+    def _check_part(self, name: str) -> None:
+        if name not in self._paths:
+            raise ValueError(f"this model was exported as a whole clip only (it has no per-frame embeddings: a 3D "
+                             f"CNN, or an encoder that mixes neighbouring frames), so it has no {name!r} part: "
+                             "call clip() (a recogniser with cache_embeddings=False)")
 
     def clip(self, clip: torch.Tensor) -> torch.Tensor:
         return self._run("clip", clip)
@@ -179,8 +187,8 @@ class OnnxBackend(_ExportedBackend):
         except ImportError as err:
             raise ImportError(_ORT_HINT) from err
         self._dir = tempfile.TemporaryDirectory(prefix="eventtransact-onnx-")
-        paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
-                              img_size=img_size, opset=opset)
+        self._paths = paths = _export_parts(model, Path(self._dir.name), n_frames=n_frames, in_chans=in_chans,
+                                            img_size=img_size, opset=opset)
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads or torch.get_num_threads())
         options.inter_op_num_threads = 1
@@ -281,6 +289,7 @@ class OpenVinoBackend(_ExportedBackend):
         return self._embed_requests[size, part]
 
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        self._check_part("embed")
         x = frames.detach().to("cpu", torch.float32).contiguous().numpy()
         parts = np.array_split(x, min(self.streams, max(1, x.shape[0])))
         requests = [self._embed_request(p, i) for i, p in enumerate(parts)]

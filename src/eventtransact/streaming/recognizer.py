@@ -7,8 +7,9 @@ on one fixed grid in absolute stream time. Every ``hop_us`` (a multiple of ``s``
 ``T = K * s`` on the clip of the last ``n`` frames ``K - n + 1 .. K``, binned with
 :func:`~eventtransact.data.transforms.bin_frames` and turned into model input by
 :func:`~eventtransact.data.transforms.frames_to_input`, exactly as training clips are. Consecutive clips
-share ``n - hop / s`` frames, and the VTN's spatial encoder sees each frame on its own, so each frame's
-embedding is computed once (cached by its grid index ``k``, i.e. its centre time) and a decision costs the
+share ``n - hop / s`` frames, and the VTN's spatial encoder sees each frame on its own (unless it mixes
+neighbouring frames: ``SpatialEncoder.frames_independent`` False, e.g. a temporal shift; such a model, like a
+3D CNN, recomputes each clip with ``cache_embeddings=False``), so each frame's embedding is computed once (cached by its grid index ``k``, i.e. its centre time) and a decision costs the
 new frames plus the temporal encoder and head.
 
 A decision at ``T`` is made once every event with ``t < T`` has arrived: events arrive sorted, so that is
