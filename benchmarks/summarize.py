@@ -718,6 +718,7 @@ def main() -> None:
               ("NMNIST-TSM", lambda: nmnist_dev_variant("nmnist_dev_tsm", "tsm", base="nmnist_dev_tta")),
               ("NMNIST-TSM5", lambda: nmnist_dev_more_seeds("nmnist_dev_tsm_s34", "tsm", first="nmnist_dev_tsm",
                                                             recipe_also=("nmnist_dev_resnet_s34",))),
+              ("NMNIST-IMG48", lambda: nmnist_dev_variant("nmnist_dev_img48", "img48", base="nmnist_dev_tta")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
