@@ -729,6 +729,7 @@ def main() -> None:
               ("DVS128-TBINS", lambda: dvs128_variant("dvs128_loro_tbins", "tbins4")),
               ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
               ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
+              ("DVS128-TSM", lambda: dvs128_variant("dvs128_loro_tsm", "tsm")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("BENCH", bench))
