@@ -60,16 +60,21 @@ def test_model_configs_compose_with_the_data_configs(model: Path) -> None:
                                                            "eventtransact.models.VideoClassifier")
 
 
-def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> None:
-    """configs/folder_r3d.yaml after configs/folder.yaml: R3D-18 at 32x32, everything else the folder config's."""
+def _composed(base: str, added: str, root: Path) -> tuple[dict, dict]:
+    """``eventtransact fit --config base --config added --print_config`` (data root ``root``), and ``base`` as read."""
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / "folder.yaml"),
-                           "--config", str(ROOT / "configs" / "folder_r3d.yaml"), f"--data.init_args.root={tmp_path}",
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / base),
+                           "--config", str(ROOT / "configs" / added), f"--data.init_args.root={root}",
                            "--print_config"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    printed, folder = yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / "folder.yaml").read_text())
+    return yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / base).read_text())
+
+
+def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> None:
+    """configs/folder_r3d.yaml after configs/folder.yaml: R3D-18 at 32x32, everything else the folder config's."""
+    printed, folder = _composed("folder.yaml", "folder_r3d.yaml", tmp_path)
     assert printed["model"]["model"] == {"class_path": "eventtransact.models.VideoClassifier",
                                          "init_args": printed["model"]["model"]["init_args"]}
     assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
@@ -79,17 +84,9 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
     assert printed["data"]["init_args"]["spatial"]["scale"] == folder["data"]["init_args"]["spatial"]["scale"]
 
 
-
 def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> None:
     """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16, the N-MNIST clips and schedule kept."""
-    import subprocess
-    import sys
-
-    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / "nmnist.yaml"),
-                           "--config", str(ROOT / "configs" / "nmnist_r3d.yaml"), f"--data.init_args.root={tmp_path}",
-                           "--print_config"], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    printed, nmnist = yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / "nmnist.yaml").read_text())
+    printed, nmnist = _composed("nmnist.yaml", "nmnist_r3d.yaml", tmp_path)
     assert printed["model"]["model"]["class_path"] == "eventtransact.models.VideoClassifier"
     assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
     assert printed["trainer"]["precision"] == "bf16-mixed"
