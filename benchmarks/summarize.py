@@ -617,7 +617,8 @@ GLANCE_ROWS = (
      "dvs128_loro_r3d", "r3d_32", 0.90, 900),
     ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
      "epochs50", 0.97, 900),
-    ("R3D-18 at the same recipe", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_held_r3d", "r3d", 0.97, 900),
+    ("R3D-18 at the same recipe (as `configs/nmnist_r3d.yaml`)", "N-MNIST ids 801-1000 (trained on 1-800)",
+     "nmnist_held_r3d", "r3d", 0.97, 900),
 )
 
 #: The L_EC rows: (data set, results file, variant, baseline file, baseline variant): Eq. 2 against alpha = 0.
