@@ -115,18 +115,16 @@ def main(argv: list[str]) -> int:
         print(f"note: the recording's sensor is {sensor[0]}x{sensor[1]}, the model was trained on "
               f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
               file=sys.stderr)
-    cache = not args.no_cache
-    spatial = getattr(trained.model, "spatial", None)
-    if cache and (spatial is None or not spatial.frames_independent):
-        why = ("has no per-frame embeddings" if spatial is None else
-               "mixes neighbouring frames in its spatial encoder (temporal shift)")
-        print(f"note: this model ({type(trained.model).__name__}) {why}, so no embedding can be reused: every "
-              "decision runs its whole clip (as --no-cache)", file=sys.stderr)
-        cache = False
+    from eventtransact.streaming.backends import why_no_embedding_cache
+
+    why = None if args.no_cache else why_no_embedding_cache(trained.model)
+    if why is not None:
+        print(f"note: this model ({type(trained.model).__name__}) {why}: every decision runs its whole clip "
+              "(as --no-cache)", file=sys.stderr)
     try:
         rec = StreamingRecognizer(
             trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
-            cache_embeddings=cache, sensor_size=sensor,
+            cache_embeddings=not args.no_cache and why is None, sensor_size=sensor,
             max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
             backend=args.backend, compile=args.compile,
         )

@@ -140,17 +140,14 @@ class EventCNN(nn.Module):
         self.head_drop = nn.Dropout(drop_rate)
         self.head = nn.Linear(self.num_features, num_classes) if num_classes else nn.Identity()
         self.pretrained_cfg = {"first_conv": "features.0.body.0" if residual else "features.0", "classifier": "head"}
+        #: Whether a frame's embedding depends on that frame alone (False with ``temporal_shift``); fixed when built.
+        self.frames_independent = not self._shifts()
         if temporal_shift and self.frames_independent:
             raise ValueError(f"EventCNN temporal_shift={temporal_shift} has no convolution to shift before: it "
                              f"needs more than one convolution (widths={tuple(widths)}, depth={depth})")
 
     def _shifts(self) -> list[ShiftConv2d]:
         return [m for m in self.modules() if isinstance(m, ShiftConv2d)]
-
-    @property
-    def frames_independent(self) -> bool:
-        """Whether a frame's embedding depends on that frame alone (False with ``temporal_shift``)."""
-        return not self._shifts()
 
     @contextlib.contextmanager
     def clip_frames(self, n_frames: int) -> Iterator[None]:

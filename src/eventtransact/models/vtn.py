@@ -6,8 +6,9 @@ classification head G on the [CLS] output. The projection head P of the event-co
 the frame embeddings ``F(x_t)``.
 
 The spatial and temporal parts are separate so that a streaming recogniser can compute each frame's
-embedding once (where the encoder embeds each frame alone: :attr:`SpatialEncoder.frames_independent`) (:meth:`VTN.forward_features` or :meth:`SpatialEncoder.forward_frames`) and rerun only
-:meth:`VTN.forward_temporal` and :meth:`VTN.forward_head` on a buffer of cached embeddings.
+embedding once (:meth:`VTN.forward_features` or :meth:`SpatialEncoder.forward_frames`) and rerun only
+:meth:`VTN.forward_temporal` and :meth:`VTN.forward_head` on a buffer of cached embeddings, where the encoder
+embeds each frame alone (:attr:`SpatialEncoder.frames_independent`).
 """
 
 from __future__ import annotations

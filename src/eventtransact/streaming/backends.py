@@ -124,6 +124,18 @@ class _Classify(nn.Module):
         return self.vtn.forward_head(self.vtn.forward_temporal(embeddings))
 
 
+def why_no_embedding_cache(model: nn.Module) -> str | None:
+    """Why ``model``'s frame embeddings cannot be computed once and reused by later clips (completing
+    ``"<ModelClass> ..."``), or None where they can: a VTN whose encoder embeds each frame alone."""
+    spatial = getattr(model, "spatial", None)
+    if spatial is None:
+        return "has no per-frame embeddings to cache"
+    if not spatial.frames_independent:
+        return ("mixes neighbouring frames in its spatial encoder (temporal shift), so a frame's embedding changes "
+                "with its clip")
+    return None
+
+
 def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: int, img_size: int,
                   opset: int = 17) -> dict[str, Path]:
     """The model as ONNX files in ``folder``: ``clip`` (the whole model) and, for a VTN whose encoder embeds each
@@ -131,7 +143,7 @@ def _export_parts(model: nn.Module, folder: Path, *, n_frames: int, in_chans: in
     timm's attention is exported written out (:func:`~eventtransact.models.logits.written_out_attention`)."""
     model = model.eval()
     parts = {"clip": (ClipLogits(model), torch.zeros(1, n_frames, in_chans, img_size, img_size), None)}
-    if hasattr(model, "spatial") and model.spatial.frames_independent:  # a VTN: its parts, for the embedding cache
+    if why_no_embedding_cache(model) is None:  # a VTN: its parts, for the embedding cache
         frames = torch.zeros(2, in_chans, img_size, img_size)
         with torch.no_grad():
             dim = int(model.spatial.forward_frames(frames[:1]).shape[-1])

@@ -57,7 +57,7 @@ from eventtransact.events.binning import window_edges, window_start
 from eventtransact.events.filters import BackgroundActivityFilter
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
-from eventtransact.streaming.backends import Backend, make_backend
+from eventtransact.streaming.backends import Backend, make_backend, why_no_embedding_cache
 
 __all__ = [
     "GAP_POLICIES",
@@ -327,13 +327,10 @@ class StreamingRecognizer:
                 f"FrameSpec.n_frames={self.n} is longer than the model's num_frames={self.model.num_frames}"
             )
         self.cache_embeddings = bool(cache_embeddings)
-        if self.cache_embeddings and not hasattr(self.model, "spatial"):
-            raise ValueError(f"{type(self.model).__name__} has no per-frame embeddings to cache: use "
-                             "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
-        if self.cache_embeddings and not self.model.spatial.frames_independent:
-            raise ValueError(f"the spatial encoder {self.model.spatial.name!r} mixes neighbouring frames (temporal "
-                             "shift), so a frame's embedding changes with its clip and cannot be reused: use "
-                             "cache_embeddings=False (stream --no-cache); each decision then runs the whole clip")
+        why = why_no_embedding_cache(self.model) if self.cache_embeddings else None
+        if why is not None:
+            raise ValueError(f"{type(self.model).__name__} {why}: use cache_embeddings=False (stream --no-cache); "
+                             "each decision then runs the whole clip")
         self.device = torch.device(device) if device is not None else next(self.model.parameters()).device
         self.engine = backend if isinstance(backend, Backend) else make_backend(
             backend, self.model, self.device, n_frames=self.n, in_chans=int(spec.channels), img_size=int(spec.img_size),
