@@ -29,6 +29,7 @@ bench: install
 	$(PY) benchmarks/streaming.py
 	$(PY) benchmarks/latency.py --device cpu --compile
 	$(PY) benchmarks/train_throughput.py --device cpu
+	$(PY) benchmarks/optimizer_step.py
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
 	$(PY) benchmarks/summarize.py
 

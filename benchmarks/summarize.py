@@ -338,9 +338,18 @@ def fit_alone(name: str, variant: str, before: str, before_variant: str, budget_
     if not runs:
         return None
     load = d.get("load_average_at_end", [float("nan")])[0]
-    return (f"Fitted alone by `{d['command']}` on {d['machine']['cpu']} ({d['machine']['cpu_count']} cores), torch "
+    text = (f"Fitted alone by `{d['command']}` on {d['machine']['cpu']} ({d['machine']['cpu_count']} cores), torch "
             f"{d['machine']['torch']}, {d['date']}, {d['machine'].get('torch_threads')} torch threads, one fit at a "
-            f"time (load average {load:.1f} when it ended):\n\n" + "\n".join(f"- {run}." for run in runs))
+            f"time (load average {load:.1f} when it ended)" + (f"; note: {d['note']}" if d.get("note") else "")
+            + ":\n\n" + "\n".join(f"- {run}." for run in runs))
+    mine = [r for r in d["rows"] if r["variant"] == variant]
+    if len(mine) > 1:
+        fits = [r["fit_seconds"] for r in mine]
+        within = sum(f <= budget_s for f in fits)
+        text += (f"\n\nOver the {len(mine)} seeds: test accuracy {_mean_sd_pct([r['test_acc'] for r in mine])} %, "
+                 f"fit {min(fits):.0f}-{max(fits):.0f} s ({within} of {len(mine)} within the "
+                 f"{budget_s / 60:.0f}-minute budget).")
+    return text
 
 
 def _accuracies(variant: str, *names: str) -> dict[int, float]:
@@ -357,10 +366,10 @@ def _accuracies(variant: str, *names: str) -> dict[int, float]:
     return found
 
 
-def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
+def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev", recipe_also: tuple[str, ...] = ()) -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
     ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
-    with ``base``, the ``recipe`` runs of that file (run with the same code as the change)."""
+    with ``base``, the ``recipe`` runs of that file and of ``recipe_also`` (run with the same code as the change)."""
     text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
         return text
@@ -372,9 +381,10 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     else:
         if dev.get("checkpoint") != "last":
             return text
-        before = _accuracies("recipe", base)
+        before = _accuracies("recipe", base, *recipe_also)
+        files = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
         head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code on the same day (`recipe` of "
-                f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
+                f"{files}, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
         paired = _paired_by_seed(before, _accuracies(variant, name))
@@ -388,22 +398,24 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
 
 
 def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmnist_dev_tta",
-                          recipe_also: tuple[str, ...] = ()) -> str | None:
+                          recipe_also: tuple[str, ...] = (), first_variant: str | None = None) -> str | None:
     """More seeds of a development-split change (results ``name``: ``variant``, and ``recipe`` unless ``recipe_also``
-    holds its new seeds, at new seeds), pooled with the first seeds (``variant`` in ``first``, ``recipe`` in ``base``)
-    and paired by seed."""
+    holds its new seeds, at new seeds), pooled with the first seeds (``first_variant``, else ``variant``, in ``first``;
+    ``recipe`` in ``base``) and paired by seed."""
     text = ablation(name)
     if text is None:
         return None
     before = _accuracies("recipe", base, name, *recipe_also)
-    after = _accuracies(variant, first, name)
-    paired = _paired_by_seed(before, after)
+    earlier, new = _accuracies(first_variant or variant, first), _accuracies(variant, name)
+    if set(earlier) & set(new):
+        raise SystemExit(f"{name}.json and {first}.json both hold seeds {sorted(set(earlier) & set(new))}")
+    paired = _paired_by_seed(before, {**earlier, **new})
     if paired is None:
         return text
     recipes = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
-    return (text + f"\n\nPooled with the first seeds (`recipe` of {recipes}, `{variant}` of "
-            f"`benchmarks/results/{first}.md`; seeds {', '.join(map(str, sorted(set(before) & set(after))))}), "
-            f"`{variant}` against the recipe: {paired}.")
+    seeds = ", ".join(map(str, sorted(set(before) & (set(earlier) | set(new)))))
+    return (text + f"\n\nPooled with the first seeds (`recipe` of {recipes}, `{first_variant or variant}` of "
+            f"`benchmarks/results/{first}.md`; seeds {seeds}), `{variant}` against the recipe: {paired}.")
 
 
 def nmnist_rerun(name: str, old: str = "nmnist_final", old_variant: str = "epochs50") -> str | None:
@@ -617,8 +629,10 @@ GLANCE_ROWS = (
      "dvs128_loro_r3d", "r3d_32", 0.90, 900),
     ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
      "epochs50", 0.97, 900),
-    ("R3D-18 at the same recipe (as `configs/nmnist_r3d.yaml`)", "N-MNIST ids 801-1000 (trained on 1-800)",
+    ("R3D-18 at the same recipe, two fits sharing the CPU", "N-MNIST ids 801-1000 (trained on 1-800)",
      "nmnist_held_r3d", "r3d", 0.97, 900),
+    ("`configs/nmnist_r3d.yaml` (R3D-18, fused AdamW), fitted alone", "N-MNIST ids 801-1000 (trained on 1-800)",
+     "nmnist_held_r3d_fused", "nmnist_r3d", 0.97, 900),
 )
 
 #: The L_EC rows: (data set, results file, variant, baseline file, baseline variant): Eq. 2 against alpha = 0.
@@ -651,7 +665,8 @@ def at_a_glance() -> str | None:
             continue
         folds = f" x {d['folds']} folds" if d.get("folds") else ""
         (m, sd), fit = v["test_acc"], v["fit_seconds"]
-        met = "yes" if m >= goal and fit <= budget else "no"
+        slowest = max(r["fit_seconds"] for r in d["rows"] if r["variant"] == variant)
+        met = "yes" if m >= goal and slowest <= budget else "no"  # every fit within the budget, not their mean
         rec = f"; recordings {100 * v['rec_acc'][0]:.1f} ± {100 * v['rec_acc'][1]:.1f}" if "rec_acc" in v and d.get("folds") else ""
         lines.append(f"| {label} | {protocol} | {len(v['seeds'])} seeds{folds} | {100 * m:.1f} ± {100 * sd:.1f}{rec} | "
                      f">= {100 * goal:.0f} %, fit <= {budget // 60} min | {fit:.0f} | {met} | `{name}.json` |")
@@ -707,6 +722,11 @@ def main() -> None:
               ("NMNIST-R3D-DEV", lambda: nmnist_dev_variant("nmnist_dev_r3d", "r3d")),
               ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
               ("NMNIST-R3D-ALONE", lambda: fit_alone("nmnist_held_r3d_alone", "nmnist_r3d", "nmnist_held_r3d", "r3d")),
+              ("NMNIST-R3D-FUSED", lambda: fit_alone("nmnist_held_r3d_fused", "nmnist_r3d", "nmnist_held_r3d_alone",
+                                                     "nmnist_r3d")),
+              ("NMNIST-R3D-DEV5", lambda: nmnist_dev_more_seeds("nmnist_dev_r3d_fused", "nmnist_r3d", first="nmnist_dev_r3d",
+                                                                first_variant="r3d",
+                                                                recipe_also=("nmnist_dev_resnet_s34",))),
               ("NMNIST-EVENTDROP", lambda: nmnist_dev_variant("nmnist_dev_eventdrop", "eventdrop")),
               ("NMNIST-POOL4", lambda: nmnist_dev_variant("nmnist_dev_pool4", "pool4")),
               ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16", base="nmnist_dev_tta")),
@@ -733,6 +753,7 @@ def main() -> None:
               ("DVS128-TSM", lambda: dvs128_variant("dvs128_loro_tsm", "tsm")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
+              ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),
               ("BENCH", bench))
     for name, make in blocks:
         block = make()

@@ -3,12 +3,16 @@
 #   eventtransact fit --config configs/nmnist.yaml --config configs/nmnist_r3d.yaml --data.root /data/N-MNIST
 # It convolves over time as well as space; on N-MNIST it scores above the VTN of configs/nmnist.yaml at several
 # times its fit time (README, "Accuracy on real recordings"). Fitted with bf16 autocast (the CPU's bf16 matrix
-# units; on a CPU without them set --trainer.precision=32-true, slower). It has no per-frame embeddings, so L_EC is
-# off (alpha: 0) and `stream` recomputes each clip (it says so).
+# units; on a CPU without them set --trainer.precision=32-true, slower) and torch's fused AdamW (the same update in
+# one kernel; step by step AdamW is a sizeable share of each training step for 33 M parameters on a CPU). It has
+# no per-frame embeddings, so L_EC is off (alpha: 0) and `stream` recomputes each clip (it says so).
 trainer:
   precision: bf16-mixed
 model:
   alpha: 0.0
+  optimizer:
+    init_args:
+      fused: true  # torch's one-kernel AdamW: the same update, far less time a step on R3D-18's 33 M parameters
   model:
     class_path: eventtransact.models.VideoClassifier
     init_args:

@@ -396,7 +396,7 @@ def test_summarize_pools_more_seeds_of_a_dev_change(tmp_path, monkeypatch):
     # recipe 90, 92, 95, 96, 97 (mean 94.0); resnet 91, 94, 96, 97, 98 (mean 95.2): +1.2 on average
     assert "`resnet` against the recipe: 94.0 % -> 95.2 %, paired difference +1.2 points [" in block
     (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.5], [0, 3])}))
-    with pytest.raises(SystemExit, match="seed 3 of 'resnet'"):
+    with pytest.raises(SystemExit, match=r"more.json and first.json both hold seeds \[3\]"):
         summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base")
     # the recipe's new seeds from another file (the variant's run alone): the same pooling
     (tmp_path / "first.json").write_text(json.dumps({"rows": rows("resnet", [0.96, 0.97, 0.98], [0, 1, 2])}))
@@ -406,6 +406,12 @@ def test_summarize_pools_more_seeds_of_a_dev_change(tmp_path, monkeypatch):
     (tmp_path / "recipe34.json").write_text(json.dumps({"rows": rows("recipe", [0.90, 0.92], [3, 4])}))
     block = summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base", recipe_also=("recipe34",))
     assert "`recipe` of `benchmarks/results/base.md` and `benchmarks/results/recipe34.md`" in block
+    assert "`resnet` against the recipe: 94.0 % -> 95.2 %, paired difference +1.2 points [" in block
+    # the first seeds under another variant name (the same change, run before it had a config of its own)
+    (tmp_path / "first.json").write_text(json.dumps({"rows": rows("old_name", [0.96, 0.97, 0.98], [0, 1, 2])}))
+    block = summarize.nmnist_dev_more_seeds("more", "resnet", first="first", base="base", recipe_also=("recipe34",),
+                                            first_variant="old_name")
+    assert "`old_name` of `benchmarks/results/first.md`; seeds 0, 1, 2, 3, 4" in block
     assert "`resnet` against the recipe: 94.0 % -> 95.2 %, paired difference +1.2 points [" in block
 
 
@@ -800,9 +806,15 @@ def test_summarize_at_a_glance(tmp_path, monkeypatch):
 
     write("nmnist_final", "epochs50", [0.97, 0.98, 0.99])
     write("nmnist_held_r3d", "r3d", [0.98, 0.98, 0.98], fit=1000.0)  # accurate enough, over the 15-minute budget
+    write("nmnist_held_r3d_fused", "nmnist_r3d", [0.98, 0.98, 0.98], fit=800.0)
+    fused = json.loads((tmp_path / "nmnist_held_r3d_fused.json").read_text())
+    fused["rows"][2]["fit_seconds"] = 1000.0  # the mean fit is within the budget, one fit is not: not met
+    fused["summary"] = ab.summarize(fused["rows"], ["nmnist_r3d"], "nmnist_r3d", None)
+    (tmp_path / "nmnist_held_r3d_fused.json").write_text(json.dumps(fused))
     write("dvs128_loro", "config", [[1.0, 0.2], [0.9, 0.0]], folds=2)
     write("dvs128_lec", "paper", [[0.8, 0.6], [0.9, 0.0]], folds=2)
     block = summarize.at_a_glance()
+    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 867 | no | `nmnist_held_r3d_fused.json` |" in block
     assert "| 3 seeds | 98.0 ± 1.0 | >= 97 %, fit <= 15 min | 100 | yes | `nmnist_final.json` |" in block
     assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 1000 | no | `nmnist_held_r3d.json` |" in block
     assert "| 2 seeds x 2 folds | 52.5 ± 10.6; recordings 50.0 ± 0.0 | >= 90 %" in block
@@ -941,3 +953,24 @@ def test_summarize_fit_alone_names_the_budget_and_the_earlier_run(tmp_path, monk
     assert lines[0] == ("- seed 0: fit 840 s (14.0 min, within the 15-minute budget), test accuracy 97.0 %; the same seed "
                         "in `before.json`: 98.0 %, fit 1400 s.")
     assert lines[1] == "- seed 1: fit 1000 s (16.7 min, over the 15-minute budget), test accuracy 97.5 %."
+    assert lines[-1].startswith("Over the 2 seeds: test accuracy 97.")  # mean ± sd, then the slowest fit decides
+    assert lines[-1].endswith("fit 840-1000 s (1 of 2 within the 15-minute budget).")
+
+
+def test_optimizer_step_times_each_adamw_against_the_training_step(tmp_path):
+    """The optimizer benchmark: each AdamW implementation's step, its share of the training step and its largest
+    parameter difference from the one-at-a-time form (none for that form itself, float rounding for the others);
+    an unknown model is refused."""
+    bench = _load("optimizer_step")
+    row = bench.measure("vtn_event_cnn_s", batch=2, repeats=1)
+    assert set(row["adamw"]) == {"for-loop", "foreach", "fused"} and row["forward_backward_ms"] > 0
+    assert row["adamw"]["for-loop"]["largest_difference"] == 0.0
+    for stats in row["adamw"].values():
+        assert 0.0 < stats["share_of_training_step"] < 1.0 and stats["largest_difference"] < 1e-5
+    payload = {"machine": {"cpu": "T", "cpu_count": 2, "torch": "x"}, "date": "2026-01-01", "repeats": 1,
+               "load_average_start": [0.5, 0, 0], "load_average_end": [0.7, 0, 0], "rows": [row]}
+    table = bench.markdown(payload)
+    assert "load average 0.50 at the start, 0.70 at the end" in table
+    assert sum(line.startswith("| vtn_event_cnn_s | 0.6 | 2 |") for line in table.splitlines()) == 3
+    with pytest.raises(ValueError, match="unknown model 'nope'"):
+        bench.build("nope")

@@ -85,7 +85,8 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
 
 
 def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> None:
-    """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16, the N-MNIST clips and schedule kept."""
+    """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16 with the fused AdamW, the N-MNIST
+    clips, schedule and optimizer settings kept."""
     printed, nmnist = _composed("nmnist.yaml", "nmnist_r3d.yaml", tmp_path)
     assert printed["model"]["model"]["class_path"] == "eventtransact.models.VideoClassifier"
     assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
@@ -94,3 +95,8 @@ def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> N
                                                       **nmnist["data"]["init_args"]["frames"]}
     assert printed["trainer"]["max_epochs"] == nmnist["trainer"]["max_epochs"]
     assert printed["model"]["label_smoothing"] == nmnist["model"]["label_smoothing"]
+    # the one-kernel AdamW, added to the recipe's optimizer, whose settings are kept
+    optimizer = printed["model"]["optimizer"]
+    assert optimizer["class_path"] == nmnist["model"]["optimizer"]["class_path"] == "torch.optim.AdamW"
+    assert optimizer["init_args"] == {**optimizer["init_args"], **nmnist["model"]["optimizer"]["init_args"],
+                                      "fused": True}

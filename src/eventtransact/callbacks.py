@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from weakref import proxy
 
 import lightning as L
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -16,6 +18,11 @@ class RunCheckpoint(ModelCheckpoint):
     that does not improve the monitored metric left ``last.ckpt`` behind. Here it is written at the end of
     every training epoch and of every validation within one (whatever validation does) and when the fit is
     interrupted (an exception, ``SIGTERM``, Ctrl-C); a dry run (``fast_dev_run``) writes nothing.
+
+    With no monitor (``checkpoint.monitor: null``: keep the final epoch) ``best.ckpt`` and ``last.ckpt`` are written
+    at the same step with the same state; ``last.ckpt`` is then a hard link to ``best.ckpt`` rather than a second
+    copy (a 33 M-parameter model with its AdamW state writes 400 MB a file, every epoch). A linked file is unlinked
+    before it is written again, so writing one name never changes the other.
     """
 
     @property
@@ -40,6 +47,47 @@ class RunCheckpoint(ModelCheckpoint):
     def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
         super().on_exception(trainer, pl_module, exception)  # top-k on exception only with save_on_exception
         self.save_latest(trainer)
+
+    def _save_none_monitor_checkpoint(self, trainer: L.Trainer, monitor_candidates: dict) -> None:
+        # best.ckpt holds the state that last.ckpt is about to hold: name last.ckpt in it already, as Lightning
+        # does before it writes last.ckpt itself (a resumed fit then keeps writing last.ckpt, not last-v1.ckpt)
+        if self.save_last is True and not self.last_model_path:
+            self.last_model_path = self.format_checkpoint_name(monitor_candidates, self.CHECKPOINT_NAME_LAST)
+        super()._save_none_monitor_checkpoint(trainer, monitor_candidates)
+
+    def _save_checkpoint(self, trainer: L.Trainer, filepath: str) -> None:
+        if trainer.is_global_zero and os.path.isfile(filepath) and os.stat(filepath).st_nlink > 1:
+            os.remove(filepath)  # a link to the other checkpoint: write a file of its own
+        same_state = (
+            self.monitor is None
+            and filepath == self.last_model_path
+            and self.best_model_path not in ("", filepath)
+            and self._last_checkpoint_saved == self.best_model_path
+            and self._last_global_step_saved == trainer.global_step
+        )
+        if not same_state or not self._link(trainer, self.best_model_path, filepath):
+            super()._save_checkpoint(trainer, filepath)
+            return
+        self._last_global_step_saved = trainer.global_step
+        self._last_checkpoint_saved = filepath
+        if trainer.is_global_zero:
+            for logger in trainer.loggers:
+                logger.after_save_checkpoint(proxy(self))
+
+    @staticmethod
+    def _link(trainer: L.Trainer, source: str, target: str) -> bool:
+        """Hard-link ``target`` to ``source`` (on the main process); False where the file system cannot."""
+        linked = True
+        if trainer.is_global_zero:
+            try:
+                if os.path.lexists(target):
+                    os.remove(target)
+                os.link(source, target)
+            except OSError:  # not a local file system, or one without hard links: the caller writes a copy
+                linked = False
+        linked = trainer.strategy.broadcast(linked)
+        trainer.strategy.barrier()
+        return linked
 
     def save_latest(self, trainer: L.Trainer) -> None:
         """Write ``last.ckpt`` unless it already holds this step (or this is not a real fit)."""
