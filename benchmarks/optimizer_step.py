@@ -56,12 +56,12 @@ def largest_difference(model: torch.nn.Module, impl: dict, steps: int = 3, seed:
         model.load_state_dict(start)
         opt = torch.optim.AdamW(params, **ADAMW, **kw)
         for step in grads:
-            for p, g in zip(params, step):
+            for p, g in zip(params, step, strict=True):
                 p.grad = g.clone()
             opt.step()
         after.append([p.detach().clone() for p in params])
     model.load_state_dict(start)
-    return max((a - b).abs().max().item() for a, b in zip(*after))
+    return max((a - b).abs().max().item() for a, b in zip(*after, strict=True))
 
 
 def measure(name: str, batch: int, repeats: int) -> dict:
@@ -95,9 +95,9 @@ def measure(name: str, batch: int, repeats: int) -> dict:
 def markdown(payload: dict) -> str:
     """The results as a Markdown table."""
     m = payload["machine"]
-    lines = [f"# AdamW step against the training step ({m['cpu']}, {m['cpu_count']} cores, torch {m['torch']}, "
-             f"{payload['date']}; load average {payload['load_average_start'][0]:.2f} at the start, "
-             f"{payload['load_average_end'][0]:.2f} at the end; medians of {payload['repeats']} after warm-up)", "",
+    lines = [f"Measured by `{payload['command']}` on {m['cpu']} ({m['cpu_count']} cores), torch {m['torch']}, "
+             f"{payload['date']}, load average {payload['load_average_start'][0]:.2f} at the start and "
+             f"{payload['load_average_end'][0]:.2f} at the end; medians of {payload['repeats']} after warm-up.", "",
              "| model | params (M) | batch | forward + backward, bf16 autocast ms | AdamW | step ms | share of the training "
              "step | largest parameter difference from for-loop |", "|---|---:|---:|---:|---|---:|---:|---:|"]
     for r in payload["rows"]:
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--batch and --repeats must be >= 1, got {args.batch} and {args.repeats}")
     load_start = os.getloadavg()
     rows = [measure(name, args.batch, args.repeats) for name in args.models]
-    payload = {"command": "python benchmarks/optimizer_step.py " + " ".join(sys.argv[1:] if argv is None else argv),
+    payload = {"command": " ".join(["python benchmarks/optimizer_step.py", *(sys.argv[1:] if argv is None else argv)]),
                "machine": {**machine_info(), "torch_threads": torch.get_num_threads()},
                "date": time.strftime("%Y-%m-%d"), "load_average_start": load_start, "load_average_end": os.getloadavg(),
                "repeats": args.repeats, "rows": rows}

@@ -967,10 +967,10 @@ def test_optimizer_step_times_each_adamw_against_the_training_step(tmp_path):
     assert row["adamw"]["for-loop"]["largest_difference"] == 0.0
     for stats in row["adamw"].values():
         assert 0.0 < stats["share_of_training_step"] < 1.0 and stats["largest_difference"] < 1e-5
-    payload = {"machine": {"cpu": "T", "cpu_count": 2, "torch": "x"}, "date": "2026-01-01", "repeats": 1,
+    payload = {"command": "run it", "machine": {"cpu": "T", "cpu_count": 2, "torch": "x"}, "date": "2026-01-01", "repeats": 1,
                "load_average_start": [0.5, 0, 0], "load_average_end": [0.7, 0, 0], "rows": [row]}
     table = bench.markdown(payload)
-    assert "load average 0.50 at the start, 0.70 at the end" in table
+    assert table.startswith("Measured by `run it` on T (2 cores)") and "load average 0.50 at the start and 0.70" in table
     assert sum(line.startswith("| vtn_event_cnn_s | 0.6 | 2 |") for line in table.splitlines()) == 3
     with pytest.raises(ValueError, match="unknown model 'nope'"):
         bench.build("nope")
