@@ -631,7 +631,8 @@ GLANCE_ROWS = (
      "epochs50", 0.97, 900),
     ("R3D-18 at the same recipe, two fits sharing the CPU", "N-MNIST ids 801-1000 (trained on 1-800)",
      "nmnist_held_r3d", "r3d", 0.97, 900),
-    ("`configs/nmnist_r3d.yaml` (R3D-18, fused AdamW), fitted alone", "N-MNIST ids 801-1000 (trained on 1-800)",
+    ("`configs/nmnist.yaml` + `configs/nmnist_r3d.yaml` (R3D-18, fused AdamW), fitted alone",
+     "N-MNIST ids 801-1000 (trained on 1-800)",
      "nmnist_held_r3d_fused", "nmnist_r3d", 0.97, 900),
 )
 

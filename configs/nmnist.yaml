@@ -6,6 +6,9 @@
 # is often a lucky spike (benchmarks/results/nmnist_dev.md); the validation split is a curve to watch.
 # Cross-entropy only: in this project's measurements L_EC did not help here (see the README); turn it on
 # with --model.alpha=1 (Eq. 2) or --model.alpha=1 --model.loss_variant=released (NT-Xent).
+# The more accurate N-MNIST recipe adds configs/nmnist_r3d.yaml (R3D-18 in place of the VTN, the rest of this file
+# kept; chosen on the development split, see the README):
+#   eventtransact fit --config configs/nmnist.yaml --config configs/nmnist_r3d.yaml --data.root /data/N-MNIST
 # Expects the official layout root/Train/<digit>/<id>.bin (and root/Test/...):
 #   eventtransact fit --config configs/nmnist.yaml --data.root /data/N-MNIST
 seed_everything: 0
