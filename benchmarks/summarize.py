@@ -366,10 +366,10 @@ def _accuracies(variant: str, *names: str) -> dict[int, float]:
     return found
 
 
-def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev", recipe_also: tuple[str, ...] = ()) -> str | None:
+def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
     ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
-    with ``base``, the ``recipe`` runs of that file and of ``recipe_also`` (run with the same code as the change)."""
+    with ``base``, the ``recipe`` runs of that file (run with the same code as the change)."""
     text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
         return text
@@ -381,10 +381,9 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev", reci
     else:
         if dev.get("checkpoint") != "last":
             return text
-        before = _accuracies("recipe", base, *recipe_also)
-        files = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
+        before = _accuracies("recipe", base)
         head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code on the same day (`recipe` of "
-                f"{files}, its final epoch; the same split and seeds)")
+                f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
         paired = _paired_by_seed(before, _accuracies(variant, name))
@@ -652,7 +651,7 @@ def _runs(d: dict, variant: str) -> dict[tuple, float]:
 def at_a_glance() -> str | None:
     """One table of where the recipes stand against the goals set for them, and one of what Eq. 2 does, each
     figure from its results file (the blocks below give the details)."""
-    lines = ["| model | tested on | runs | accuracy % (mean ± sd over seeds) | goal | fit s per model (mean) | "
+    lines = ["| model | tested on | runs | accuracy % (mean ± sd over seeds) | goal | fit s per model (mean, slowest) | "
              "goal met | results |", "|---|---|---|---|---|---|---|---|"]
     demo_d = _load("demo.json")
     if demo_d:
@@ -670,7 +669,8 @@ def at_a_glance() -> str | None:
         met = "yes" if m >= goal and slowest <= budget else "no"  # every fit within the budget, not their mean
         rec = f"; recordings {100 * v['rec_acc'][0]:.1f} ± {100 * v['rec_acc'][1]:.1f}" if "rec_acc" in v and d.get("folds") else ""
         lines.append(f"| {label} | {protocol} | {len(v['seeds'])} seeds{folds} | {100 * m:.1f} ± {100 * sd:.1f}{rec} | "
-                     f">= {100 * goal:.0f} %, fit <= {budget // 60} min | {fit:.0f} | {met} | `{name}.json` |")
+                     f">= {100 * goal:.0f} %, fit <= {budget // 60} min | {fit:.0f} (slowest {slowest:.0f}) | {met} | "
+                     f"`{name}.json` |")
     base = _load("nmnist_baseline.json")
     if base and "ids_1_800" in base["summary"]:
         b = base["summary"]["ids_1_800"]

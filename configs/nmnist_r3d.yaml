@@ -4,7 +4,8 @@
 # It convolves over time as well as space; on N-MNIST it scores above the VTN of configs/nmnist.yaml at several
 # times its fit time (README, "Accuracy on real recordings"). Fitted with bf16 autocast (the CPU's bf16 matrix
 # units; on a CPU without them set --trainer.precision=32-true, slower) and torch's fused AdamW (the same update in
-# one kernel; step by step AdamW is a sizeable share of each training step for 33 M parameters on a CPU). It has
+# one kernel; step by step AdamW is a sizeable share of each training step for 33 M parameters on a CPU; Lightning
+# refuses gradient clipping, --trainer.gradient_clip_val, with a fused optimizer under bf16-mixed). It has
 # no per-frame embeddings, so L_EC is off (alpha: 0) and `stream` recomputes each clip (it says so).
 trainer:
   precision: bf16-mixed

@@ -814,9 +814,9 @@ def test_summarize_at_a_glance(tmp_path, monkeypatch):
     write("dvs128_loro", "config", [[1.0, 0.2], [0.9, 0.0]], folds=2)
     write("dvs128_lec", "paper", [[0.8, 0.6], [0.9, 0.0]], folds=2)
     block = summarize.at_a_glance()
-    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 867 | no | `nmnist_held_r3d_fused.json` |" in block
-    assert "| 3 seeds | 98.0 ± 1.0 | >= 97 %, fit <= 15 min | 100 | yes | `nmnist_final.json` |" in block
-    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 1000 | no | `nmnist_held_r3d.json` |" in block
+    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 867 (slowest 1000) | no | `nmnist_held_r3d_fused.json` |" in block
+    assert "| 3 seeds | 98.0 ± 1.0 | >= 97 %, fit <= 15 min | 100 (slowest 100) | yes | `nmnist_final.json` |" in block
+    assert "| 3 seeds | 98.0 ± 0.0 | >= 97 %, fit <= 15 min | 1000 (slowest 1000) | no | `nmnist_held_r3d.json` |" in block
     assert "| 2 seeds x 2 folds | 52.5 ± 10.6; recordings 50.0 ± 0.0 | >= 90 %" in block
     assert "| 2 seeds x 2 folds | 57.5 | 52.5 | +5.0 [" in block and "`dvs128_lec.json`, `dvs128_loro.json`" in block
     assert "synthetic gestures" not in block  # no synthetic_lec.json and no demo.json
@@ -967,6 +967,7 @@ def test_optimizer_step_times_each_adamw_against_the_training_step(tmp_path):
     assert row["adamw"]["for-loop"]["largest_difference"] == 0.0
     for stats in row["adamw"].values():
         assert 0.0 < stats["share_of_training_step"] < 1.0 and stats["largest_difference"] < 1e-5
+    assert bench.largest_difference(bench.build("vtn_event_cnn_s"), {"maximize": True}) > 1e-3  # another update shows
     payload = {"command": "run it", "machine": {"cpu": "T", "cpu_count": 2, "torch": "x"}, "date": "2026-01-01", "repeats": 1,
                "load_average_start": [0.5, 0, 0], "load_average_end": [0.7, 0, 0], "rows": [row]}
     table = bench.markdown(payload)

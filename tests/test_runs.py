@@ -40,34 +40,54 @@ def test_last_ckpt_is_the_latest_epoch_when_val_does_not_improve(tmp_path, synth
 
 
 def test_with_no_monitor_last_ckpt_is_a_link_to_best_ckpt_and_a_resumed_fit_keeps_it(
-        tmp_path, synthetic_config, tiny_overrides):
+        tmp_path, synthetic_config, tiny_overrides, monkeypatch):
     """checkpoint.monitor null (keep the final epoch): best.ckpt and last.ckpt hold the same state, so last.ckpt is a
     hard link to best.ckpt, not a second copy; a fit resumed from it writes last.ckpt again (no last-v1.ckpt); a
-    write of either name alone (as an interruption writes last.ckpt) leaves the other as it was."""
+    write of either name alone (as an interruption writes last.ckpt) gets a file of its own even where writes go
+    into the existing file (a copy across file systems), leaving the other as it was; where the file system cannot
+    link, two files hold the same state."""
+    import shutil
+
     from eventtransact.lightning_cli import run_lightning_cli
 
     args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--checkpoint.monitor=null",
             "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=1"]
-    cli = run_lightning_cli([*args, "--trainer.max_epochs=2"])
-    cb, folder = cli.trainer.checkpoint_callback, Path(cli.trainer.log_dir) / "checkpoints"
+    cli = run_lightning_cli([*args, "--trainer.max_epochs=1"])
+    folder = Path(cli.trainer.log_dir) / "checkpoints"
     last, best = folder / "last.ckpt", folder / "best.ckpt"
-    assert Path(cb.last_model_path) == last and Path(cb.best_model_path) == best
+    assert Path(cli.trainer.checkpoint_callback.last_model_path) == last
     assert os.path.samefile(last, best) and os.stat(last).st_nlink == 2
     state = read_checkpoint(last, mmap=True)
-    assert state["epoch"] == 1 and state["global_step"] == cli.trainer.global_step
+    assert state["epoch"] == 0 and state["global_step"] == cli.trainer.global_step
     saved = next(v for k, v in state["callbacks"].items() if k.startswith("ModelCheckpoint{"))
     assert Path(saved["last_model_path"]) == last  # named in the state already, so a resumed fit finds it
 
-    again = run_lightning_cli([*args, "--trainer.max_epochs=3", f"--ckpt_path={last}"])
+    def copy_in_place(src, dst):  # what a move across file systems does: the bytes go into the existing file
+        shutil.copyfile(src, dst)
+        os.remove(src)
+        return dst
+
+    monkeypatch.setattr(shutil, "move", copy_in_place)
+    again = run_lightning_cli([*args, "--trainer.max_epochs=2", f"--ckpt_path={last}"])
     assert Path(again.trainer.log_dir) / "checkpoints" == folder
     assert sorted(p.name for p in folder.iterdir()) == ["best.ckpt", "last.ckpt"]
-    assert os.path.samefile(last, best) and read_checkpoint(last, mmap=True)["epoch"] == 2
+    assert os.path.samefile(last, best) and read_checkpoint(last, mmap=True)["epoch"] == 1
 
     cb = again.trainer.checkpoint_callback
     cb._last_global_step_saved = -1  # as if the state had moved on since best.ckpt was written
     cb._save_checkpoint(again.trainer, str(last))
     assert not os.path.samefile(last, best) and os.stat(best).st_nlink == 1
-    assert read_checkpoint(best, mmap=True)["epoch"] == 2
+    assert read_checkpoint(best, mmap=True)["epoch"] == 1
+    assert sorted(p.name for p in folder.iterdir()) == ["best.ckpt", "last.ckpt"]  # no part file left
+
+    def no_links(src, dst):
+        raise OSError("hard links not supported")
+
+    monkeypatch.setattr(os, "link", no_links)
+    third = run_lightning_cli([*args, "--trainer.max_epochs=3", f"--ckpt_path={last}"])
+    assert Path(third.trainer.checkpoint_callback.last_model_path) == last
+    assert not os.path.samefile(last, best)
+    assert read_checkpoint(last, mmap=True)["epoch"] == read_checkpoint(best, mmap=True)["epoch"] == 2
 
 
 def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen, limit_s: float = 400) -> Path:

@@ -21,8 +21,8 @@ class RunCheckpoint(ModelCheckpoint):
 
     With no monitor (``checkpoint.monitor: null``: keep the final epoch) ``best.ckpt`` and ``last.ckpt`` are written
     at the same step with the same state; ``last.ckpt`` is then a hard link to ``best.ckpt`` rather than a second
-    copy (a 33 M-parameter model with its AdamW state writes 400 MB a file, every epoch). A linked file is unlinked
-    before it is written again, so writing one name never changes the other.
+    copy (a 33 M-parameter model with its AdamW state writes 400 MB a file, every epoch). A linked file is written
+    again beside itself and then put in its place, so that writing one name never changes the other.
     """
 
     @property
@@ -50,14 +50,18 @@ class RunCheckpoint(ModelCheckpoint):
 
     def _save_none_monitor_checkpoint(self, trainer: L.Trainer, monitor_candidates: dict) -> None:
         # best.ckpt holds the state that last.ckpt is about to hold: name last.ckpt in it already, as Lightning
-        # does before it writes last.ckpt itself (a resumed fit then keeps writing last.ckpt, not last-v1.ckpt)
+        # does before it writes last.ckpt itself, with the same version counter (a resumed fit then keeps writing
+        # last.ckpt, and a folder that already holds one gets last-v1.ckpt, as Lightning would write)
         if self.save_last is True and not self.last_model_path:
-            self.last_model_path = self.format_checkpoint_name(monitor_candidates, self.CHECKPOINT_NAME_LAST)
+            path = self.format_checkpoint_name(monitor_candidates, self.CHECKPOINT_NAME_LAST)
+            version = self.STARTING_VERSION
+            while self._enable_version_counter and self.file_exists(path, trainer):
+                path = self.format_checkpoint_name(monitor_candidates, self.CHECKPOINT_NAME_LAST, ver=version)
+                version += 1
+            self.last_model_path = path
         super()._save_none_monitor_checkpoint(trainer, monitor_candidates)
 
     def _save_checkpoint(self, trainer: L.Trainer, filepath: str) -> None:
-        if trainer.is_global_zero and os.path.isfile(filepath) and os.stat(filepath).st_nlink > 1:
-            os.remove(filepath)  # a link to the other checkpoint: write a file of its own
         same_state = (
             self.monitor is None
             and filepath == self.last_model_path
@@ -65,24 +69,39 @@ class RunCheckpoint(ModelCheckpoint):
             and self._last_checkpoint_saved == self.best_model_path
             and self._last_global_step_saved == trainer.global_step
         )
-        if not same_state or not self._link(trainer, self.best_model_path, filepath):
+        if same_state and self._link(trainer, self.best_model_path, filepath):
+            self._last_global_step_saved = trainer.global_step
+            self._last_checkpoint_saved = filepath
+            if trainer.is_global_zero:
+                for logger in trainer.loggers:
+                    logger.after_save_checkpoint(proxy(self))
+            return
+        if not trainer.strategy.broadcast(trainer.is_global_zero and _is_linked(filepath)):
             super()._save_checkpoint(trainer, filepath)
             return
-        self._last_global_step_saved = trainer.global_step
-        self._last_checkpoint_saved = filepath
+        # a link to the other checkpoint: a write into it could go through to both names (a copy across file
+        # systems writes in place), so write a file of its own beside it and put that in its place; the old file
+        # stays whole until the new one is
+        part = filepath + ".part"
+        super()._save_checkpoint(trainer, part)
         if trainer.is_global_zero:
-            for logger in trainer.loggers:
-                logger.after_save_checkpoint(proxy(self))
+            os.replace(part, filepath)
+        trainer.strategy.barrier()
+        self._last_checkpoint_saved = filepath
 
     @staticmethod
     def _link(trainer: L.Trainer, source: str, target: str) -> bool:
-        """Hard-link ``target`` to ``source`` (on the main process); False where the file system cannot."""
+        """Hard-link ``target`` to ``source`` (on the main process), replacing ``target`` in one step; False where
+        the file system cannot link."""
         linked = True
         if trainer.is_global_zero:
+            tmp = target + ".link"
             try:
-                if os.path.lexists(target):
-                    os.remove(target)
-                os.link(source, target)
+                if not (os.path.isfile(target) and os.path.samefile(source, target)):  # else linked already
+                    if os.path.lexists(tmp):
+                        os.remove(tmp)
+                    os.link(source, tmp)
+                    os.replace(tmp, target)
             except OSError:  # not a local file system, or one without hard links: the caller writes a copy
                 linked = False
         linked = trainer.strategy.broadcast(linked)
@@ -96,10 +115,16 @@ class RunCheckpoint(ModelCheckpoint):
             or trainer.fast_dev_run
             or trainer.sanity_checking
             or trainer.state.fn != TrainerFn.FITTING
-            or (self._last_global_step_saved == trainer.global_step and self.last_model_path)
+            or (self._last_global_step_saved == trainer.global_step and self.last_model_path
+                and self._last_checkpoint_saved == self.last_model_path)
         ):
             return
         self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
+
+def _is_linked(path: str) -> bool:
+    """Whether ``path`` is a symbolic link or a file with another hard link to it (a local path only)."""
+    return os.path.islink(path) or (os.path.isfile(path) and os.stat(path).st_nlink > 1)
 
 
 class FrameNormCalibration(L.Callback):
