@@ -327,8 +327,9 @@ def fit_alone(name: str, variant: str, before: str, before_variant: str, budget_
     if not d or not d.get("rows"):
         return None
     then = {r["seed"]: r for r in (_load(f"{before}.json") or {}).get("rows", []) if r["variant"] == before_variant}
+    mine = sorted((r for r in d["rows"] if r["variant"] == variant), key=lambda r: r["seed"])
     runs = []
-    for r in sorted((r for r in d["rows"] if r["variant"] == variant), key=lambda r: r["seed"]):
+    for r in mine:
         old = then.get(r["seed"])
         was = (f"; the same seed in `{before}.json`: {100 * old['test_acc']:.1f} %, fit {old['fit_seconds']:.0f} s"
                if old else "")
@@ -342,7 +343,6 @@ def fit_alone(name: str, variant: str, before: str, before_variant: str, budget_
             f"{d['machine']['torch']}, {d['date']}, {d['machine'].get('torch_threads')} torch threads, one fit at a "
             f"time (load average {load:.1f} when it ended)" + (f"; note: {d['note']}" if d.get("note") else "")
             + ":\n\n" + "\n".join(f"- {run}." for run in runs))
-    mine = [r for r in d["rows"] if r["variant"] == variant]
     if len(mine) > 1:
         fits = [r["fit_seconds"] for r in mine]
         within = sum(f <= budget_s for f in fits)

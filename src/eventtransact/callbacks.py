@@ -69,8 +69,7 @@ class RunCheckpoint(ModelCheckpoint):
             and self._last_checkpoint_saved == self.best_model_path
             and self._last_global_step_saved == trainer.global_step
         )
-        if same_state and self._link(trainer, self.best_model_path, filepath):
-            self._last_global_step_saved = trainer.global_step
+        if same_state and self._link(trainer, self.best_model_path, filepath):  # the step is already this one
             self._last_checkpoint_saved = filepath
             if trainer.is_global_zero:
                 for logger in trainer.loggers:
