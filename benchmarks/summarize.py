@@ -752,6 +752,7 @@ def main() -> None:
               ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
               ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
               ("DVS128-TSM", lambda: dvs128_variant("dvs128_loro_tsm", "tsm")),
+              ("DVS128-INIT", lambda: dvs128_variant("dvs128_loro_init", "synthetic_init")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),

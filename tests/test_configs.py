@@ -100,3 +100,18 @@ def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> N
     assert optimizer["class_path"] == nmnist["model"]["optimizer"]["class_path"] == "torch.optim.AdamW"
     assert optimizer["init_args"] == {**optimizer["init_args"], **nmnist["model"]["optimizer"]["init_args"],
                                       "fused": True}
+
+
+def test_the_pretraining_config_trains_the_folder_configs_vtn_on_the_synthetic_gestures(tmp_path) -> None:
+    """configs/pretrain_synthetic.yaml after configs/synthetic.yaml: the VTN of configs/folder.yaml (so that
+    ``--model.init_from`` carries every tensor but the classifier over), its frame size, the synthetic data kept."""
+    printed, synthetic = _composed("synthetic.yaml", "pretrain_synthetic.yaml", tmp_path)
+    folder = yaml.safe_load((ROOT / "configs" / "folder.yaml").read_text())
+    vtn = printed["model"]["model"]
+    assert vtn["class_path"] == folder["model"]["model"]["class_path"] == "eventtransact.models.VTN"
+    assert vtn["init_args"] == {**vtn["init_args"], **folder["model"]["model"]["init_args"]}
+    frames = printed["data"]["init_args"]["frames"]
+    assert frames["img_size"] == folder["data"]["init_args"]["frames"]["img_size"]
+    assert frames["n_frames"] == folder["data"]["init_args"]["frames"]["n_frames"]
+    assert printed["data"]["class_path"] == synthetic["data"]["class_path"]
+    assert printed["model"]["alpha"] == folder["model"]["alpha"] == 0.0

@@ -1,4 +1,5 @@
-"""Load a trained model with everything needed to feed it: classes, sensor and frame settings.
+"""Load a trained model with everything needed to feed it: classes, sensor and frame settings; or start a new
+fit from a trained model's weights (:func:`init_from_checkpoint`).
 
 Checkpoints are read with ``torch.load(..., weights_only=True)``: only tensors, plain containers and
 the few project types a checkpoint holds (:data:`CHECKPOINT_TYPES`) are rebuilt, so a crafted file
@@ -7,14 +8,17 @@ cannot run code (:func:`read_checkpoint`).
 
 from __future__ import annotations
 
+import fnmatch
 import pathlib
 import pickle
 import re
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
+from torch import nn
 
 from eventtransact.data.transforms import EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.models import VTN, VideoClassifier
@@ -179,3 +183,116 @@ def _datamodule_state_key(ckpt: dict, path: Path) -> str:
         raise CheckpointError(f"{path}: missing checkpoint entry for the data module's state (classes, sensor_size): "
                               f"expected one '<Name>DataModule' entry, found {found or 'none'}")
     return found[0]
+
+
+@dataclass(frozen=True)
+class InitReport:
+    """What :func:`init_from_checkpoint` put into a model: ``loaded`` of its ``total`` tensors came from ``path``;
+    the others keep their fresh initialisation and are listed by why."""
+
+    path: str
+    loaded: int
+    total: int
+    classifier: list[str] = field(default_factory=list)  # left out: the file was trained on other classes
+    excluded: list[str] = field(default_factory=list)  # left out: matched by ``exclude``
+    new: list[str] = field(default_factory=list)  # in the model, not in the file
+    mismatched: list[str] = field(default_factory=list)  # "name: file (..) vs model (..)"
+    unused: int = 0  # tensors of the file the model has no place for
+    classes_match: bool = False  # the file was trained on the same classes, in the same order
+
+    def __str__(self) -> str:
+        def some(keys: list[str]) -> str:
+            return ", ".join(keys[:4]) + (f", ... ({len(keys)})" if len(keys) > 4 else "")
+
+        parts = [f"initialised from {self.path}: {self.loaded} of {self.total} tensors loaded"]
+        parts += [f"{what}: {some(keys)}" for what, keys in (
+            ("the classifier left out (trained on other classes)", self.classifier),
+            ("excluded", self.excluded), ("not in the file", self.new), ("another shape", self.mismatched)) if keys]
+        if self.unused:
+            parts.append(f"{self.unused} tensors of the file unused")
+        return "; ".join(parts)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as plain data (stored in the checkpoints of the fit it started)."""
+        return asdict(self)
+
+
+def classifier_keys(model: nn.Module) -> list[str]:
+    """The state-dict keys of the layer that gives ``model``'s logits: the last linear or convolution layer with
+    ``model.num_classes`` outputs (the VTN's ``head.fc2``, R3D-18's ``fc``, S3D's last convolution)."""
+    n = getattr(model, "num_classes", None)
+    last = None
+    for name, module in model.named_modules():
+        out = getattr(module, "out_features", None) if isinstance(module, nn.Linear) else (
+            getattr(module, "out_channels", None) if isinstance(module, (nn.Conv1d, nn.Conv2d, nn.Conv3d)) else None)
+        if out is not None and out == n:
+            last = name
+    if last is None:
+        return []
+    return [f"{last}.{k}" for k, _ in model.get_submodule(last).named_parameters(recurse=False)]
+
+
+def _file_state(ckpt: dict[str, Any], path: Path) -> tuple[dict[str, torch.Tensor], tuple[str, ...] | None]:
+    """The model's tensors in a checkpoint of ``eventtransact fit`` (``state_dict``, ``model.`` stripped) or in a
+    plain state dict, and the classes it was trained on (None: not recorded)."""
+    if isinstance(ckpt.get("state_dict"), dict):
+        full = ckpt["state_dict"]
+        state = {k.removeprefix("model."): v for k, v in full.items() if k.startswith("model.") and torch.is_tensor(v)}
+        if not state:
+            raise CheckpointError(f"{path}: checkpoint['state_dict'] holds no 'model.*' weights")
+    elif ckpt and all(torch.is_tensor(v) for v in ckpt.values()):
+        state = dict(ckpt)
+    else:
+        raise CheckpointError(f"{path}: neither a checkpoint of `eventtransact fit` (no 'state_dict' entry) nor a "
+                              "state dict of tensors")
+    try:
+        dm_state = ckpt[_datamodule_state_key(ckpt, path)]
+        classes = tuple(str(c) for c in dm_state["classes"])
+    except (CheckpointError, KeyError, TypeError):
+        classes = None
+    return state, classes
+
+
+def init_from_checkpoint(model: nn.Module, path: str | Path, classes: Sequence[str] | None = None,
+                         exclude: Sequence[str] = ()) -> InitReport:
+    """Load into ``model`` every tensor of the trained checkpoint (or state dict) at ``path`` whose name and shape
+    match, to start a fit from it (fine-tuning).
+
+    The classifier (:func:`classifier_keys`) is carried over only when the file was trained on ``classes``, the
+    same names in the same order; otherwise it keeps its fresh initialisation. ``exclude``: glob patterns of
+    further keys to leave out (e.g. ``temporal.*``); each must match a key of the model. Read with the safe loader
+    (:func:`read_checkpoint`). Raises :class:`CheckpointError` when no tensor fits (another architecture) or a
+    tensor holds NaN or Inf.
+    """
+    path = Path(path).expanduser()
+    own = model.state_dict()
+    for pattern in exclude:
+        if not any(fnmatch.fnmatchcase(k, pattern) for k in own):
+            raise ValueError(f"init_exclude pattern {pattern!r} matches no tensor of the {type(model).__name__} "
+                             f"(its keys look like {', '.join(list(own)[:3])}, ...)")
+    state, file_classes = _file_state(read_checkpoint(path, mmap=True), path)  # the optimizer's state not read
+    check_finite(state, path)
+    same_classes = classes is not None and file_classes is not None and tuple(classes) == file_classes
+    head = set() if same_classes else set(classifier_keys(model))
+    to_load: dict[str, torch.Tensor] = {}
+    classifier, excluded, new, mismatched = [], [], [], []
+    for key, target in own.items():
+        if any(fnmatch.fnmatchcase(key, p) for p in exclude):
+            excluded.append(key)
+        elif key in head:
+            classifier.append(key)
+        elif key not in state:
+            new.append(key)
+        elif state[key].shape != target.shape:
+            mismatched.append(f"{key}: file {tuple(state[key].shape)} vs model {tuple(target.shape)}")
+        else:
+            to_load[key] = state[key]
+    if not to_load:
+        raise CheckpointError(
+            f"{path}: none of its {len(state)} tensors fits this {type(model).__name__} (its keys look like "
+            f"{', '.join(list(state)[:3])}; the model's like {', '.join(list(own)[:3])}): a checkpoint of another "
+            "architecture?")
+    model.load_state_dict(to_load, strict=False)
+    return InitReport(path=str(path), loaded=len(to_load), total=len(own), classifier=classifier,
+                      excluded=excluded, new=new,
+                      mismatched=mismatched, unused=sum(k not in own for k in state), classes_match=same_classes)

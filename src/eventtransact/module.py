@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 
 import lightning as L
 import torch
@@ -11,6 +12,7 @@ from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
+from eventtransact.checkpoint import InitReport, init_from_checkpoint
 from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
@@ -81,6 +83,8 @@ class EventTransAct(L.LightningModule):
         grad_norm_every: int = 0,
         alpha_warmup_epochs: float = 0.0,
         test_shifts: list[list[int]] | None = None,
+        init_from: str | None = None,
+        init_exclude: list[str] | None = None,
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -96,7 +100,9 @@ class EventTransAct(L.LightningModule):
             raise ValueError("alpha > 0 needs a projection head: build the VTN with proj_dim (e.g. 128)")
         # test_shifts is a test protocol, not part of the trained model: kept out of the checkpoint's hyperparameters,
         # which LightningCLI reads back over the command line, so `test --ckpt_path ... --model.test_shifts=...` holds
-        self.save_hyperparameters(ignore=["model", "optimizer", "scheduler", "test_shifts"])
+        # so are the weights a fit started from (read once, at the fit's setup; the checkpoint holds the result)
+        self.save_hyperparameters(ignore=["model", "optimizer", "scheduler", "test_shifts", "init_from",
+                                          "init_exclude"])
         self.model = model
         self.alpha = alpha
         self.tau = tau
@@ -114,6 +120,11 @@ class EventTransAct(L.LightningModule):
         self.alpha_warmup_epochs = alpha_warmup_epochs
         self.test_shifts = None if test_shifts is None else check_shifts(test_shifts)
         self.grad_norm_every = grad_norm_every
+        if init_from is not None and not Path(init_from).expanduser().is_file():
+            raise FileNotFoundError(f"init_from: checkpoint not found: {Path(init_from).expanduser()}")
+        self.init_from = init_from
+        self.init_exclude = list(init_exclude or [])
+        self.init_report: InitReport | None = None
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
         self.val_acc = MulticlassAccuracy(n, average="micro")
@@ -133,6 +144,17 @@ class EventTransAct(L.LightningModule):
             checkpoint["vtn_config"] = dict(self.model.config)
         else:
             checkpoint["model_config"] = {"class": type(self.model).__name__, **self.model.config}
+        if self.init_report is not None:
+            checkpoint["init_from"] = self.init_report.as_dict()
+
+    def setup(self, stage: str) -> None:
+        """A fit with ``init_from`` loads those weights first (a resumed fit then restores its own over them)."""
+        if stage != "fit" or self.init_from is None or self.init_report is not None:
+            return
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        classes = list(getattr(dm, "classes", ()) or ()) or self.class_names or None
+        self.init_report = init_from_checkpoint(self.model, self.init_from, classes, self.init_exclude)
+        print(self.init_report, flush=True)
 
     def configure_callbacks(self) -> list[L.Callback]:
         """A VTN with ``frame_norm`` gets its statistics recomputed before validation and at each epoch's end."""
