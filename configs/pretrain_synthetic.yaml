@@ -2,10 +2,10 @@
 # embedded synthetic gestures, added after configs/synthetic.yaml (its data kept; cross-entropy alone, as in
 # configs/folder.yaml, with label smoothing, for 30 epochs):
 #   eventtransact fit --config configs/synthetic.yaml --config configs/pretrain_synthetic.yaml
-# Its spatial encoder is a starting point for a fit on a handful of your own recordings, in place of random
-# weights (the classifier and the temporal part are not carried over):
+# A starting point for a fit on a handful of your own recordings, in place of random weights: everything but the
+# classifier (the encoder, the temporal part, the head's hidden layer) is carried over:
 #   eventtransact fit --config configs/folder.yaml --data.root PATH \
-#       --model.model.init_args.pretrained_path=runs/pretrain_synthetic/version_0/checkpoints/last.ckpt
+#       --model.init_from=runs/pretrain_synthetic/version_0/checkpoints/last.ckpt
 # Nothing is downloaded: the gestures are simulated on first use.
 trainer:
   max_epochs: 30

@@ -103,15 +103,24 @@ def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> N
 
 
 def test_the_pretraining_config_trains_the_folder_configs_vtn_on_the_synthetic_gestures(tmp_path) -> None:
-    """configs/pretrain_synthetic.yaml after configs/synthetic.yaml: the VTN of configs/folder.yaml (so that
-    ``--model.init_from`` carries every tensor but the classifier over), its frame size, the synthetic data kept."""
+    """configs/pretrain_synthetic.yaml after configs/synthetic.yaml: the VTN of configs/folder.yaml, every argument
+    as that config sets it (so that ``--model.init_from`` carries every tensor but the classifier over), its frame
+    size and clip length, the synthetic data kept."""
+    import subprocess
+    import sys
+
     printed, synthetic = _composed("synthetic.yaml", "pretrain_synthetic.yaml", tmp_path)
-    folder = yaml.safe_load((ROOT / "configs" / "folder.yaml").read_text())
-    vtn = printed["model"]["model"]
-    assert vtn["class_path"] == folder["model"]["model"]["class_path"] == "eventtransact.models.VTN"
-    assert vtn["init_args"] == {**vtn["init_args"], **folder["model"]["model"]["init_args"]}
-    frames = printed["data"]["init_args"]["frames"]
-    assert frames["img_size"] == folder["data"]["init_args"]["frames"]["img_size"]
-    assert frames["n_frames"] == folder["data"]["init_args"]["frames"]["n_frames"]
+    proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", str(ROOT / "configs" / "folder.yaml"),
+                           f"--data.init_args.root={tmp_path}", "--print_config"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    folder = yaml.safe_load(proc.stdout)
+    vtn, want = printed["model"]["model"], folder["model"]["model"]
+    assert vtn["class_path"] == want["class_path"] == "eventtransact.models.VTN"
+    linked = {"num_classes"}  # from the data module: 7 gestures here, 3 classes there
+    assert {k: v for k, v in vtn["init_args"].items() if k not in linked} == \
+        {k: v for k, v in want["init_args"].items() if k not in linked}
+    frames, want_frames = printed["data"]["init_args"]["frames"], folder["data"]["init_args"]["frames"]
+    assert (frames["img_size"], frames["n_frames"]) == (want_frames["img_size"], want_frames["n_frames"])
     assert printed["data"]["class_path"] == synthetic["data"]["class_path"]
     assert printed["model"]["alpha"] == folder["model"]["alpha"] == 0.0

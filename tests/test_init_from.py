@@ -33,8 +33,17 @@ def _same(a: torch.nn.Module, b: torch.nn.Module, keys: list[str]) -> bool:
 
 def test_classifier_keys_name_the_layer_that_gives_the_logits() -> None:
     assert classifier_keys(_vtn(num_classes=5)) == ["head.fc2.weight", "head.fc2.bias"]
-    r3d = VideoClassifier("r3d_18", num_classes=4, num_frames=2, img_size=16)
-    assert classifier_keys(r3d) == ["net.model.fc.weight", "net.model.fc.bias"]
+    torch.manual_seed(0)  # a projection head as wide as the classes is not taken for the classifier
+    vtn = VTN("event_cnn_s", num_classes=8, img_size=16, num_frames=4, temporal_depth=1, temporal_heads=2,
+              attention_window=None, head_hidden=16, proj_dim=8)
+    assert classifier_keys(vtn) == ["head.fc2.weight", "head.fc2.bias"]
+    for arch, layer in (("r3d_18", "fc"), ("r2plus1d_18", "fc"), ("s3d", "classifier.1"), ("swin3d_t", "head")):
+        model = VideoClassifier(arch, num_classes=4, num_frames=8, img_size=32)
+        keys = classifier_keys(model)
+        assert keys == [f"net.model.{layer}.weight", f"net.model.{layer}.bias"], arch
+        assert model.state_dict()[keys[0]].shape[0] == 4  # its outputs are the classes
+    with pytest.raises(ValueError, match="does not name its classifier"):
+        classifier_keys(torch.nn.Linear(2, 3))
 
 
 def test_the_same_classes_carry_over_every_tensor(tmp_path: Path) -> None:
@@ -50,6 +59,7 @@ def test_the_same_classes_carry_over_every_tensor(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("classes", "file_classes"), [
     (["a", "b", "c"], ["c", "b", "a"]),  # the same names in another order
     (["a", "b", "c"], None),  # the file does not say which classes it learnt
+    (None, ["a", "b", "c"]),  # the new model's classes are not known
 ])
 def test_other_classes_leave_the_classifier_fresh(tmp_path: Path, classes, file_classes) -> None:
     source, target = _vtn(seed=0), _vtn(seed=1)
@@ -60,7 +70,8 @@ def test_other_classes_leave_the_classifier_fresh(tmp_path: Path, classes, file_
     rest = [k for k in fresh if k not in head]
     assert _same(source, target, rest)
     assert all(torch.equal(target.state_dict()[k], fresh[k]) for k in head)
-    assert "the classifier left out" in str(report)
+    why = "the file records no classes" if file_classes is None else "trained on other classes"
+    assert f"the classifier left out ({why})" in str(report)
 
 
 def test_another_number_of_classes_and_excluded_keys(tmp_path: Path) -> None:
@@ -89,8 +100,13 @@ def test_a_tensor_of_another_shape_is_reported_not_loaded(tmp_path: Path) -> Non
 def test_refused_files(tmp_path: Path) -> None:
     target = _vtn()
     r3d = VideoClassifier("r3d_18", num_classes=3, num_frames=2, img_size=16)
-    with pytest.raises(CheckpointError, match="none of its .* tensors fits this VTN"):
+    with pytest.raises(CheckpointError, match=r"only 0 % of the VTN's parameters fit it \(0 of"):
         init_from_checkpoint(target, _save(tmp_path / "r3d.ckpt", r3d, ["a", "b", "c"]), ["a", "b", "c"])
+    torch.manual_seed(0)  # another encoder: a few small tensors of the heads match by name and shape, no more
+    other = VTN("resnet10t", num_classes=3, img_size=16, num_frames=4, temporal_depth=1, temporal_heads=2,
+                attention_window=None, head_hidden=16)
+    with pytest.raises(CheckpointError, match="a checkpoint of another architecture"):
+        init_from_checkpoint(target, _save(tmp_path / "other.ckpt", other, ["a", "b", "c"]), ["a", "b", "c"])
     bad = _vtn(seed=2)
     with torch.no_grad():
         bad.head.fc1.weight[0, 0] = float("nan")
@@ -100,16 +116,22 @@ def test_refused_files(tmp_path: Path) -> None:
         init_from_checkpoint(target, tmp_path / "r3d.ckpt", None, exclude=["tempral.*"])
     with pytest.raises(FileNotFoundError):
         init_from_checkpoint(target, tmp_path / "missing.ckpt", None)
-    torch.save({"optimizer": {"lr": 1.0}}, tmp_path / "other.ckpt")
-    with pytest.raises(CheckpointError, match="neither a checkpoint"):
-        init_from_checkpoint(target, tmp_path / "other.ckpt", None)
+    torch.save({"optimizer": {"lr": 1.0}}, tmp_path / "opt.ckpt")
+    with pytest.raises(CheckpointError, match="neither a checkpoint .* holds no tensors"):
+        init_from_checkpoint(target, tmp_path / "opt.ckpt", None)
 
 
-def test_a_plain_state_dict_is_read_too(tmp_path: Path) -> None:
+@pytest.mark.parametrize("wrap", [
+    lambda sd: sd,  # the model's state dict
+    lambda sd: {f"model.{k}": v for k, v in sd.items()},  # the Lightning module's
+    lambda sd: {"state_dict": sd, "epoch": 1},  # under 'state_dict', no prefix
+])
+def test_a_plain_state_dict_is_read_too(tmp_path: Path, wrap) -> None:
     source, target = _vtn(seed=0), _vtn(seed=1)
-    torch.save(source.state_dict(), tmp_path / "weights.pt")
+    torch.save(wrap(source.state_dict()), tmp_path / "weights.pt")
     report = init_from_checkpoint(target, tmp_path / "weights.pt", ["a", "b", "c"])
-    assert report.classifier and report.loaded == report.total - 2
+    assert report.classifier and report.loaded == report.total - 2 and report.file_classes is None
+    assert _same(source, target, [k for k in target.state_dict() if not k.startswith("head.fc2.")])
 
 
 def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthetic_config, tiny_overrides, capsys):
@@ -132,18 +154,47 @@ def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthet
     start = read_checkpoint(copy)["state_dict"]
     assert all(torch.equal(v, start[f"model.{k}"]) for k, v in second.model.model.named_parameters())
     saved = read_checkpoint(second.trainer.checkpoint_callback.last_model_path)
-    assert saved["init_from"]["path"] == str(copy) and saved["init_from"]["loaded"] == total
+    assert saved["init_from"]["path"] == str(copy.resolve()) and saved["init_from"]["loaded"] == total
     assert "init_from" not in saved["hyper_parameters"]
-    copy.unlink()  # a test of the new checkpoint does not need the file it started from
+    copy.unlink()  # a test of the new checkpoint does not need the file it started from, even when named again
     tested = run_lightning_cli(["test", "--config", str(synthetic_config), *tiny_overrides(tmp_path),
                                 f"--ckpt_path={second.trainer.checkpoint_callback.last_model_path}",
-                                "--trainer.limit_test_batches=1"])
-    assert tested.model.init_from is None
+                                f"--model.init_from={copy}", "--trainer.limit_test_batches=1"])
+    assert tested.model.init_report is not None and tested.model.init_report.path == str(copy.resolve())
+
+
+def test_a_resumed_fit_keeps_its_own_weights_and_the_record(tmp_path, synthetic_config, tiny_overrides, capsys):
+    """``fit --ckpt_path`` with ``init_from`` (as the printed resume command has it) restores the run's own weights,
+    reads nothing else and keeps the first fit's record."""
+    from eventtransact.lightning_cli import run_lightning_cli
+
+    args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--checkpoint.monitor=null",
+            "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1", "--trainer.max_epochs=1"]
+    start = Path(run_lightning_cli(args).trainer.checkpoint_callback.last_model_path)
+    other = Path(run_lightning_cli([*args, "--seed_everything=1"]).trainer.checkpoint_callback.last_model_path)
+    frozen = [*args, "--model.optimizer.init_args.lr=0"]
+    run = Path(run_lightning_cli([*frozen, f"--model.init_from={start}"]).trainer.checkpoint_callback.last_model_path)
+    capsys.readouterr()
+    resumed = run_lightning_cli([*frozen, f"--model.init_from={other}", f"--ckpt_path={run}",
+                                 "--trainer.max_epochs=2"])
+    assert "initialised from" not in capsys.readouterr().out
+    first = read_checkpoint(start)["state_dict"]
+    assert all(torch.equal(v, first[f"model.{k}"]) for k, v in resumed.model.model.named_parameters())
+    saved = read_checkpoint(resumed.trainer.checkpoint_callback.last_model_path)
+    assert saved["epoch"] == 1 and saved["init_from"]["path"] == str(start.resolve())
 
 
 def test_a_missing_init_from_fails_before_the_fit(tmp_path, synthetic_config, tiny_overrides) -> None:
     from eventtransact.lightning_cli import run_lightning_cli
 
-    with pytest.raises(FileNotFoundError, match="init_from: checkpoint not found: .*nowhere.ckpt"):
+    with pytest.raises(FileNotFoundError, match="model.init_from: checkpoint not found: .*nowhere.ckpt"):
         run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path),
                            f"--model.init_from={tmp_path / 'nowhere.ckpt'}", "--trainer.fast_dev_run=true"])
+
+
+def test_an_exclude_pattern_that_matches_nothing_fails_when_the_module_is_built() -> None:
+    from eventtransact.module import EventTransAct
+
+    with pytest.raises(ValueError, match="init_exclude pattern 'tempral.\\*' matches no tensor of the VTN"):
+        EventTransAct(_vtn(), alpha=0.0, init_exclude=["tempral.*"])
+    assert EventTransAct(_vtn(), alpha=0.0, init_exclude=["temporal.*"]).init_exclude == ["temporal.*"]

@@ -193,23 +193,25 @@ class InitReport:
     path: str
     loaded: int
     total: int
-    classifier: list[str] = field(default_factory=list)  # left out: the file was trained on other classes
+    classifier: list[str] = field(default_factory=list)  # left out: see ``file_classes``
     excluded: list[str] = field(default_factory=list)  # left out: matched by ``exclude``
     new: list[str] = field(default_factory=list)  # in the model, not in the file
     mismatched: list[str] = field(default_factory=list)  # "name: file (..) vs model (..)"
     unused: int = 0  # tensors of the file the model has no place for
-    classes_match: bool = False  # the file was trained on the same classes, in the same order
+    file_classes: list[str] | None = None  # the classes the file was trained on (None: it does not say)
+    classes_match: bool = False  # ... the new model's, in the same order: the classifier is carried over
 
     def __str__(self) -> str:
         def some(keys: list[str]) -> str:
             return ", ".join(keys[:4]) + (f", ... ({len(keys)})" if len(keys) > 4 else "")
 
+        why = "the file records no classes" if self.file_classes is None else "trained on other classes"
         parts = [f"initialised from {self.path}: {self.loaded} of {self.total} tensors loaded"]
         parts += [f"{what}: {some(keys)}" for what, keys in (
-            ("the classifier left out (trained on other classes)", self.classifier),
+            (f"the classifier left out ({why})", self.classifier),
             ("excluded", self.excluded), ("not in the file", self.new), ("another shape", self.mismatched)) if keys]
         if self.unused:
-            parts.append(f"{self.unused} tensors of the file unused")
+            parts.append(f"{self.unused} tensor(s) of the file unused")
         return "; ".join(parts)
 
     def as_dict(self) -> dict[str, Any]:
@@ -218,39 +220,44 @@ class InitReport:
 
 
 def classifier_keys(model: nn.Module) -> list[str]:
-    """The state-dict keys of the layer that gives ``model``'s logits: the last linear or convolution layer with
-    ``model.num_classes`` outputs (the VTN's ``head.fc2``, R3D-18's ``fc``, S3D's last convolution)."""
-    n = getattr(model, "num_classes", None)
-    last = None
-    for name, module in model.named_modules():
-        out = getattr(module, "out_features", None) if isinstance(module, nn.Linear) else (
-            getattr(module, "out_channels", None) if isinstance(module, (nn.Conv1d, nn.Conv2d, nn.Conv3d)) else None)
-        if out is not None and out == n:
-            last = name
-    if last is None:
-        return []
-    return [f"{last}.{k}" for k, _ in model.get_submodule(last).named_parameters(recurse=False)]
+    """The state-dict keys of the layer that gives ``model``'s logits (its ``classifier_name``: the VTN's
+    ``head.fc2``, R3D-18's ``net.model.fc``, S3D's ``net.model.classifier.1``)."""
+    name = getattr(model, "classifier_name", None)
+    if not isinstance(name, str):
+        raise ValueError(f"{type(model).__name__} does not name its classifier layer (classifier_name)")
+    return [f"{name}.{k}" for k, _ in model.get_submodule(name).named_parameters(recurse=False)]
+
+
+def check_exclude(model: nn.Module, exclude: Sequence[str]) -> None:
+    """Raise ``ValueError`` for a glob pattern of ``exclude`` that matches no key of ``model``'s state dict."""
+    own = list(model.state_dict())
+    for pattern in exclude:
+        if not any(fnmatch.fnmatchcase(k, pattern) for k in own):
+            raise ValueError(f"init_exclude pattern {pattern!r} matches no tensor of the {type(model).__name__} "
+                             f"(its keys look like {', '.join(own[:3])}, ...)")
 
 
 def _file_state(ckpt: dict[str, Any], path: Path) -> tuple[dict[str, torch.Tensor], tuple[str, ...] | None]:
-    """The model's tensors in a checkpoint of ``eventtransact fit`` (``state_dict``, ``model.`` stripped) or in a
-    plain state dict, and the classes it was trained on (None: not recorded)."""
-    if isinstance(ckpt.get("state_dict"), dict):
-        full = ckpt["state_dict"]
-        state = {k.removeprefix("model."): v for k, v in full.items() if k.startswith("model.") and torch.is_tensor(v)}
-        if not state:
-            raise CheckpointError(f"{path}: checkpoint['state_dict'] holds no 'model.*' weights")
-    elif ckpt and all(torch.is_tensor(v) for v in ckpt.values()):
-        state = dict(ckpt)
-    else:
-        raise CheckpointError(f"{path}: neither a checkpoint of `eventtransact fit` (no 'state_dict' entry) nor a "
-                              "state dict of tensors")
+    """The model's tensors in a checkpoint of ``eventtransact fit`` (``state_dict``) or in a plain state dict,
+    a ``model.`` prefix on every key stripped, and the classes it was trained on (None: not recorded)."""
+    tensors = ckpt["state_dict"] if isinstance(ckpt.get("state_dict"), dict) else ckpt
+    state = {k: v for k, v in tensors.items() if isinstance(k, str) and torch.is_tensor(v)}
+    if not state:
+        raise CheckpointError(f"{path}: neither a checkpoint of `eventtransact fit` nor a state dict: it holds no "
+                              "tensors" + (" under 'state_dict'" if tensors is not ckpt else ""))
+    if all(k.startswith("model.") for k in state):
+        state = {k.removeprefix("model."): v for k, v in state.items()}
     try:
         dm_state = ckpt[_datamodule_state_key(ckpt, path)]
         classes = tuple(str(c) for c in dm_state["classes"])
     except (CheckpointError, KeyError, TypeError):
         classes = None
     return state, classes
+
+
+#: The share of a model's parameters (by count, the classifier and excluded tensors aside) that must come from
+#: the file: less is taken for a checkpoint of another architecture whose small tensors match by chance.
+MIN_LOADED_SHARE = 0.5
 
 
 def init_from_checkpoint(model: nn.Module, path: str | Path, classes: Sequence[str] | None = None,
@@ -260,18 +267,15 @@ def init_from_checkpoint(model: nn.Module, path: str | Path, classes: Sequence[s
 
     The classifier (:func:`classifier_keys`) is carried over only when the file was trained on ``classes``, the
     same names in the same order; otherwise it keeps its fresh initialisation. ``exclude``: glob patterns of
-    further keys to leave out (e.g. ``temporal.*``); each must match a key of the model. Read with the safe loader
-    (:func:`read_checkpoint`). Raises :class:`CheckpointError` when no tensor fits (another architecture) or a
-    tensor holds NaN or Inf.
+    further keys to leave out (``temporal.*``: a whole module, its batch-norm statistics too); each must match a
+    key of the model. Read with the safe loader (:func:`read_checkpoint`). Raises :class:`CheckpointError` when
+    less than :data:`MIN_LOADED_SHARE` of the parameters that could be loaded fit (another architecture) or a
+    tensor to load holds NaN or Inf.
     """
-    path = Path(path).expanduser()
+    path = Path(path).expanduser().resolve()
+    check_exclude(model, exclude)
     own = model.state_dict()
-    for pattern in exclude:
-        if not any(fnmatch.fnmatchcase(k, pattern) for k in own):
-            raise ValueError(f"init_exclude pattern {pattern!r} matches no tensor of the {type(model).__name__} "
-                             f"(its keys look like {', '.join(list(own)[:3])}, ...)")
     state, file_classes = _file_state(read_checkpoint(path, mmap=True), path)  # the optimizer's state not read
-    check_finite(state, path)
     same_classes = classes is not None and file_classes is not None and tuple(classes) == file_classes
     head = set() if same_classes else set(classifier_keys(model))
     to_load: dict[str, torch.Tensor] = {}
@@ -287,12 +291,16 @@ def init_from_checkpoint(model: nn.Module, path: str | Path, classes: Sequence[s
             mismatched.append(f"{key}: file {tuple(state[key].shape)} vs model {tuple(target.shape)}")
         else:
             to_load[key] = state[key]
-    if not to_load:
+    params = {k: p.numel() for k, p in model.named_parameters() if k not in head and k not in excluded}
+    share = sum(n for k, n in params.items() if k in to_load) / max(1, sum(params.values()))
+    if share < MIN_LOADED_SHARE:
         raise CheckpointError(
-            f"{path}: none of its {len(state)} tensors fits this {type(model).__name__} (its keys look like "
-            f"{', '.join(list(state)[:3])}; the model's like {', '.join(list(own)[:3])}): a checkpoint of another "
-            "architecture?")
+            f"{path}: only {100 * share:.0f} % of the {type(model).__name__}'s parameters fit it ({len(to_load)} of "
+            f"{len(own)} tensors; {len(new)} not in the file, {len(mismatched)} of another shape; the file's keys look "
+            f"like {', '.join(list(state)[:3])}): a checkpoint of another architecture? (init_exclude leaves parts "
+            "out on purpose)")
+    check_finite(to_load, path)
     model.load_state_dict(to_load, strict=False)
-    return InitReport(path=str(path), loaded=len(to_load), total=len(own), classifier=classifier,
-                      excluded=excluded, new=new,
-                      mismatched=mismatched, unused=sum(k not in own for k in state), classes_match=same_classes)
+    return InitReport(path=str(path), loaded=len(to_load), total=len(own), classifier=classifier, excluded=excluded,
+                      new=new, mismatched=mismatched, unused=sum(k not in own for k in state),
+                      file_classes=None if file_classes is None else list(file_classes), classes_match=same_classes)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from pathlib import Path
+from dataclasses import fields
 
 import lightning as L
 import torch
@@ -12,7 +12,7 @@ from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
-from eventtransact.checkpoint import InitReport, init_from_checkpoint
+from eventtransact.checkpoint import InitReport, check_exclude, init_from_checkpoint
 from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
@@ -66,6 +66,12 @@ class EventTransAct(L.LightningModule):
             the clip itself), and the class probabilities are averaged over the offsets and clips
             (:func:`~eventtransact.inference.shifted_views`). ``None``: each clip once. Validation, streaming
             and exported models read each clip once.
+        init_from: a trained checkpoint (of ``eventtransact fit``, or a state dict) to start a new fit from: every
+            tensor whose name and shape match is loaded before the first step, the classifier only when the file
+            was trained on the same classes in the same order (:func:`~eventtransact.checkpoint.init_from_checkpoint`);
+            the report is printed and stored in the new checkpoints (``init_from``). A resumed fit
+            (``--ckpt_path``) keeps its own weights and does not read it. ``None``: fresh weights.
+        init_exclude: glob patterns of the model's keys not to take from ``init_from`` (``["temporal.*"]``).
     """
 
     def __init__(
@@ -120,11 +126,11 @@ class EventTransAct(L.LightningModule):
         self.alpha_warmup_epochs = alpha_warmup_epochs
         self.test_shifts = None if test_shifts is None else check_shifts(test_shifts)
         self.grad_norm_every = grad_norm_every
-        if init_from is not None and not Path(init_from).expanduser().is_file():
-            raise FileNotFoundError(f"init_from: checkpoint not found: {Path(init_from).expanduser()}")
         self.init_from = init_from
         self.init_exclude = list(init_exclude or [])
+        check_exclude(model, self.init_exclude)  # a typo fails here, not after the data is prepared
         self.init_report: InitReport | None = None
+        self._restored = False  # set when a checkpoint's state is loaded (a resumed fit, a test)
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
         self.val_acc = MulticlassAccuracy(n, average="micro")
@@ -147,14 +153,24 @@ class EventTransAct(L.LightningModule):
         if self.init_report is not None:
             checkpoint["init_from"] = self.init_report.as_dict()
 
-    def setup(self, stage: str) -> None:
-        """A fit with ``init_from`` loads those weights first (a resumed fit then restores its own over them)."""
-        if stage != "fit" or self.init_from is None or self.init_report is not None:
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        """A resumed fit keeps the record of the weights its first fit started from."""
+        self._restored = True
+        record = checkpoint.get("init_from")
+        if isinstance(record, dict):
+            known = {f.name for f in fields(InitReport)}
+            self.init_report = InitReport(**{k: v for k, v in record.items() if k in known})
+
+    def on_fit_start(self) -> None:
+        """A new fit with ``init_from`` starts from those weights (after the trainer's restore: a resumed fit has
+        restored its own, and reads nothing)."""
+        if self.init_from is None or self._restored:
             return
-        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        dm = getattr(self.trainer, "datamodule", None)
         classes = list(getattr(dm, "classes", ()) or ()) or self.class_names or None
         self.init_report = init_from_checkpoint(self.model, self.init_from, classes, self.init_exclude)
-        print(self.init_report, flush=True)
+        if self.trainer.is_global_zero:
+            print(self.init_report, flush=True)
 
     def configure_callbacks(self) -> list[L.Callback]:
         """A VTN with ``frame_norm`` gets its statistics recomputed before validation and at each epoch's end."""

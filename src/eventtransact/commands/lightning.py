@@ -103,11 +103,15 @@ class EventTransActCLI(LightningCLI):
             self.trainer.callbacks.append(PredictionsCSV())
 
     def before_instantiate_classes(self) -> None:
-        """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``."""
+        """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``; a new fit's
+        ``model.init_from`` must exist (checked before any data is prepared)."""
         if self.subcommand != "fit":
             return
         config = self.config[self.subcommand]
         ckpt = config.get("ckpt_path")
+        start = (config.get("model") or {}).get("init_from")
+        if start and not ckpt and not Path(start).expanduser().is_file():
+            raise FileNotFoundError(f"model.init_from: checkpoint not found: {Path(start).expanduser()}")
         logger = config.trainer.get("logger")
         if not ckpt or not hasattr(logger, "get") or logger.get("init_args") is None:
             return

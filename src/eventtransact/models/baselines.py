@@ -136,6 +136,9 @@ def build_baseline(name: str, num_classes: int, in_chans: int = 2) -> VideoBasel
     return VideoBaseline(model, name, num_classes, in_chans)
 
 
+#: The layer of each baseline that gives the logits (in the torchvision model).
+CLASSIFIERS = {"r3d_18": "fc", "r2plus1d_18": "fc", "s3d": "classifier.1", "swin3d_t": "head", "swin3d_b": "head"}
+
 #: The smallest clip each baseline takes: (frames, pixels); see :func:`build_baseline`.
 MIN_INPUT = {"r3d_18": (1, 16), "r2plus1d_18": (1, 16), "s3d": (6, 32), "swin3d_t": (2, 16), "swin3d_b": (2, 16)}
 
@@ -175,6 +178,8 @@ class VideoClassifier(nn.Module):
             raise ValueError(f"{arch} needs clips of at least {frames} frames of {pixels}x{pixels} pixels, "
                              f"got {num_frames} frames of {img_size}x{img_size}")
         self.net = build_baseline(arch, num_classes, in_chans)
+        #: The submodule that gives the logits (left fresh when a fit starts from a model of other classes).
+        self.classifier_name = f"net.model.{CLASSIFIERS[arch]}"
         self.num_classes = num_classes
         self.num_frames = num_frames
         self.img_size = img_size

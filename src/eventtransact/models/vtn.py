@@ -477,6 +477,9 @@ class VTN(nn.Module):
             the standardised embeddings.
     """
 
+    #: The submodule that gives the logits (left fresh when a fit starts from a model of other classes).
+    classifier_name = "head.fc2"
+
     def __init__(
         self,
         backbone: str = "vit_base_patch16_224",
