@@ -477,9 +477,10 @@ def _mean_sd_pct(values: list[float]) -> str:
     return f"{100 * mean:.1f} ± {100 * sd:.1f}"
 
 
-def dvs128_variant(name: str, label: str) -> str | None:
-    """A variant's LORO run (results ``name``), fold by fold against ``dvs128_loro`` (the same folds and seeds)."""
-    text, d, base = _against(name, "dvs128_loro")
+def dvs128_variant(name: str, label: str, against: str = "dvs128_loro", base_label: str = "config") -> str | None:
+    """A variant's LORO run (results ``name``), fold by fold against ``against`` (the same folds and seeds; its runs
+    called ``base_label``)."""
+    text, d, base = _against(name, against)
     if base is None:
         return text
     from ablation import paired_difference
@@ -490,16 +491,18 @@ def dvs128_variant(name: str, label: str) -> str | None:
     if len(keys) < 2:
         return text
     seeds = sorted({k[0] for k in keys})
-    lines = ["", "Fold by fold against the config as it is (`dvs128_loro`, the same folds and seeds):", ""]
+    what = "the config as it is" if base_label == "config" else f"`{base_label}`"
+    lines = ["", f"Fold by fold against {what} (`{against}`, the same folds and seeds):", ""]
     if len(seeds) <= 2:  # every run
-        lines += [f"| seed | fold | config: window acc % | {label}: window acc % | config: recording | {label}: recording |",
+        lines += [f"| seed | fold | {base_label}: window acc % | {label}: window acc % | {base_label}: recording | "
+                  f"{label}: recording |",
                   "|---|---|---|---|---|---|"]
         for k in keys:
             lines.append(f"| {k[0]} | {k[1]} | {100 * old[k]['test_acc']:.1f} | {100 * new[k]['test_acc']:.1f} | "
                          f"{'right' if old[k]['rec_acc'] > 0.5 else 'wrong'} | "
                          f"{'right' if new[k]['rec_acc'] > 0.5 else 'wrong'} |")
     else:  # a fold's runs summarised over its seeds
-        lines += [f"| fold | seeds | config: window acc % | {label}: window acc % | config: recording right | "
+        lines += [f"| fold | seeds | {base_label}: window acc % | {label}: window acc % | {base_label}: recording right | "
                   f"{label}: recording right |", "|---|---|---|---|---|---|"]
         for fold in sorted({k[1] for k in keys}):
             ks = [k for k in keys if k[1] == fold]
@@ -508,7 +511,7 @@ def dvs128_variant(name: str, label: str) -> str | None:
                          f"{_mean_sd_pct([new[k]['test_acc'] for k in ks])} | {right[0]} of {len(ks)} | "
                          f"{right[1]} of {len(ks)} |")
     p = paired_difference([old[k]["test_acc"] for k in keys], [new[k]["test_acc"] for k in keys])
-    lines += ["", f"Window accuracy, {label} minus config: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
+    lines += ["", f"Window accuracy, {label} minus {base_label}: {100 * p['mean']:+.1f} points [{100 * p['ci95'][0]:+.1f}, "
               f"{100 * p['ci95'][1]:+.1f}] (95 % t interval over {len(keys)} folds"
               + (f" of {len(seeds)} seeds, each (seed, fold) a pair" if len(seeds) > 1 else ", one seed") + ")."]
     if len(seeds) > 1:
@@ -626,6 +629,8 @@ GLANCE_ROWS = (
      "dvs128_loro", "config", 0.90, 900),
     ("`configs/folder_r3d.yaml` (R3D-18 at 32x32)", "DVS128, 8 recordings, leave-one-recording-out (windows)",
      "dvs128_loro_r3d", "r3d_32", 0.90, 900),
+    ("`configs/folder.yaml` started from `configs/pretrain_synthetic.yaml` (`--model.init_from`)",
+     "DVS128, 8 recordings, leave-one-recording-out (windows)", "dvs128_loro_init", "synthetic_init", 0.90, 900),
     ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
      "epochs50", 0.97, 900),
     ("R3D-18 at the same recipe, two fits sharing the CPU", "N-MNIST ids 801-1000 (trained on 1-800)",
@@ -753,6 +758,8 @@ def main() -> None:
               ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
               ("DVS128-TSM", lambda: dvs128_variant("dvs128_loro_tsm", "tsm")),
               ("DVS128-INIT", lambda: dvs128_variant("dvs128_loro_init", "synthetic_init")),
+              ("DVS128-WALKING-INIT", lambda: dvs128_variant("dvs128_walking_r3d_init", "r3d_32_init",
+                                                             against="dvs128_loro_r3d", base_label="r3d_32")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),
