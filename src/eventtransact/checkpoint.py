@@ -291,7 +291,8 @@ def init_from_checkpoint(model: nn.Module, path: str | Path, classes: Sequence[s
             mismatched.append(f"{key}: file {tuple(state[key].shape)} vs model {tuple(target.shape)}")
         else:
             to_load[key] = state[key]
-    params = {k: p.numel() for k, p in model.named_parameters() if k not in head and k not in excluded}
+    left_out = set(classifier) | set(excluded)
+    params = {k: p.numel() for k, p in model.named_parameters() if k not in left_out}
     share = sum(n for k, n in params.items() if k in to_load) / max(1, sum(params.values()))
     if share < MIN_LOADED_SHARE:
         raise CheckpointError(

@@ -106,7 +106,7 @@ class EventTransAct(L.LightningModule):
             raise ValueError("alpha > 0 needs a projection head: build the VTN with proj_dim (e.g. 128)")
         # test_shifts is a test protocol, not part of the trained model: kept out of the checkpoint's hyperparameters,
         # which LightningCLI reads back over the command line, so `test --ckpt_path ... --model.test_shifts=...` holds
-        # so are the weights a fit started from (read once, at the fit's setup; the checkpoint holds the result)
+        # so are the weights a fit started from (read once, when a new fit starts; its checkpoints hold the record)
         self.save_hyperparameters(ignore=["model", "optimizer", "scheduler", "test_shifts", "init_from",
                                           "init_exclude"])
         self.model = model
@@ -166,9 +166,7 @@ class EventTransAct(L.LightningModule):
         restored its own, and reads nothing)."""
         if self.init_from is None or self._restored:
             return
-        dm = getattr(self.trainer, "datamodule", None)
-        classes = list(getattr(dm, "classes", ()) or ()) or self.class_names or None
-        self.init_report = init_from_checkpoint(self.model, self.init_from, classes, self.init_exclude)
+        self.init_report = init_from_checkpoint(self.model, self.init_from, self._class_names(), self.init_exclude)
         if self.trainer.is_global_zero:
             print(self.init_report, flush=True)
 
