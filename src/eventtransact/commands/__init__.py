@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                "online recognition on an event stream (JSON lines)"),
     "export": ("eventtransact.commands.export:main", "export --ckpt_path CKPT --format onnx|torchscript --output FILE",
                "export a trained model for deployment"),
+    "simulate": ("eventtransact.commands.simulate:main", "simulate VIDEO --out DIR",
+                 "events a DVS would record watching a video, written as recordings"),
     "cache": ("eventtransact.commands.cache:main", "cache --config CFG",
               "decode a data set's recordings into the on-disk cache ahead of training"),
     "download": ("eventtransact.commands.download:main", "download dvs-gesture --root PATH",

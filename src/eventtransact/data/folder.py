@@ -27,6 +27,8 @@ __all__ = ["EventFolderDataModule", "EVENT_SUFFIXES", "data_not_found", "seeded_
 #: File suffixes scanned for recordings (the formats ``read_events`` reads).
 EVENT_SUFFIXES = SUFFIXES  # the readers' registry
 CLASS_FROM = ("folder", "filename")
+#: Put before the relative paths of the extra training recordings (``extra_train_root``).
+EXTRA_PREFIX = "extra_train:"
 
 
 def _list_entries(value: str | Sequence[str] | None, what: str) -> list[str] | None:
@@ -81,6 +83,10 @@ class EventFolderDataModule(EventDataModule):
             ``stride`` (default: the length); ``None``: one sample per recording.
         test_all: every recording under ``root`` is the test set (train and val empty): test a trained
             model on a new folder with ``--data.root NEW --data.test_all=true``.
+        extra_train_root: a second folder, read with the same class rule, whose recordings join the
+            training split of every split and fold and are never validated or tested on (e.g. recordings
+            simulated from videos by ``eventtransact simulate``). It may lack classes; it must not lie inside
+            ``root`` or hold it. Not used with ``test_all``.
         sensor_size: (width, height) for every recording (passed to the reader). ``None``: the size the
             first recording's reader states; another stated size is an error naming both files.
             Sizes inferred from the events (formats that state none) take the largest.
@@ -110,6 +116,7 @@ class EventFolderDataModule(EventDataModule):
         folds: int | None = None,
         fold: int = 0,
         test_all: bool = False,
+        extra_train_root: str | None = None,
         sensor_size: tuple[int, int] | None = None,
         format: str | None = None,
         sort: bool = False,
@@ -154,6 +161,7 @@ class EventFolderDataModule(EventDataModule):
         self.sample_length_ms = sample_length_ms
         self.sample_stride_ms = sample_stride_ms
         self.test_all = test_all
+        self.extra_root = None if extra_train_root is None else Path(extra_train_root).expanduser()
         self._sensor_arg = None if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
         self.format = format
         self.sort = sort
@@ -206,59 +214,67 @@ class EventFolderDataModule(EventDataModule):
             )
             raise data_not_found(type(self).__name__, self.root, layout, "your own recordings (no public source)")
 
-    def _skip(self, path: Path) -> bool:
-        rel = path.relative_to(self.root)
+    def _skip(self, path: Path, root: Path | None = None) -> bool:
+        rel = path.relative_to(self.root if root is None else root)
         if any(part.startswith(".") for part in rel.parts):
             return True
         return self.cache_dir is not None and self.cache_dir in path.absolute().parents
 
-    def _files(self, folder: Path) -> list[Path]:
+    def _files(self, folder: Path, root: Path | None = None) -> list[Path]:
         return sorted(
             p for p in folder.rglob("*")
-            if p.suffix.lower() in EVENT_SUFFIXES and p.is_file() and not self._skip(p)
+            if p.suffix.lower() in EVENT_SUFFIXES and p.is_file() and not self._skip(p, root)
         )
 
-    def _class_dirs(self) -> list[str]:
-        return [p.name for p in self.root.iterdir() if p.is_dir() and not self._skip(p)]
+    def _class_dirs(self, root: Path | None = None) -> list[str]:
+        root = self.root if root is None else root
+        return [p.name for p in root.iterdir() if p.is_dir() and not self._skip(p, root)]
 
-    def _scan(self, classes: tuple[str, ...]) -> list[_Item]:
-        self._check_root()
+    def _scan(self, classes: tuple[str, ...], root: Path | None = None, prefix: str = "") -> list[_Item]:
+        """The recordings under ``root`` (default: the data folder) with their classes; ``prefix`` is put
+        before their relative paths (the extra training folder's recordings are named apart)."""
+        extra = root is not None
+        if not extra:
+            self._check_root()
+        root = self.root if root is None else root
         items = []
         if self.class_from == "folder":
-            loose = [p.name for p in self.root.iterdir() if p.is_file() and p.suffix.lower() in EVENT_SUFFIXES]
+            loose = [p.name for p in root.iterdir() if p.is_file() and p.suffix.lower() in EVENT_SUFFIXES]
             if loose:
                 raise ValueError(
-                    f"{self.root}: recordings directly in root ({', '.join(loose[:5])}) have no class folder; "
+                    f"{root}: recordings directly in root ({', '.join(loose[:5])}) have no class folder; "
                     "move them into root/<class_name>/ or use class_from: filename with class_patterns"
                 )
-            dirs = sorted(self._class_dirs())
+            dirs = sorted(self._class_dirs(root))
             unknown = [d for d in dirs if d not in classes]
             if unknown:
                 raise ValueError(
-                    f"{self.root}: class folder(s) {unknown} are not among the classes {list(classes)}; "
+                    f"{root}: class folder(s) {unknown} are not among the classes {list(classes)}; "
                     "pass the classes the model was trained on, or remove those folders"
                 )
             for d in dirs:
-                for p in self._files(self.root / d):
-                    items.append(_Item(p.relative_to(self.root).as_posix(), str(p), d))
+                for p in self._files(root / d, root):
+                    items.append(_Item(prefix + p.relative_to(root).as_posix(), str(p), d))
         else:
             patterns = {c: re.compile(p, re.IGNORECASE) for c, p in self.class_patterns.items()}
             unmatched = []
-            for p in self._files(self.root):
+            for p in self._files(root, root):
                 hits = [c for c, rx in patterns.items() if rx.search(p.name)]
                 if len(hits) > 1:
                     raise ValueError(f"{p}: the file name matches several classes {hits}; make class_patterns stricter")
                 if not hits:
                     unmatched.append(p.name)
                     continue
-                items.append(_Item(p.relative_to(self.root).as_posix(), str(p), hits[0]))
+                items.append(_Item(prefix + p.relative_to(root).as_posix(), str(p), hits[0]))
             if unmatched:
                 raise ValueError(
-                    f"{self.root}: {len(unmatched)} recording(s) match no class pattern, e.g. {unmatched[:5]}; "
+                    f"{root}: {len(unmatched)} recording(s) match no class pattern, e.g. {unmatched[:5]}; "
                     f"patterns: {self.class_patterns}"
                 )
         if not items:
-            raise ValueError(f"{self.root}: no recordings found (suffixes {', '.join(EVENT_SUFFIXES)})")
+            raise ValueError(f"{root}: no recordings found (suffixes {', '.join(EVENT_SUFFIXES)})")
+        if extra:
+            return items
         if len(classes) < 2:
             raise ValueError(f"{self.root}: only one class {list(classes)}; a classifier needs recordings of at "
                              "least 2 classes (one folder per class)")
@@ -311,9 +327,32 @@ class EventFolderDataModule(EventDataModule):
                 for s, v in self._index().items()}
 
     def _build_index(self) -> tuple[list[_Item], dict[str, list[_Item]]]:
-        """Scan the folder and split it (assigns nothing; :meth:`_index` keeps the result)."""
-        items = self._scan(self._find_classes())
-        return items, self._make_splits(items)
+        """Scan the folder and split it, then add the extra training recordings to the training split
+        (assigns nothing; :meth:`_index` keeps the result)."""
+        use_extra = self.extra_root is not None and not self.test_all
+        extra_root = self._check_extra_root() if use_extra else None
+        classes = self._find_classes()
+        items = self._scan(classes)
+        splits = self._make_splits(items)
+        if extra_root is None:
+            return items, splits
+        extra = self._scan(classes, extra_root, EXTRA_PREFIX)
+        counts = class_counts([classes.index(it.class_name) for it in extra], len(classes))
+        print(f"{type(self).__name__}: {len(extra)} extra training recording(s) from {self.extra_root} ("
+              + ", ".join(f"{c} {n}" for c, n in zip(classes, counts, strict=True)) + "), in training only")
+        return items + extra, {**splits, "train": splits["train"] + sorted(extra)}
+
+    def _check_extra_root(self) -> Path:
+        """The extra training folder: an existing folder neither inside the data folder nor holding it."""
+        extra = self.extra_root
+        self._check_root()
+        if extra is None or not extra.is_dir():
+            raise FileNotFoundError(f"extra_train_root: folder not found: {extra}")
+        a, b = extra.resolve(), self.root.resolve()
+        if a == b or b in a.parents or a in b.parents:
+            raise ValueError(f"extra_train_root {extra} overlaps the data folder {self.root}: its recordings "
+                             "would be split into validation and test as well; use a separate folder")
+        return extra
 
     def _index(self) -> dict[str, list[_Item]]:
         if self._splits is None:

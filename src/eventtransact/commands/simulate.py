@@ -1,0 +1,125 @@
+"""``eventtransact simulate``: events from a video (the ESIM-style simulator), written as recordings.
+
+Each crop of the video is resized to the sensor, simulated as one continuous stream and cut into
+recordings of ``--clip-s`` seconds every ``--stride-s``; each is an ``.npz`` (``events`` and
+``sensor_size``) that every reader of this package reads, named ``<prefix>_crop<i>_<start>s.npz``, so a
+``class_patterns`` entry (or a class folder) labels them. ``simulate.json`` beside them records the
+video, its md5, the crops, the simulator settings, the seeds and each file's event counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from eventtransact.commands import checks
+from eventtransact.commands.errors import UserError
+
+MANIFEST = "simulate.json"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="eventtransact simulate",
+        description="Simulate the events a DVS would record watching a video (per-pixel log-intensity "
+        "thresholds, interpolated timestamps, background noise and hot pixels) and write them as "
+        "recordings of fixed length, e.g. extra training recordings of a class.",
+        epilog="Example: eventtransact simulate street.avi --out sim/ --prefix walking_sim --crop 300 100 384 384 "
+        "--size 128 128 --clip-s 10. Reading a video needs the video extra (opencv-python-headless).",
+    )
+    p.add_argument("video", help="a video file OpenCV reads (AVI, MP4, ...)")
+    p.add_argument("--out", required=True, help="output folder (created; existing recordings of the same names "
+                   "are an error unless --overwrite)")
+    p.add_argument("--prefix", default="sim", help="file-name prefix of the recordings (default sim)")
+    p.add_argument("--crop", type=int, nargs=4, action="append", metavar=("X", "Y", "W", "H"),
+                   help="a rectangle of the video (repeat for several; default: the whole frame)")
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"),
+                   help="sensor width and height each crop is resized to (default: the crop's own size)")
+    p.add_argument("--clip-s", type=float, help="length of each recording in seconds (default: the whole video)")
+    p.add_argument("--stride-s", type=float, help="start of one recording to the next (default: --clip-s)")
+    p.add_argument("--fps", type=float, help="frame rate, overriding the one the file states")
+    p.add_argument("--max-frames", type=int, help="read at most this many frames")
+    p.add_argument("--seed", type=int, default=0, help="seed of crop 0; crop i uses seed + i (default 0)")
+    p.add_argument("--contrast-threshold", type=float, help="log-intensity step per event (default 0.2)")
+    p.add_argument("--noise-rate-hz", type=float, help="background events per pixel per second (default 0.3)")
+    p.add_argument("--overwrite", action="store_true", help="replace recordings of the same names")
+    return p
+
+
+def _md5(path: Path) -> str:
+    h = hashlib.md5()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _config(args: argparse.Namespace):
+    from eventtransact.events.simulate import DEFAULT_CONFIG, SimulatorConfig
+
+    changes = {k: v for k, v in (("contrast_threshold", args.contrast_threshold),
+                                 ("noise_rate_hz", args.noise_rate_hz)) if v is not None}
+    try:
+        return SimulatorConfig(**{**asdict(DEFAULT_CONFIG), **changes})
+    except ValueError as err:
+        raise UserError(str(err)) from err
+
+
+def main(argv: list[str]) -> int:
+    """``eventtransact simulate VIDEO --out DIR``."""
+    args = _parser().parse_args(argv)
+    checks.in_range("--clip-s", args.clip_s, 0, exclusive_low=True)
+    checks.in_range("--stride-s", args.stride_s, 0, exclusive_low=True)
+    checks.in_range("--fps", args.fps, 0, exclusive_low=True)
+    checks.in_range("--max-frames", args.max_frames, 2)
+    if args.stride_s is not None and args.clip_s is None:
+        raise UserError("--stride-s needs --clip-s")
+    if args.size is not None:
+        checks.in_range("--size", min(args.size), 1)
+    video = Path(args.video)
+    if not video.is_file():
+        raise UserError(f"video not found: {video}")
+    config = _config(args)
+    from eventtransact.events.video import Crop, cut_segments, read_video, simulate_video
+
+    crops = [Crop(*c) for c in args.crop] if args.crop else None
+    try:
+        parts = read_video(video, crops, None if args.size is None else tuple(args.size), fps=args.fps,
+                           max_frames=args.max_frames)
+    except (ValueError, FileNotFoundError) as err:
+        raise UserError(str(err)) from err
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i, part in enumerate(parts):
+        stream = simulate_video(part, seed=args.seed + i, config=config, source=f"{video.name} crop {i}")
+        duration_us = int(round((len(part.frames) - 1) * 1e6 / part.fps))
+        length = duration_us if args.clip_s is None else int(round(args.clip_s * 1e6))
+        stride = length if args.stride_s is None else int(round(args.stride_s * 1e6))
+        segments = cut_segments(stream, length, stride)
+        if not segments:
+            raise UserError(f"{video}: {duration_us / 1e6:g} s of video is shorter than --clip-s {args.clip_s:g}")
+        for t0, seg in segments:
+            name = f"{args.prefix}_crop{i}_{t0 / 1e6:06.1f}s.npz"
+            path = out / name
+            if path.exists() and not args.overwrite:
+                raise UserError(f"{path} exists; pass --overwrite to replace it")
+            np.savez(path, events=seg.events, sensor_size=np.array(seg.sensor_size, dtype=np.int64))
+            rows.append({"file": name, "crop": i, "start_s": t0 / 1e6, "events": len(seg)})
+        print(f"crop {i} {asdict(part.crop)} -> {part.frames.shape[2]}x{part.frames.shape[1]}: {len(stream):,} "
+              f"events in {duration_us / 1e6:.1f} s ({stream.meta['n_signal']:,} signal, {stream.meta['n_noise']:,} "
+              f"noise, {stream.meta['n_hot_pixel']:,} hot pixel), {len(segments)} recording(s)")
+    manifest = {
+        "video": str(video), "md5": _md5(video), "fps": parts[0].fps, "frames": len(parts[0].frames),
+        "frame_size": list(parts[0].frame_size), "crops": [asdict(p.crop) for p in parts],
+        "size": None if args.size is None else list(args.size), "clip_s": args.clip_s, "stride_s": args.stride_s,
+        "seed": args.seed, "config": asdict(config), "recordings": rows,
+    }
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+    print(f"wrote {len(rows)} recording(s) and {MANIFEST} to {out}")
+    return 0

@@ -1,0 +1,130 @@
+"""Videos as input of the simulator: decode (OpenCV), crop and resize to a sensor, cut into recordings.
+
+The simulator core (:func:`~eventtransact.events.simulate.video_to_events`) turns frames into events; this
+module supplies the frames of a video file and cuts the simulated stream of a long video into recordings
+of fixed length (the "video to events" route to more training data, Gehrig et al., CVPR 2020). OpenCV is
+the optional ``video`` extra and is imported only here, when a video is read.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from eventtransact.events.simulate import DEFAULT_CONFIG, SimulatorConfig, video_to_events
+from eventtransact.events.types import EventStream
+
+__all__ = ["Crop", "VideoFrames", "read_video", "cut_segments", "simulate_video"]
+
+
+@dataclass(frozen=True)
+class Crop:
+    """A rectangle of the video, in pixels: left ``x``, top ``y``, width ``w``, height ``h``."""
+
+    x: int
+    y: int
+    w: int
+    h: int
+
+    def check(self, width: int, height: int, source: str) -> None:
+        """The crop lies inside a ``width`` x ``height`` frame and is not empty."""
+        if self.w < 1 or self.h < 1 or self.x < 0 or self.y < 0:
+            raise ValueError(f"{source}: crop {self} must have x, y >= 0 and w, h >= 1")
+        if self.x + self.w > width or self.y + self.h > height:
+            raise ValueError(f"{source}: crop {self} reaches ({self.x + self.w}, {self.y + self.h}), outside the "
+                             f"{width}x{height} frames")
+
+
+@dataclass(frozen=True)
+class VideoFrames:
+    """Grey frames of one crop of a video: ``frames`` (T, H, W) uint8 at ``fps``; ``frame_size`` is the
+    video's (width, height) before cropping."""
+
+    frames: np.ndarray
+    fps: float
+    crop: Crop
+    frame_size: tuple[int, int]
+
+
+def _cv2():
+    try:
+        import cv2
+    except ImportError as err:
+        raise ImportError("reading a video needs OpenCV: pip install 'eventtransact[video]' "
+                          "(opencv-python-headless)") from err
+    return cv2
+
+
+def read_video(path: str | Path, crops: Sequence[Crop] | None = None, size: tuple[int, int] | None = None,
+               *, fps: float | None = None, max_frames: int | None = None) -> list[VideoFrames]:
+    """The grey frames of ``path``, one :class:`VideoFrames` per crop (``None``: the whole frame), each
+    resized to ``size`` (width, height; area averaging) when given.
+
+    ``fps`` overrides the rate the file states (required when it states none). Frames are converted one
+    at a time, so memory holds only the cropped, resized frames.
+    """
+    cv2 = _cv2()
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"video not found: {path}")
+    if size is not None and (size[0] < 1 or size[1] < 1):
+        raise ValueError(f"{path}: size must be (width, height) >= 1, got {size}")
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise ValueError(f"{path}: OpenCV cannot open this file as a video")
+        stated = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        rate = stated if fps is None else float(fps)
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"{path}: the file states no frame rate ({stated!r}); pass fps")
+        width, height = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        boxes = list(crops) if crops else [Crop(0, 0, width, height)]
+        for box in boxes:
+            box.check(width, height, str(path))
+        out: list[list[np.ndarray]] = [[] for _ in boxes]
+        while max_frames is None or len(out[0]) < max_frames:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            if frame.shape[1] != width or frame.shape[0] != height:
+                raise ValueError(f"{path}: frame {len(out[0])} is {frame.shape[1]}x{frame.shape[0]}, the file "
+                                 f"states {width}x{height}")
+            grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+            for box, frames in zip(boxes, out, strict=True):
+                part = grey[box.y:box.y + box.h, box.x:box.x + box.w]
+                frames.append(part if size is None else cv2.resize(part, size, interpolation=cv2.INTER_AREA))
+    finally:
+        cap.release()
+    if len(out[0]) < 2:
+        raise ValueError(f"{path}: {len(out[0])} frame(s) decoded; a video needs at least 2")
+    return [VideoFrames(np.stack(frames), rate, box, (width, height)) for box, frames in zip(boxes, out, strict=True)]
+
+
+def cut_segments(stream: EventStream, length_us: int, stride_us: int) -> list[tuple[int, EventStream]]:
+    """``stream`` cut into recordings ``[t0, t0 + length)`` every ``stride`` from its first frame time, each
+    with its times starting at 0: ``(t0, recording)`` pairs. Only whole segments are kept."""
+    if length_us <= 0 or stride_us <= 0:
+        raise ValueError(f"length and stride must be > 0 us, got {length_us} and {stride_us}")
+    t_first, t_last = stream.meta.get("frame_t_us", (0.0, float(stream.events["t"][-1]) if len(stream.events) else 0.0))
+    t = stream.events["t"]
+    out = []
+    t0 = int(t_first)
+    while t0 + length_us <= t_last + 1:
+        lo, hi = np.searchsorted(t, [t0, t0 + length_us], side="left")
+        part = stream.events[lo:hi].copy()
+        part["t"] -= t0
+        meta = {**stream.meta, "segment_us": (t0, t0 + length_us)}
+        out.append((t0, EventStream(part, stream.sensor_size, f"{stream.source}@{t0 / 1e6:g}s", meta)))
+        t0 += stride_us
+    return out
+
+
+def simulate_video(video: VideoFrames, *, seed: int = 0, config: SimulatorConfig = DEFAULT_CONFIG,
+                   source: str = "<video>") -> EventStream:
+    """The events a sensor of the crop's (resized) size would see watching ``video`` (one continuous
+    stream: the pixels' reference levels carry over from frame to frame)."""
+    return video_to_events(video.frames, video.fps, config=config, seed=seed, source=source)
