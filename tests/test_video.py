@@ -14,7 +14,7 @@ from eventtransact.data import EventFolderDataModule
 from eventtransact.events import read_events
 from eventtransact.events.simulate import SimulatorConfig
 from eventtransact.events.types import EventStream, make_events
-from eventtransact.events.video import Crop, cut_segments, read_video, simulate_video
+from eventtransact.events.video import Crop, cut_segments, read_video, segment_starts, simulate_video
 
 QUIET = SimulatorConfig(noise_rate_hz=0.0, hot_pixel_fraction=0.0)
 
@@ -66,14 +66,26 @@ def test_read_video_errors_name_the_file(tmp_path: Path) -> None:
 def test_cut_segments_whole_and_rezeroed() -> None:
     t = np.arange(0, 1_000_000, 1000)
     stream = EventStream(make_events(t % 8, t % 4, t, t % 2), (8, 4), "s", {"frame_t_us": (0.0, 999_000.0)})
-    parts = cut_segments(stream, 250_000, 250_000)
+    parts = list(cut_segments(stream, 250_000, 250_000))
     assert [t0 for t0, _ in parts] == [0, 250_000, 500_000]  # the last segment would end after the stream
     assert all(len(p) == 250 and p.events["t"][0] == 0 and p.events["t"][-1] == 249_000 for _, p in parts)
     assert np.array_equal(parts[1][1].events["x"], stream.events["x"][250:500])
-    overlapping = cut_segments(stream, 500_000, 100_000)
-    assert [t0 for t0, _ in overlapping] == [0, 100_000, 200_000, 300_000, 400_000]
-    with pytest.raises(ValueError, match="> 0"):
-        cut_segments(stream, 0, 1)
+    assert parts[1][1].meta["frame_t_us"] == (0.0, 250_000.0)  # re-zeroed: a segment can be cut again
+    assert [t0 for t0, _ in cut_segments(parts[1][1], 100_000, 100_000)] == [0, 100_000]
+    overlapping = [t0 for t0, _ in cut_segments(stream, 500_000, 100_000)]
+    assert overlapping == [0, 100_000, 200_000, 300_000, 400_000]
+    assert segment_starts(0, 1_000_000, 500_000, 500_000) == [0, 500_000]  # the last one ends exactly at the end
+    with pytest.raises(ValueError, match=">= 1 us"):
+        segment_starts(0, 10, 0, 1)
+
+
+def test_cut_segments_of_a_read_recording_start_at_its_first_event() -> None:
+    t = np.arange(1_000_000_000, 1_003_000_000, 1000)  # 3 s of events starting 1000 s into the clock
+    stream = EventStream(make_events(t % 8, t % 4, t, t % 2), (8, 4), "file")
+    parts = list(cut_segments(stream, 1_000_000, 1_000_000))
+    assert [t0 for t0, _ in parts] == [1_000_000_000, 1_001_000_000]  # the third would end 1 ms after the last event
+    assert all(len(p) == 1000 for _, p in parts)
+    assert list(cut_segments(EventStream(stream.events[:0], (8, 4), "empty"), 10, 10)) == []
 
 
 def test_simulated_square_moves_right(tmp_path: Path) -> None:
@@ -89,30 +101,44 @@ def test_simulated_square_moves_right(tmp_path: Path) -> None:
 def test_simulate_command_writes_readable_recordings(tmp_path: Path, capsys) -> None:
     video = write_video(tmp_path / "square.avi", n=40)
     out = tmp_path / "sim"
-    argv = ["simulate", str(video), "--out", str(out), "--prefix", "walking_sim", "--crop", "0", "0", "60", "60",
-            "--crop", "20", "0", "60", "60", "--size", "32", "32", "--clip-s", "0.5", "--stride-s", "0.5",
+    argv = ["simulate", str(video), "--out", str(out), "--prefix", "walking_sim", "--crop", "0", "0", "60", "50",
+            "--crop", "20", "0", "60", "50", "--size", "40", "20", "--clip-s", "0.5", "--stride-s", "0.25",
             "--seed", "3"]
     assert cli_main(argv) == 0
-    manifest = json.loads((out / "simulate.json").read_text())
+    manifest = json.loads((out / "walking_sim.simulate.json").read_text())
     files = sorted(p.name for p in out.glob("*.npz"))
-    assert files == sorted(r["file"] for r in manifest["recordings"]) and len(files) == 2 * 3
-    assert manifest["crops"][1] == {"x": 20, "y": 0, "w": 60, "h": 60} and manifest["seed"] == 3
+    assert files == sorted(r["file"] for r in manifest["recordings"]) and len(files) == 2 * 6  # 1.95 s: 6 starts
+    assert "walking_sim_crop1_0000250ms.npz" in files  # named by the start in whole milliseconds
+    assert manifest["crops"][1] == {"x": 20, "y": 0, "w": 60, "h": 50} and manifest["seed"] == 3
     assert len(manifest["md5"]) == 32 and manifest["fps"] == pytest.approx(20.0)
     rec = read_events(out / files[0])
-    assert rec.sensor_size == (32, 32) and len(rec) == manifest["recordings"][0]["events"]
+    assert rec.sensor_size == (40, 20) and len(rec) == manifest["recordings"][0]["events"]
+    assert rec.events["x"].max() < 40 and rec.events["y"].max() < 20 and rec.events["x"].max() >= 20
     assert 0 <= rec.events["t"].min() and rec.events["t"].max() < 500_000
     assert "crop 1" in capsys.readouterr().out
-    # the same seed gives the same recordings; an existing file is kept unless --overwrite
+    # the same seed gives the same recordings; existing files are kept unless --overwrite
     assert cli_main(argv) == 2
-    assert "exists; pass --overwrite" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "13 file(s) of this run exist already" in err and "pass --overwrite" in err
     before = (out / files[0]).read_bytes()
     assert cli_main([*argv, "--overwrite"]) == 0 and (out / files[0]).read_bytes() == before
+    # another video (prefix) into the same folder keeps the first one's manifest and says what else is there
+    capsys.readouterr()
+    assert cli_main(["simulate", str(video), "--out", str(out), "--prefix", "walking_sim2", "--clip-s", "1"]) == 0
+    assert (out / "walking_sim.simulate.json").is_file() and (out / "walking_sim2.simulate.json").is_file()
+    # a shorter clip for the first prefix leaves its earlier files behind: named in a note
+    assert cli_main([*argv[:-6], "--clip-s", "1", "--stride-s", "1", "--seed", "3", "--overwrite"]) == 0
+    assert "other file(s) with the prefix 'walking_sim'" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(("extra", "message"), [
     (["--stride-s", "1"], "--stride-s needs --clip-s"),
     (["--clip-s", "60"], "shorter than --clip-s"),
-    (["--clip-s", "0"], "--clip-s must be > 0"),
+    (["--clip-s", "0"], "--clip-s must be a finite number of seconds >= 0.001"),
+    (["--clip-s", "inf"], "--clip-s must be a finite number of seconds >= 0.001"),
+    (["--clip-s", "0.5", "--stride-s", "0.0005"], "--stride-s must be a finite number of seconds >= 0.001"),
+    (["--clip-s", "0.1", "--stride-s", "0.0015"], "--stride-s must be a whole number of milliseconds"),
+    (["--prefix", "a/b"], "plain file-name prefix"),
     (["--crop", "70", "0", "20", "20"], "outside the 80x60 frames"),
     (["--contrast-threshold", "-1"], "contrast_threshold"),
 ])
@@ -135,7 +161,7 @@ def test_real_video_crop(shared_data: Path, tmp_path: Path) -> None:
     (part,) = read_video(video, [Crop(300, 100, 384, 384)], (128, 128), max_frames=21)
     assert part.frames.shape == (21, 128, 128) and part.frame_size == (768, 576) and part.fps == pytest.approx(10.0)
     stream = simulate_video(part, seed=0)
-    (t0, first), (t1, _) = cut_segments(stream, 1_000_000, 1_000_000)
+    (t0, first), (t1, _) = list(cut_segments(stream, 1_000_000, 1_000_000))
     assert (t0, t1) == (0, 1_000_000) and first.sensor_size == (128, 128)
     assert len(first) > 10_000  # pedestrians walking: far more than the noise (0.3 Hz x 16k pixels)
 
@@ -188,9 +214,10 @@ def test_extra_training_folder_errors(tmp_path: Path) -> None:
     _tree(root / "a" / "more", {"a": 1})
     with pytest.raises(ValueError, match="overlaps the data folder"):
         EventFolderDataModule(root=str(root), cache_dir=None, extra_train_root=str(root / "a" / "more")).split_files("train")
+    inner = _tree(tmp_path / "outer" / "inner", {"a": 2, "b": 2})
+    _tree(tmp_path / "outer", {"a": 1})
     with pytest.raises(ValueError, match="overlaps the data folder"):
-        EventFolderDataModule(root=str(root / "a"), classes=["more"], cache_dir=None,
-                              extra_train_root=str(root)).split_files("train")
+        EventFolderDataModule(root=str(inner), cache_dir=None, extra_train_root=str(tmp_path / "outer")).split_files("train")
     other = _tree(tmp_path / "other", {"c": 1})
     with pytest.raises(ValueError, match=r"class folder\(s\) \['c'\] are not among the classes"):
         EventFolderDataModule(root=str(root), cache_dir=None, extra_train_root=str(other)).split_files("train")
@@ -199,5 +226,44 @@ def test_extra_training_folder_errors(tmp_path: Path) -> None:
     _recording(odd / "a_x.npz", 0, size=64)
     dm = EventFolderDataModule(root=str(root), cache_dir=None, class_from="filename", classes=["a", "b"],
                                extra_train_root=str(odd))
+    assert dm.sensor_size == (32, 32)  # the data folder's
+    with pytest.raises(ValueError, match=r"sensor size mismatch: .*a_x.npz \(extra_train_root\) is 64x64"):
+        dm.split_files("train")
+    dm = EventFolderDataModule(root=str(root), cache_dir=None, class_from="filename", classes=["a", "b"],
+                               extra_train_root=str(odd), folds=2)
     with pytest.raises(ValueError, match="sensor size mismatch"):
-        _ = dm.sensor_size
+        dm.prepare_data()
+
+
+def test_extra_recordings_are_not_validated_on_by_the_fallback(tmp_path: Path) -> None:
+    root = _tree(tmp_path / "real", {"a": 2, "b": 2})
+    extra = _tree(tmp_path / "sim", {"a": 3})
+    dm = EventFolderDataModule(root=str(root), cache_dir=None, extra_train_root=str(extra), val_fraction=0.0,
+                               test_fraction=0.0)
+    with pytest.warns(UserWarning, match="no validation split"):
+        val = dm.recordings("val")
+    assert sorted(r.name for r in val) == sorted(dm.split_files("train")[:4])  # the folder's 4, none extra
+    assert len(dm.recordings("train")) == 7
+
+
+def test_testing_does_not_need_the_extra_folder(tmp_path: Path, capsys) -> None:
+    root = _tree(tmp_path / "real", {"a": 2, "b": 2})
+    extra = _tree(tmp_path / "sim", {"a": 1})
+    common = dict(root=str(root), extra_train_root=str(extra), folds=2, fold=0, val_fraction=0.0,
+                  cache_dir=str(tmp_path / "cache"))
+    dm = EventFolderDataModule(**common)
+    dm.prepare_data()  # decodes the extra recordings too, assigns nothing, reports nothing
+    assert len(list((tmp_path / "cache").rglob("*.npy"))) == 4 + 1
+    assert dm._extra_items is None and "extra training" not in capsys.readouterr().out
+    assert "extra_train:a/a_0.npz" in dm.split_files("train")
+    assert capsys.readouterr().out.count("1 extra training recording(s)") == 1
+    dm.split_files("train")
+    assert "extra training" not in capsys.readouterr().out  # reported once
+    # the extra folder moved away: testing still works, fitting names the folder
+    extra.rename(tmp_path / "moved")
+    dm = EventFolderDataModule(**common)
+    dm.prepare_data()
+    dm.setup("test")
+    assert len(dm.datasets["test"]) == 2
+    with pytest.raises(FileNotFoundError, match="extra_train_root: folder not found"):
+        dm.setup("fit")

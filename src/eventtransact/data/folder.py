@@ -84,9 +84,10 @@ class EventFolderDataModule(EventDataModule):
         test_all: every recording under ``root`` is the test set (train and val empty): test a trained
             model on a new folder with ``--data.root NEW --data.test_all=true``.
         extra_train_root: a second folder, read with the same class rule, whose recordings join the
-            training split of every split and fold and are never validated or tested on (e.g. recordings
-            simulated from videos by ``eventtransact simulate``). It may lack classes; it must not lie inside
-            ``root`` or hold it. Not used with ``test_all``.
+            training split of every split and fold and are never validated or tested on, by the fallback of
+            no validation split neither (e.g. recordings simulated from videos by ``eventtransact simulate``).
+            It may lack classes, must not lie inside ``root`` or hold it and must match its sensor size; it is
+            read only when the training split is needed (a test does not need it). Not used with ``test_all``.
         sensor_size: (width, height) for every recording (passed to the reader). ``None``: the size the
             first recording's reader states; another stated size is an error naming both files.
             Sizes inferred from the events (formats that state none) take the largest.
@@ -167,6 +168,7 @@ class EventFolderDataModule(EventDataModule):
         self.sort = sort
         self.cache_dir = resolve_cache_dir(cache_dir, self.root)
         self._items: list[_Item] | None = None
+        self._extra_items: list[_Item] | None = None
         self._splits: dict[str, list[_Item]] | None = None
         self._infos: dict[str, dict] = {}
         self._size: tuple[int, int] | None = self._sensor_arg
@@ -323,24 +325,16 @@ class EventFolderDataModule(EventDataModule):
 
     def split_class_counts(self) -> dict[str, list[int]]:
         """Recordings per class (in ``classes`` order) of each split, before cutting into windows."""
-        return {s: class_counts([self.classes.index(it.class_name) for it in v], len(self.classes))
-                for s, v in self._index().items()}
+        return {s: class_counts([self.classes.index(it.class_name) for it in self._split(s)], len(self.classes))
+                for s in self._index()}
 
     def _build_index(self) -> tuple[list[_Item], dict[str, list[_Item]]]:
-        """Scan the folder and split it, then add the extra training recordings to the training split
-        (assigns nothing; :meth:`_index` keeps the result)."""
-        use_extra = self.extra_root is not None and not self.test_all
-        extra_root = self._check_extra_root() if use_extra else None
-        classes = self._find_classes()
-        items = self._scan(classes)
-        splits = self._make_splits(items)
-        if extra_root is None:
-            return items, splits
-        extra = self._scan(classes, extra_root, EXTRA_PREFIX)
-        counts = class_counts([classes.index(it.class_name) for it in extra], len(classes))
-        print(f"{type(self).__name__}: {len(extra)} extra training recording(s) from {self.extra_root} ("
-              + ", ".join(f"{c} {n}" for c, n in zip(classes, counts, strict=True)) + "), in training only")
-        return items + extra, {**splits, "train": splits["train"] + sorted(extra)}
+        """Scan the folder and split it (assigns nothing; :meth:`_index` keeps the result)."""
+        items = self._scan(self._find_classes())
+        return items, self._make_splits(items)
+
+    def _uses_extra(self) -> bool:
+        return self.extra_root is not None and not self.test_all
 
     def _check_extra_root(self) -> Path:
         """The extra training folder: an existing folder neither inside the data folder nor holding it."""
@@ -353,6 +347,38 @@ class EventFolderDataModule(EventDataModule):
             raise ValueError(f"extra_train_root {extra} overlaps the data folder {self.root}: its recordings "
                              "would be split into validation and test as well; use a separate folder")
         return extra
+
+    def _check_extra_sizes(self, extra: list[_Item], size: tuple[int, int], infos: dict[str, dict] | None = None
+                           ) -> None:
+        """Every extra recording fits the data folder's sensor: the same stated size, or events inside it."""
+        for it in extra:
+            info = self._info(it, infos)
+            got = (int(info["sensor_size"][0]), int(info["sensor_size"][1]))
+            inferred = bool(info.get("sensor_size_inferred"))
+            if (inferred and (got[0] > size[0] or got[1] > size[1])) or (not inferred and got != size):
+                raise ValueError(
+                    f"sensor size mismatch: {it.path} (extra_train_root) is {got[0]}x{got[1]} but the recordings "
+                    f"under {self.root} are {size[0]}x{size[1]}; simulate or record at the same size"
+                )
+
+    def _extra(self) -> list[_Item]:
+        """The extra training recordings, scanned when the training split is first needed (testing never
+        reads them, so a checkpoint tests without that folder) and reported once."""
+        if not self._uses_extra():
+            return []
+        if self._extra_items is None:
+            extra = sorted(self._scan(self._find_classes(), self._check_extra_root(), EXTRA_PREFIX))
+            self._check_extra_sizes(extra, self.sensor_size)
+            counts = class_counts([self.classes.index(it.class_name) for it in extra], len(self.classes))
+            print(f"{type(self).__name__}: {len(extra)} extra training recording(s) from {self.extra_root} ("
+                  + ", ".join(f"{c} {n}" for c, n in zip(self.classes, counts, strict=True)) + "), in training only")
+            self._extra_items = extra
+        return self._extra_items
+
+    def _split(self, split: str) -> list[_Item]:
+        """The recordings of ``split``: the folder's, and for training the extra ones."""
+        items = self._index()[split]
+        return items + self._extra() if split == "train" else items
 
     def _index(self) -> dict[str, list[_Item]]:
         if self._splits is None:
@@ -400,10 +426,10 @@ class EventFolderDataModule(EventDataModule):
     # -- what a data set module provides -------------------------------------------------------
     def split_files(self, split: str) -> list[str]:
         """The relative paths of the recordings of ``split`` (before cutting into samples)."""
-        return [it.rel for it in self._index()[split]]
+        return [it.rel for it in self._split(split)]
 
     def recordings(self, split: str) -> list[Recording]:
-        items = self._index()[split]
+        items = self._split(split)
         self._size = self.sensor_size  # resolved (and checked) before any sample is made
         folder = None if self.cache_dir is None else str(self.cache_dir)
         recs: list[Recording] = []
@@ -419,21 +445,29 @@ class EventFolderDataModule(EventDataModule):
             for t0, t1 in windows(info["t_start"], info["t_end"], length, stride):
                 start_ms = (t0 - info["t_start"]) / 1000
                 recs.append(Recording(load, label, f"{it.rel}@{start_ms:g}ms", t_range=(t0, t1), group=it.rel))
-        return val_fallback(self, split, recs) if not self.test_all else recs
+        if self.test_all:
+            return recs
+        # no validation split: the fallback validates on the folder's own training recordings, never the extra ones
+        return [r for r in val_fallback(self, split, recs) if split != "val" or not r.name.startswith(EXTRA_PREFIX)]
 
     def prepare_data(self) -> None:
         """Check the folder, classes and split lists, decode every recording into the cache and check that
         the recordings agree on the sensor size. Assigns nothing (Lightning runs it on one process only);
         ``setup`` builds the index."""
         items, splits = (self._items, self._splits) if self._splits is not None else self._build_index()
+        # the extra folder when it is there (a fit without it fails at setup; a test never reads it)
+        extra = (sorted(self._scan(self._find_classes(), self._check_extra_root(), EXTRA_PREFIX))
+                 if self._uses_extra() and self.extra_root.is_dir() else [])
         if self.cache_dir is not None:
             folder = str(self.cache_dir)
             recs = [Recording(cached_loader(it.path, folder, format=self.format, sensor_size=self._sensor_arg,
                                             sort=self.sort), 0, it.rel)
-                    for s in ("train", "val", "test") for it in splits[s]]
-            fill_cache(recs, desc=f"decoding {self.root} into {self.cache_dir}")
-        if self._size is None:
-            self._resolve_sensor(items or [], {})
+                    for it in [*(it for s in ("train", "val", "test") for it in splits[s]), *extra]]
+            where = f"{self.root} and {self.extra_root}" if extra else f"{self.root}"
+            fill_cache(recs, desc=f"decoding {where} into {self.cache_dir}")
+        infos: dict[str, dict] = {}
+        size = self._size or self._resolve_sensor(items or [], infos)
+        self._check_extra_sizes(extra, size, infos)
 
     def load_state_dict(self, state: dict) -> None:
         """From a checkpoint: map this folder's classes to the checkpoint's class names by name.

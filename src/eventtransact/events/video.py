@@ -9,7 +9,7 @@ the optional ``video`` extra and is imported only here, when a video is read.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +18,7 @@ import numpy as np
 from eventtransact.events.simulate import DEFAULT_CONFIG, SimulatorConfig, video_to_events
 from eventtransact.events.types import EventStream
 
-__all__ = ["Crop", "VideoFrames", "read_video", "cut_segments", "simulate_video"]
+__all__ = ["Crop", "VideoFrames", "read_video", "segment_starts", "cut_segments", "simulate_video"]
 
 
 @dataclass(frozen=True)
@@ -104,23 +104,31 @@ def read_video(path: str | Path, crops: Sequence[Crop] | None = None, size: tupl
     return [VideoFrames(np.stack(frames), rate, box, (width, height)) for box, frames in zip(boxes, out, strict=True)]
 
 
-def cut_segments(stream: EventStream, length_us: int, stride_us: int) -> list[tuple[int, EventStream]]:
-    """``stream`` cut into recordings ``[t0, t0 + length)`` every ``stride`` from its first frame time, each
-    with its times starting at 0: ``(t0, recording)`` pairs. Only whole segments are kept."""
+def segment_starts(t_first: int, t_last: int, length_us: int, stride_us: int) -> list[int]:
+    """Starts of the whole segments ``[t0, t0 + length)`` every ``stride`` from ``t_first`` that end by
+    ``t_last`` (1 us of slack for the rounding of frame times)."""
     if length_us <= 0 or stride_us <= 0:
-        raise ValueError(f"length and stride must be > 0 us, got {length_us} and {stride_us}")
-    t_first, t_last = stream.meta.get("frame_t_us", (0.0, float(stream.events["t"][-1]) if len(stream.events) else 0.0))
+        raise ValueError(f"segment length and stride must be >= 1 us, got {length_us} and {stride_us}")
+    return list(range(int(t_first), int(t_last) + 2 - length_us, stride_us))
+
+
+def cut_segments(stream: EventStream, length_us: int, stride_us: int) -> Iterator[tuple[int, EventStream]]:
+    """``stream`` cut into recordings ``[t0, t0 + length)`` every ``stride``, each with its times starting at
+    0: ``(t0, recording)`` pairs, one at a time. Segments start at the first frame time of a simulated
+    stream (``meta["frame_t_us"]``), else at the first event; only whole segments are kept."""
     t = stream.events["t"]
-    out = []
-    t0 = int(t_first)
-    while t0 + length_us <= t_last + 1:
+    if "frame_t_us" in stream.meta:
+        t_first, t_last = stream.meta["frame_t_us"]
+    elif len(t):
+        t_first, t_last = int(t[0]), int(t[-1])
+    else:
+        return
+    for t0 in segment_starts(int(t_first), int(t_last), length_us, stride_us):
         lo, hi = np.searchsorted(t, [t0, t0 + length_us], side="left")
         part = stream.events[lo:hi].copy()
         part["t"] -= t0
-        meta = {**stream.meta, "segment_us": (t0, t0 + length_us)}
-        out.append((t0, EventStream(part, stream.sensor_size, f"{stream.source}@{t0 / 1e6:g}s", meta)))
-        t0 += stride_us
-    return out
+        meta = {**stream.meta, "frame_t_us": (0.0, float(length_us)), "segment_us": (t0, t0 + length_us)}
+        yield t0, EventStream(part, stream.sensor_size, f"{stream.source}@{t0 / 1e6:g}s", meta)
 
 
 def simulate_video(video: VideoFrames, *, seed: int = 0, config: SimulatorConfig = DEFAULT_CONFIG,
