@@ -522,6 +522,12 @@ def dvs128_variant(name: str, label: str, against: str = "dvs128_loro", base_lab
     return text + "\n" + "\n".join(lines)
 
 
+def _joined(*blocks: str | None) -> str | None:
+    """The blocks that exist, one after the other (``None`` when none does)."""
+    present = [b for b in blocks if b]
+    return "\n\n".join(present) if present else None
+
+
 #: The results files of the 5-seed L_EC study on the development split (all with the earlier config's 25 epochs
 #: and checkpoint chosen on validation): the recipe and ``alpha = 0.03`` of seeds 0-2, then of seeds 3-4, then the
 #: other knobs over seeds 0-4.
@@ -760,6 +766,10 @@ def main() -> None:
               ("DVS128-INIT", lambda: dvs128_variant("dvs128_loro_init", "synthetic_init")),
               ("DVS128-WALKING-INIT", lambda: dvs128_variant("dvs128_walking_r3d_init", "r3d_32_init",
                                                              against="dvs128_loro_r3d", base_label="r3d_32")),
+              ("DVS128-WALKING-SIM", lambda: _joined(dvs128_variant("dvs128_walking_sim", "sim_walking"),
+                                                     dvs128_variant("dvs128_walking_sim_close", "sim_walking_close"))),
+              ("DVS128-WALKING-R3D-SIM", lambda: dvs128_variant("dvs128_walking_r3d_sim", "r3d_32_sim",
+                                                                against="dvs128_loro_r3d", base_label="r3d_32")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),
