@@ -57,6 +57,8 @@ def test_read_video_errors_name_the_file(tmp_path: Path) -> None:
         read_video(video, [Crop(0, 0, 0, 10)])
     with pytest.raises(FileNotFoundError, match="video not found"):
         read_video(tmp_path / "none.avi")
+    with pytest.raises(ValueError, match=r"square.avi: more than 0.0 GiB of frames after 2 frames \(4,800 bytes"):
+        read_video(video, max_bytes=3 * 80 * 60 - 1)
     junk = tmp_path / "junk.avi"
     junk.write_bytes(b"not a video" * 10)
     with pytest.raises(ValueError, match="junk.avi"):

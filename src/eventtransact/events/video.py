@@ -59,13 +59,19 @@ def _cv2():
     return cv2
 
 
+#: The most bytes of decoded (cropped, resized) frames :func:`read_video` keeps by default.
+MAX_FRAME_BYTES = 4 << 30
+
+
 def read_video(path: str | Path, crops: Sequence[Crop] | None = None, size: tuple[int, int] | None = None,
-               *, fps: float | None = None, max_frames: int | None = None) -> list[VideoFrames]:
+               *, fps: float | None = None, max_frames: int | None = None,
+               max_bytes: int = MAX_FRAME_BYTES) -> list[VideoFrames]:
     """The grey frames of ``path``, one :class:`VideoFrames` per crop (``None``: the whole frame), each
     resized to ``size`` (width, height; area averaging) when given.
 
     ``fps`` overrides the rate the file states (required when it states none). Frames are converted one
-    at a time, so memory holds only the cropped, resized frames.
+    at a time, so memory holds only the cropped, resized frames; more than ``max_bytes`` of them is an
+    error naming the file (a smaller ``size`` or ``max_frames`` reads it).
     """
     cv2 = _cv2()
     path = Path(path)
@@ -86,7 +92,13 @@ def read_video(path: str | Path, crops: Sequence[Crop] | None = None, size: tupl
         for box in boxes:
             box.check(width, height, str(path))
         out: list[list[np.ndarray]] = [[] for _ in boxes]
+        per_frame = sum((size[0] * size[1]) if size is not None else b.w * b.h for b in boxes)
         while max_frames is None or len(out[0]) < max_frames:
+            if (len(out[0]) + 1) * per_frame > max_bytes:
+                raise ValueError(
+                    f"{path}: more than {max_bytes / 2**30:.1f} GiB of frames after {len(out[0])} frames "
+                    f"({per_frame:,} bytes each over {len(boxes)} crop(s)); resize to a smaller size, read fewer "
+                    "frames (max_frames) or fewer crops")
             ok, frame = cap.read()
             if not ok:
                 break
