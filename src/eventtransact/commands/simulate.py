@@ -99,8 +99,6 @@ def main(argv: list[str]) -> int:
     if not args.prefix or any(c in args.prefix for c in "/\\") or args.prefix.startswith("."):
         raise UserError(f"--prefix {args.prefix!r}: give a plain file-name prefix")
     video = Path(args.video)
-    if not video.is_file():
-        raise UserError(f"video not found: {video}")
     config = _config(args)
     from eventtransact.events.video import Crop, cut_segments, read_video, segment_starts, simulate_video
 

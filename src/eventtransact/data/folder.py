@@ -361,13 +361,17 @@ class EventFolderDataModule(EventDataModule):
                     f"under {self.root} are {size[0]}x{size[1]}; simulate or record at the same size"
                 )
 
+    def _scan_extra(self) -> list[_Item]:
+        """The recordings of the checked extra training folder, named apart (assigns nothing)."""
+        return sorted(self._scan(self._find_classes(), self._check_extra_root(), EXTRA_PREFIX))
+
     def _extra(self) -> list[_Item]:
         """The extra training recordings, scanned when the training split is first needed (testing never
         reads them, so a checkpoint tests without that folder) and reported once."""
         if not self._uses_extra():
             return []
         if self._extra_items is None:
-            extra = sorted(self._scan(self._find_classes(), self._check_extra_root(), EXTRA_PREFIX))
+            extra = self._scan_extra()
             self._check_extra_sizes(extra, self.sensor_size)
             counts = class_counts([self.classes.index(it.class_name) for it in extra], len(self.classes))
             print(f"{type(self).__name__}: {len(extra)} extra training recording(s) from {self.extra_root} ("
@@ -456,8 +460,7 @@ class EventFolderDataModule(EventDataModule):
         ``setup`` builds the index."""
         items, splits = (self._items, self._splits) if self._splits is not None else self._build_index()
         # the extra folder when it is there (a fit without it fails at setup; a test never reads it)
-        extra = (sorted(self._scan(self._find_classes(), self._check_extra_root(), EXTRA_PREFIX))
-                 if self._uses_extra() and self.extra_root.is_dir() else [])
+        extra = self._scan_extra() if self._uses_extra() and self.extra_root.is_dir() else []
         if self.cache_dir is not None:
             folder = str(self.cache_dir)
             recs = [Recording(cached_loader(it.path, folder, format=self.format, sensor_size=self._sensor_arg,
