@@ -19,6 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 torch.set_num_threads(1)
 
 from eventtransact.commands import main  # noqa: E402
+from eventtransact.events.types import make_events  # noqa: E402
 
 HUMAN = "dvs128_human_actions"
 
@@ -252,6 +253,20 @@ def test_folder_data_set_needs_two_classes_with_recordings(tmp_path, capsys, cou
     assert main(["cache", "--config", str(cfg), "--no-progress"]) == 2
     lines = _err_lines(capsys)
     assert len(lines) <= 3 and expected in lines[0], lines
+
+
+def test_describe_summarises_several_recordings(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    paths = []
+    for i, n in enumerate((1000, 3000, 9000)):  # 1 s each: 1, 3 and 9 k events/s
+        ev = make_events(rng.integers(0, 32, n), rng.integers(0, 32, n), np.linspace(0, 1e6, n).astype(np.int64),
+                         rng.integers(0, 2, n))
+        paths.append(tmp_path / f"r{i}.npz")
+        np.savez(paths[-1], events=ev, sensor_size=np.array([32, 32]))
+    assert main(["describe", *map(str, paths)]) == 0
+    assert "3 recordings: event rate median 3.0 k events/s (min 1.0, max 9.0)" in capsys.readouterr().out
+    assert main(["describe", "--json", *map(str, paths)]) == 0
+    assert "recordings:" not in capsys.readouterr().out  # JSON lines only
 
 
 # -- describe (moved from test_training.py: a bad file is a user error, status 2) -------------------

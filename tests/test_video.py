@@ -14,7 +14,15 @@ from eventtransact.data import EventFolderDataModule
 from eventtransact.events import read_events
 from eventtransact.events.simulate import SimulatorConfig
 from eventtransact.events.types import EventStream, make_events
-from eventtransact.events.video import Crop, cut_segments, read_video, segment_starts, simulate_video
+from eventtransact.events.video import (
+    Crop,
+    calibrate_threshold,
+    cut_segments,
+    median_segment_rate,
+    read_video,
+    segment_starts,
+    simulate_video,
+)
 
 QUIET = SimulatorConfig(noise_rate_hz=0.0, hot_pixel_fraction=0.0)
 
@@ -131,6 +139,46 @@ def test_simulate_command_writes_readable_recordings(tmp_path: Path, capsys) -> 
     # a shorter clip for the first prefix leaves its earlier files behind: named in a note
     assert cli_main([*argv[:-6], "--clip-s", "1", "--stride-s", "1", "--seed", "3", "--overwrite"]) == 0
     assert "other file(s) with the prefix 'walking_sim'" in capsys.readouterr().out
+
+
+def test_calibrated_threshold_hits_the_target_rate(tmp_path: Path) -> None:
+    parts = read_video(write_video(tmp_path / "square.avi", n=40), [Crop(0, 0, 60, 50)], (40, 20))
+    config = SimulatorConfig(noise_rate_hz=1.0, hot_pixel_fraction=0.0)
+    kw = {"seed": 1, "length_us": 500_000, "stride_us": 250_000}
+    rate = {c: median_segment_rate(parts, SimulatorConfig(contrast_threshold=c, noise_rate_hz=1.0,
+                                                          hot_pixel_fraction=0.0), **kw) for c in (0.1, 0.4)}
+    assert rate[0.1] > rate[0.4] > 40 * 20 * 1.0 * 0.5  # denser at the lower threshold; above the noise alone
+    target = (rate[0.1] + rate[0.4]) / 2
+    cal = calibrate_threshold(parts, target, config=config, **kw)
+    assert 0.1 < cal.contrast_threshold < 0.4 and cal.target_rate_hz == target
+    assert abs(cal.median_rate_hz - target) <= 0.02 * target
+    # the rate it reports is the rate the chosen threshold gives
+    chosen = SimulatorConfig(contrast_threshold=cal.contrast_threshold, noise_rate_hz=1.0, hot_pixel_fraction=0.0)
+    assert median_segment_rate(parts, chosen, **kw) == pytest.approx(cal.median_rate_hz)
+    with pytest.raises(ValueError, match=r"out of reach: contrast thresholds 0.02 to 4 give .* noise_rate_hz 1"):
+        calibrate_threshold(parts, 1.0, config=config, **kw)  # below what the noise alone gives
+    with pytest.raises(ValueError, match="positive number of events per second"):
+        calibrate_threshold(parts, float("nan"), config=config, **kw)
+
+
+def test_simulate_command_target_rate(tmp_path: Path, capsys) -> None:
+    video = write_video(tmp_path / "square.avi", n=40)
+    base = ["simulate", str(video), "--out", str(tmp_path / "sim"), "--size", "40", "20", "--clip-s", "0.5",
+            "--noise-rate-hz", "1"]
+    assert cli_main([*base, "--contrast-threshold", "0.2"]) == 0
+    at_02 = json.loads((tmp_path / "sim" / "sim.simulate.json").read_text())
+    rate_02 = float(np.median([r["events"] / 0.5 for r in at_02["recordings"]]))
+    assert at_02["calibration"] is None
+    assert cli_main([*base, "--target-rate-hz", f"{rate_02 * 0.8:.0f}", "--overwrite"]) == 0
+    assert "contrast threshold" in capsys.readouterr().out
+    manifest = json.loads((tmp_path / "sim" / "sim.simulate.json").read_text())
+    cal = manifest["calibration"]
+    assert manifest["config"]["contrast_threshold"] == cal["contrast_threshold"] > 0.2
+    rates = [r["events"] / 0.5 for r in manifest["recordings"]]
+    assert float(np.median(rates)) == pytest.approx(cal["median_rate_hz"])
+    assert cli_main([*base, "--target-rate-hz", "5", "--overwrite"]) == 2
+    assert "--target-rate-hz: a median rate of 5 ev/s is out of reach" in capsys.readouterr().err
+    assert cli_main([*base, "--target-rate-hz", "5", "--contrast-threshold", "0.3"]) == 2  # one or the other
 
 
 @pytest.mark.parametrize(("extra", "message"), [

@@ -13,7 +13,7 @@ import argparse
 import hashlib
 import json
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +47,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, help="frame rate, overriding the one the file states")
     p.add_argument("--max-frames", type=int, help="read at most this many frames")
     p.add_argument("--seed", type=int, default=0, help="seed of crop 0; crop i uses seed + i (default 0)")
-    p.add_argument("--contrast-threshold", type=float, help="log-intensity step per event (default 0.2)")
+    level = p.add_mutually_exclusive_group()
+    level.add_argument("--contrast-threshold", type=float, help="log-intensity step per event (default 0.2)")
+    level.add_argument("--target-rate-hz", type=float,
+                       help="choose the contrast threshold whose recordings have this median event rate "
+                       "(events per second; e.g. the median rate `eventtransact describe` gives for the real "
+                       "recordings the simulated ones join), by bisection; recorded in the manifest")
     p.add_argument("--noise-rate-hz", type=float, help="background events per pixel per second (default 0.3)")
     p.add_argument("--overwrite", action="store_true", help="replace recordings of the same names")
     return p
@@ -124,6 +129,18 @@ def main(argv: list[str]) -> int:
     if taken and not args.overwrite:
         raise UserError(f"{out}: {len(taken)} file(s) of this run exist already (e.g. {taken[0]}); pass --overwrite "
                         "to replace them, or another --prefix or --out")
+    calibration = None
+    if args.target_rate_hz is not None:
+        from eventtransact.events.video import calibrate_threshold
+
+        try:
+            calibration = calibrate_threshold(parts, args.target_rate_hz, seed=args.seed, config=config,
+                                              length_us=length, stride_us=stride)
+        except ValueError as err:
+            raise UserError(f"--target-rate-hz: {err}") from err
+        config = replace(config, contrast_threshold=calibration.contrast_threshold)
+        print(f"contrast threshold {calibration.contrast_threshold:g}: median {calibration.median_rate_hz:,.0f} ev/s "
+              f"per recording (target {calibration.target_rate_hz:,.0f}; {calibration.steps} simulations)")
     out.mkdir(parents=True, exist_ok=True)
     rows, empty = [], 0
     for i, part in enumerate(parts):
@@ -145,7 +162,8 @@ def main(argv: list[str]) -> int:
         "video": str(video), "md5": _md5(video), "fps": parts[0].fps, "frames": len(parts[0].frames),
         "frame_size": list(parts[0].frame_size), "crops": [asdict(p.crop) for p in parts],
         "size": None if args.size is None else list(args.size), "clip_s": length / 1e6, "stride_s": stride / 1e6,
-        "seed": args.seed, "config": asdict(config), "recordings": rows,
+        "seed": args.seed, "config": asdict(config),
+        "calibration": None if calibration is None else asdict(calibration), "recordings": rows,
     }
     manifest_path.write_text(json.dumps(manifest, indent=1) + "\n")
     print(f"wrote {len(rows)} recording(s) and {manifest_path.name} to {out}"

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,8 @@ import numpy as np
 from eventtransact.events.simulate import DEFAULT_CONFIG, SimulatorConfig, video_to_events
 from eventtransact.events.types import EventStream
 
-__all__ = ["Crop", "VideoFrames", "read_video", "segment_starts", "cut_segments", "simulate_video"]
+__all__ = ["Calibration", "Crop", "VideoFrames", "calibrate_threshold", "cut_segments", "median_segment_rate", "read_video",
+           "segment_starts", "simulate_video"]
 
 
 @dataclass(frozen=True)
@@ -148,3 +149,62 @@ def simulate_video(video: VideoFrames, *, seed: int = 0, config: SimulatorConfig
     """The events a sensor of the crop's (resized) size would see watching ``video`` (one continuous
     stream: the pixels' reference levels carry over from frame to frame)."""
     return video_to_events(video.frames, video.fps, config=config, seed=seed, source=source)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The contrast threshold :func:`calibrate_threshold` chose and the median event rate it gives."""
+
+    contrast_threshold: float
+    median_rate_hz: float
+    target_rate_hz: float
+    steps: int
+
+
+def median_segment_rate(parts: Sequence[VideoFrames], config: SimulatorConfig, *, seed: int, length_us: int,
+                        stride_us: int) -> float:
+    """Median event rate (events per second) over the recordings every crop of ``parts`` would be cut into;
+    crop ``i`` is simulated with ``seed + i``, as the ``simulate`` command does."""
+    rates = [len(seg) * 1e6 / length_us
+             for i, part in enumerate(parts)
+             for _, seg in cut_segments(simulate_video(part, seed=seed + i, config=config), length_us, stride_us)]
+    if not rates:
+        raise ValueError("the video is shorter than one recording: no rate to calibrate on")
+    return float(np.median(rates))
+
+
+def calibrate_threshold(parts: Sequence[VideoFrames], target_rate_hz: float, *, seed: int = 0,
+                        config: SimulatorConfig = DEFAULT_CONFIG, length_us: int, stride_us: int,
+                        bounds: tuple[float, float] = (0.02, 4.0), rel_tol: float = 0.02,
+                        max_steps: int = 20) -> Calibration:
+    """The contrast threshold (all else of ``config`` kept) whose recordings have a median event rate of
+    ``target_rate_hz`` (within ``rel_tol``), by bisection on its logarithm: e.g. the rate a real sensor
+    records in the scenes of a data set, so that simulated recordings are not denser or sparser than the
+    real ones of other classes. The rate falls as the threshold rises; a target below what the noise and
+    hot pixels alone give, or above what ``bounds[0]`` gives, is a ``ValueError`` naming the reachable range."""
+    if not (math.isfinite(target_rate_hz) and target_rate_hz > 0):
+        raise ValueError(f"target rate must be a positive number of events per second, got {target_rate_hz!r}")
+
+    def rate(threshold: float) -> float:
+        return median_segment_rate(parts, replace(config, contrast_threshold=threshold), seed=seed, length_us=length_us, stride_us=stride_us)
+
+    lo, hi = math.log(bounds[0]), math.log(bounds[1])
+    r_lo, r_hi = rate(bounds[0]), rate(bounds[1])
+    if not r_hi <= target_rate_hz <= r_lo:
+        raise ValueError(f"a median rate of {target_rate_hz:,.0f} ev/s is out of reach: contrast thresholds "
+                         f"{bounds[0]:g} to {bounds[1]:g} give {r_lo:,.0f} to {r_hi:,.0f} ev/s with "
+                         f"noise_rate_hz {config.noise_rate_hz:g} (lower it for sparser recordings)")
+    best = min(((bounds[0], r_lo), (bounds[1], r_hi)), key=lambda tr: abs(tr[1] - target_rate_hz))
+    steps = 2
+    while abs(best[1] - target_rate_hz) > rel_tol * target_rate_hz and steps < max_steps:
+        mid = (lo + hi) / 2
+        threshold = float(round(math.exp(mid), 4))
+        r = rate(threshold)
+        steps += 1
+        if abs(r - target_rate_hz) < abs(best[1] - target_rate_hz):
+            best = (threshold, r)
+        if r > target_rate_hz:
+            lo = mid
+        else:
+            hi = mid
+    return Calibration(best[0], best[1], float(target_rate_hz), steps)
