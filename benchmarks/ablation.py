@@ -379,9 +379,11 @@ def run_all(config: Path, variants: dict[str, list[str]], seeds: list[int], fold
 def merge(results: Path, name: str, sources: list[str]) -> Path:
     """Join the results files ``<source>.json`` (one study split over processes or sessions, e.g. more seeds
     added later) into ``<name>.json`` and render it. They must share the config, the tested checkpoint, the
-    folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may appear once."""
+    number of folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may
+    appear once. Parts that ran other folds (``--only-folds``) are joined into their union, provided every seed
+    of a variant then holds the same folds (each seed's mean is over the same recordings)."""
     payloads = [json.loads((results / f"{src}.json").read_text()) for src in sources]
-    for key in ("config", "checkpoint", "folds", "only_folds", "overrides", "test_variants"):
+    for key in ("config", "checkpoint", "folds", "overrides", "test_variants"):
         found = {json.dumps(p.get(key)) for p in payloads}
         if len(found) > 1:
             raise SystemExit(f"--merge: the files differ in {key!r} ({', '.join(sorted(found))}): not one study")
@@ -400,6 +402,15 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
             seen[key] = src
             rows.append(r)
     first = payloads[0]
+    fold_sets: dict[tuple[str, int], set] = {}
+    for r in rows:
+        fold_sets.setdefault((r["variant"], r["seed"]), set()).add(r.get("fold"))
+    for v in variants:
+        distinct = {frozenset(f) for (var, _), f in fold_sets.items() if var == v}
+        if len(distinct) > 1:
+            raise SystemExit(f"--merge: the seeds of variant {v!r} ran different folds "
+                             f"({'; '.join(sorted(str(sorted(f)) for f in distinct))}): add the missing runs first")
+    ran = sorted({r.get("fold") for r in rows if r.get("fold") is not None})
     notes = list(dict.fromkeys(p["note"] for p in payloads if p.get("note")))
     payload = {"command": " + ".join(p["command"] for p in payloads), "machine": first["machine"],
                "date": max(p["date"] for p in payloads), "load_average_at_end": payloads[-1].get("load_average_at_end"),
@@ -409,9 +420,10 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
                "summary": {"baseline": first["summary"]["baseline"]}}
     if notes:
         payload["note"] = "; ".join(notes)
-    for key in ("only_folds", "test_variants"):
-        if first.get(key):
-            payload[key] = first[key]
+    if any(p.get("only_folds") for p in payloads) and first.get("folds") and ran != list(range(first["folds"])):
+        payload["only_folds"] = ran
+    if first.get("test_variants"):
+        payload["test_variants"] = first["test_variants"]
     write_json(results / f"{name}.json", payload)
     return render(results, name)
 

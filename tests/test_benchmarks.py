@@ -706,6 +706,33 @@ def test_ablation_merge_joins_parts_of_one_study(tmp_path):
         ab.merge(tmp_path, "ac", ["a", "c"])
 
 
+def test_ablation_merge_joins_folds_run_apart(tmp_path):
+    """A cross-validated study run as two sets of folds is joined into one of all folds; a seed missing a fold
+    that another seed has is refused."""
+    ab = _load("ablation")
+    whole = json.loads((BENCH / "results" / "dvs128_loro_r3d_sim.json").read_text())
+    assert whole["folds"] == 8 and not whole.get("only_folds")
+
+    def part(name, folds, seeds=(0, 1, 2)):
+        rows = [r for r in whole["rows"] if r["fold"] in folds and r["seed"] in seeds]
+        (tmp_path / f"{name}.json").write_text(json.dumps({**whole, "command": f"part {name}", "rows": rows,
+                                                           "only_folds": sorted(folds)}))
+
+    part("hard", {1, 6, 7})
+    part("rest", {0, 2, 3, 4, 5})
+    ab.merge(tmp_path, "all", ["hard", "rest"])
+    joined = json.loads((tmp_path / "all.json").read_text())
+    assert "only_folds" not in joined and len(joined["rows"]) == len(whole["rows"])
+    assert joined["summary"]["variants"] == json.loads(json.dumps(
+        ab.summarize(whole["rows"], list(whole["variants"]), whole["summary"]["baseline"], 8)))["variants"]
+    part("more", {0, 2})
+    ab.merge(tmp_path, "some", ["hard", "more"])  # folds 0, 1, 2, 6 and 7 of every seed: still a subset
+    assert json.loads((tmp_path / "some.json").read_text())["only_folds"] == [0, 1, 2, 6, 7]
+    part("fewer", {0, 2}, seeds=(0, 1))
+    with pytest.raises(SystemExit, match="ran different folds"):  # seed 2 would lack folds 0 and 2
+        ab.merge(tmp_path, "uneven", ["hard", "fewer"])
+
+
 def test_accuracy_latency_labels_do_not_overlap():
     al = _load("accuracy_latency")
     pts = [{"latency_ms": 15.0, "acc_mean": 65.0, "label": "VTN ResNet-18"},
