@@ -142,6 +142,22 @@ def test_frames_to_input_normalises_and_pads_channels():
     assert torch.all(x == 1.0)
 
 
+def test_active_mean_normalisation_removes_the_event_density():
+    """``active_mean``: log(1 + count / m) with m the frame's mean non-zero count, so a frame with k times the
+    events on the same pixels gives the same input; an empty frame stays zero."""
+    rng = np.random.default_rng(0)
+    frames = np.zeros((3, 2, 8, 8), dtype=np.float32)
+    frames[0, :, 2:5, 2:6] = rng.integers(1, 5, size=(2, 3, 4))
+    frames[1] = 3 * frames[0]  # the same edges, three times the events
+    spec = FrameSpec(n_frames=3, img_size=8, normalize="active_mean")
+    x = frames_to_input(frames.copy(), spec)
+    m = frames[0][frames[0] > 0].mean()
+    assert torch.allclose(x[0], torch.from_numpy(np.log1p(frames[0] / m)), atol=1e-6)
+    assert torch.allclose(x[1], x[0], atol=1e-6) and x[2].abs().sum() == 0
+    plain = frames_to_input(frames.copy(), FrameSpec(n_frames=3, img_size=8, normalize="log1p"))
+    assert not torch.allclose(plain[1], plain[0])  # log1p keeps the density
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [

@@ -267,6 +267,17 @@ def test_nepic_mapping_protocols_and_classes(nepic_tree: Path, shared_data: Path
         NEPICKitchensDataModule(root=str(nepic_tree / "missing")).prepare_data()
 
 
+def test_signed_active_mean_normalisation() -> None:
+    from eventtransact.data.nepic_kitchens import normalize_voxels
+
+    v = np.zeros((2, 3, 4, 4), dtype=np.float32)
+    v[0, 0, 1, 1], v[0, 2, 2, 2] = 2.0, -4.0  # mean non-zero |v| is 3
+    v[1] = 5 * v[0]
+    out = normalize_voxels(v.copy(), "active_mean")
+    assert out[0, 0, 1, 1] == pytest.approx(np.log1p(2 / 3)) and out[0, 2, 2, 2] == pytest.approx(-np.log1p(4 / 3))
+    np.testing.assert_allclose(out[1], out[0], atol=1e-6)
+
+
 def test_nepic_voxel_clips(nepic_tree: Path) -> None:
     spec = FrameSpec(n_frames=4, img_size=16, in_chans=3, normalize="none")
     dm = NEPICKitchensDataModule(root=str(nepic_tree), frames=spec, batch_size=2, test_clips=2, val_fraction=0.34)

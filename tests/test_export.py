@@ -257,6 +257,20 @@ def test_the_export_command_offers_the_runtimes_exported_models_take():
     assert command.ONNX_RUNTIMES == export.ONNX_RUNTIMES and command.FORMATS == export.EXPORT_FORMATS
 
 
+@pytest.mark.parametrize("normalize", ["log1p", "clip", "binary", "active_mean", "none"])
+def test_numpy_input_normalises_as_training(normalize):
+    """Every normalisation of the NumPy-only input equals the training path's, from the same count frames."""
+    from eventtransact import numpy_input
+    from eventtransact.data.transforms import normalize_counts
+
+    rng = np.random.default_rng(1)
+    frames = (rng.random((4, 2, 16, 16)) < 0.2) * rng.integers(1, 9, size=(4, 2, 16, 16)).astype(np.float32)
+    frames[3] = 0.0
+    want = normalize_counts(frames.copy(), normalize, 3.0)
+    got = numpy_input.normalize(frames.copy(), {"method": normalize, "clip_max": 3.0})
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+
 def test_time_bins_export_with_their_channels_and_numpy_input(tmp_path):
     """A model of time-binned frames exports with its channel count and order in FILE.json, and the NumPy-only
     input rebuilds the clips the exported model and the training path make (at 24x24, resized from 32x32)."""

@@ -45,10 +45,16 @@ def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.n
 
 
 def normalize(frames: np.ndarray, normalization: dict) -> np.ndarray:
-    """``log1p`` / ``clip`` (min(count, clip_max) / clip_max) / ``binary`` / ``none``."""
+    """``log1p`` / ``clip`` (min(count, clip_max) / clip_max) / ``binary`` / ``active_mean`` (log(1 + count / m),
+    ``m`` the mean of the frame's non-zero counts) / ``none``; ``frames`` is ``(n, C, H, W)``."""
     how, clip_max = normalization["method"], float(normalization["clip_max"])
     if how == "log1p":
         return np.log1p(frames)
+    if how == "active_mean":
+        flat = frames.reshape(frames.shape[0], -1)
+        active = np.count_nonzero(flat, axis=1)
+        mean = np.where(active > 0, flat.sum(axis=1) / np.maximum(active, 1), 1.0)
+        return np.log1p(frames * (1.0 / mean).astype(frames.dtype).reshape(-1, 1, 1, 1))
     if how == "clip":
         return np.minimum(frames, clip_max) / clip_max
     if how == "binary":

@@ -56,7 +56,7 @@ from eventtransact.data.base import EventDataModule
 from eventtransact.data.clips import random_clip_centers, uniform_clip_centers
 from eventtransact.data.dataset import ClipSampling, Recording
 from eventtransact.data.splits import data_not_found, val_fallback
-from eventtransact.data.transforms import FrameSpec, crop_resize
+from eventtransact.data.transforms import FrameSpec, active_mean_scale, crop_resize
 
 NEPIC_CLASSES = ("take", "put", "open", "close", "wash", "cut", "mix", "pour")
 #: The class order of the EventTransAct authors' N-EPIC loader (for reading their checkpoints).
@@ -123,7 +123,11 @@ def window_indices(centers: np.ndarray, k: int) -> np.ndarray:
 
 def normalize_voxels(frames: np.ndarray, how: str, clip_max: float = 4.0) -> np.ndarray:
     """Signed normalisation in place: ``log1p`` -> sign(v) log(1 + |v|), ``clip`` -> clip(v, +-m) / m,
-    ``binary`` -> sign(v), ``none`` -> v."""
+    ``binary`` -> sign(v), ``active_mean`` -> sign(v) log(1 + |v| / m) (``m`` the frame's mean non-zero |v|),
+    ``none`` -> v."""
+    if how == "active_mean":
+        frames *= active_mean_scale(frames)
+        how = "log1p"
     if how == "log1p":
         np.copysign(np.log1p(np.abs(frames)), frames, out=frames)
     elif how == "clip":

@@ -20,7 +20,7 @@ from eventtransact.data.augment import add_noise, drop_area, drop_random, drop_t
 from eventtransact.events import to_frames
 from eventtransact.events.binning import window_edges
 
-NORMALIZATIONS = ("log1p", "clip", "binary", "none")
+NORMALIZATIONS = ("log1p", "clip", "binary", "active_mean", "none")
 
 
 def _check_range(name: str, value: tuple[float, float], lo: float, hi: float) -> None:
@@ -38,8 +38,9 @@ class FrameSpec:
     """How a clip is made: ``n_frames`` frames ``spacing_us`` apart, each counting a window ``rho_us``.
 
     ``normalize``: ``log1p`` (default: log(1 + count), keeps dense and sparse frames in range),
-    ``clip`` (min(count, clip_max) / clip_max), ``binary`` (count > 0) or ``none`` (raw counts, as
-    the authors' released code). Frames are resized to ``img_size`` x ``img_size`` (bilinear,
+    ``clip`` (min(count, clip_max) / clip_max), ``binary`` (count > 0), ``active_mean`` (log(1 + count / m),
+    ``m`` the mean count of the frame's non-zero entries: a sensor or scene that fires more events per edge gives
+    the same frame, so density is no cue) or ``none`` (raw counts, as the authors' released code). Frames are resized to ``img_size`` x ``img_size`` (bilinear,
     antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty channel for 3-channel weights.
     ``time_bins``: each frame's window cut into this many equal consecutive parts, each counted per polarity,
     as the frame's channels (OFF, ON of the first part, then of the next...: ``2 * time_bins`` channels, the
@@ -256,9 +257,21 @@ def normalize_counts(frames: np.ndarray, how: str, clip_max: float = 4.0) -> np.
         frames *= 1.0 / clip_max
     elif how == "binary":
         np.minimum(frames, 1.0, out=frames)
+    elif how == "active_mean":
+        frames *= active_mean_scale(frames)
+        np.log1p(frames, out=frames)
     elif how != "none":
         raise ValueError(f"unknown normalisation {how!r}; expected one of {NORMALIZATIONS}")
     return frames
+
+
+def active_mean_scale(frames: np.ndarray) -> np.ndarray:
+    """``1 / m`` per frame of ``(n, C, H, W)`` frames, broadcastable: ``m`` the mean absolute value of the frame's
+    non-zero entries (1 for an empty frame)."""
+    flat = np.abs(frames.reshape(frames.shape[0], -1))
+    active = np.count_nonzero(flat, axis=1)
+    mean = np.where(active > 0, flat.sum(axis=1) / np.maximum(active, 1), 1.0)
+    return (1.0 / mean).astype(frames.dtype).reshape(-1, *([1] * (frames.ndim - 1)))
 
 
 def crop_resize(x: torch.Tensor, img_size: int, spatial: dict | None = None) -> torch.Tensor:
