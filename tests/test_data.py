@@ -142,6 +142,34 @@ def test_frames_to_input_normalises_and_pads_channels():
     assert torch.all(x == 1.0)
 
 
+@pytest.mark.parametrize("time_bins", [1, 3])
+def test_max_events_counts_evenly_spaced_events_of_each_window(time_bins):
+    from eventtransact.data.transforms import bin_frames, capped_window
+    from eventtransact.numpy_input import count_frames
+
+    rng = np.random.default_rng(0)
+    n = 5000
+    ev = make_events(rng.integers(0, 16, n), rng.integers(0, 12, n), np.sort(rng.integers(0, 1_000_000, n)),
+                     rng.integers(0, 2, n))
+    picked = capped_window(ev, 100_000, 300_000, 64)
+    inside = ev[(ev["t"] >= 100_000) & (ev["t"] < 300_000)]
+    assert len(picked) == 64 and np.array_equal(picked, inside[(np.arange(64) * len(inside)) // 64])
+    assert len(capped_window(ev, 0, 10_000, 1000)) == np.count_nonzero(ev["t"] < 10_000)  # fewer: all of them
+    centers = np.array([50_000.0, 200_000.0, 250_000.0, 990_000.0])  # overlapping windows; one reaches past the end
+    capped = bin_frames(ev, (16, 12), centers, 200_000, time_bins, max_events=64)
+    assert capped.shape == (4, 2 * time_bins, 12, 16)
+    for k, c in enumerate(centers):
+        lo, hi = int(np.ceil(c - 100_000)), int(np.ceil(c + 100_000))
+        sel = capped_window(ev, lo, hi, 64)
+        np.testing.assert_array_equal(capped[k], bin_frames(sel, (16, 12), centers[k:k + 1], 200_000, time_bins)[0])
+        assert capped[k].sum() == min(64, np.count_nonzero((ev["t"] >= lo) & (ev["t"] < hi)))
+    np.testing.assert_array_equal(count_frames(ev, (16, 12), centers, 200_000, time_bins, 64), capped)
+    np.testing.assert_array_equal(bin_frames(ev, (16, 12), centers, 200_000, time_bins, max_events=10**6),
+                                  bin_frames(ev, (16, 12), centers, 200_000, time_bins))
+    with pytest.raises(ValueError, match="max_events must be null"):
+        FrameSpec(max_events=0)
+
+
 def test_active_mean_normalisation_removes_the_event_density():
     """``active_mean``: log(1 + count / m) with m the frame's mean non-zero count, so a frame with k times the
     events on the same pixels gives the same input; an empty frame stays zero."""

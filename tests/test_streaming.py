@@ -283,6 +283,24 @@ def test_decisions_are_training_clips_on_a_fixed_grid(trained, recording):
         np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)
 
 
+@pytest.mark.parametrize("cache", [True, False])
+def test_capped_frames_stream_as_they_train(trained, recording, cache):
+    """``max_events``: the live recogniser counts the same events per frame as the training path."""
+    spec = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=150_000, img_size=32, max_events=40)
+    tm = TrainedModel(trained.model, trained.classes, spec, SENSOR, "<memory>")
+    decisions = list(StreamingRecognizer(tm, hop_us=200_000, cache_embeddings=cache).run(packets_of(recording.events)))
+    assert len(decisions) > 5
+    changed = 0
+    for d in decisions[::2]:
+        centers = d.t_us - spec.rho_us / 2 - spec.spacing_us * np.arange(3, -1, -1)
+        with torch.no_grad():
+            p = trained.model(make_clip(recording.events, SENSOR, centers, spec)[None]).logits.softmax(-1)[0]
+            full = trained.model(make_clip(recording.events, SENSOR, centers, SPEC)[None]).logits.softmax(-1)[0]
+        np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)
+        changed += not np.allclose(p.numpy(), full.numpy(), atol=1e-4)
+    assert changed  # the cap counted fewer events in some frames
+
+
 def test_hop_must_be_a_multiple_of_the_spacing(trained):
     with pytest.raises(ValueError, match=r"hop_us=150000 must be a positive multiple of .*spacing_us=100000"):
         StreamingRecognizer(trained, hop_us=150_000)

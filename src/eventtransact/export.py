@@ -141,7 +141,7 @@ def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[s
         "output": {"name": "logits", "shape": ["batch", len(trained.classes)],
                    "probabilities": "softmax over classes, averaged over the test clips"},
         "binning": {"n_frames": spec.n_frames, "spacing_us": spec.spacing_us, "rho_us": spec.rho_us,
-                    "time_bins": spec.time_bins,
+                    "time_bins": spec.time_bins, "max_events": spec.max_events,
                     "window": "[center - rho_us/2, center + rho_us/2), half-open, microseconds",
                     "counts": "events per pixel and polarity, float32", "test_clips": 5,
                     "clip_centers": "n_frames centres spacing_us apart; test_clips clips uniformly spaced from "

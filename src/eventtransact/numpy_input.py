@@ -26,20 +26,27 @@ def clip_centers(t_start: float, t_end: float, binning: dict, n_clips: int) -> n
 
 
 def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float,
-                 time_bins: int = 1) -> np.ndarray:
+                 time_bins: int = 1, max_events: int | None = None) -> np.ndarray:
     """Events counted into ``(len(centers), 2 * time_bins, H, W)`` float32 frames: window ``[c - rho/2, c + rho/2)``,
     channel = polarity (0 OFF, 1 ON); with ``time_bins`` > 1 the window's integer microseconds are cut into that
-    many consecutive parts (their edges ``lo + round(j * (hi - lo) / time_bins)``), OFF and ON of each in turn."""
+    many consecutive parts (their edges ``lo + round(j * (hi - lo) / time_bins)``), OFF and ON of each in turn.
+    ``max_events``: a window of ``n`` more events counts those at indices ``floor(i * n / max_events)`` only."""
     width, height = int(sensor_size[0]), int(sensor_size[1])
     out = np.zeros((len(centers), time_bins, 2, height, width), np.float32)
     t = events["t"]
     lo = np.ceil(np.asarray(centers, np.float64) - rho_us / 2.0).astype(np.int64)
     hi = np.ceil(np.asarray(centers, np.float64) + rho_us / 2.0).astype(np.int64)
     for k in range(len(centers)):
+        frame_events = events
+        if max_events is not None:
+            a, b = np.searchsorted(t, lo[k], "left"), np.searchsorted(t, hi[k], "left")
+            n = int(b - a)
+            frame_events = events[a:b] if n <= max_events else events[a + (np.arange(max_events) * n) // max_events]
+        ft = frame_events["t"]
         edges = lo[k] + np.round(np.arange(time_bins + 1) * ((hi[k] - lo[k]) / time_bins)).astype(np.int64)
         for j in range(time_bins):
-            a, b = np.searchsorted(t, edges[j], "left"), np.searchsorted(t, edges[j + 1], "left")
-            e = events[a:b]
+            a, b = np.searchsorted(ft, edges[j], "left"), np.searchsorted(ft, edges[j + 1], "left")
+            e = frame_events[a:b]
             np.add.at(out[k, j], (e["p"].astype(np.intp), e["y"].astype(np.intp), e["x"].astype(np.intp)), 1.0)
     return out.reshape(len(centers), 2 * time_bins, height, width)
 
@@ -129,7 +136,7 @@ def clips(events: np.ndarray, meta: dict, n_clips: int | None = None,
         events = events[background_activity_mask(events, meta["sensor_size"], float(meta["denoise_us"]))]
     centers = clip_centers(t_range[0], t_range[1], binning, n_clips)
     x = count_frames(events, meta["sensor_size"], centers.reshape(-1), float(binning["rho_us"]),
-                     int(binning.get("time_bins", 1)))
+                     int(binning.get("time_bins", 1)), binning.get("max_events"))
     x = resize(normalize(x, meta["normalization"]), int(meta["resize"]["size"]))
     if int(layout["channels"]) == 3:
         x = np.concatenate([x, np.zeros_like(x[:, :1])], axis=1)

@@ -104,6 +104,9 @@ def voxel_steps(
 ) -> tuple[float, int]:
     """Frame spacing and window in voxel files: as given, else from ``frames.spacing_us`` / ``rho_us``
     (the window must be a whole number of voxel files)."""
+    if frames.max_events is not None or frames.time_bins != 1:
+        raise ValueError(f"frames.max_events={frames.max_events} / time_bins={frames.time_bins}: N-EPIC frames are "
+                         "sums of voxel grids, not event counts; leave both at their defaults (null, 1)")
     spacing = frames.spacing_us / voxel_us if spacing_voxels is None else spacing_voxels
     if rho_voxels is None:
         k = frames.rho_us / voxel_us

@@ -46,6 +46,9 @@ class FrameSpec:
     as the frame's channels (OFF, ON of the first part, then of the next...: ``2 * time_bins`` channels, the
     stacked histograms of RVT), so that a frame encoder sees the order of events within a frame, e.g. which way an
     edge moved; 1 (default): one count per polarity. The model's input channels are :attr:`channels`.
+    ``max_events``: a frame whose window holds more events counts only this many, evenly spaced in time order
+    (every ``n / max_events``-th; deterministic, so training, testing and streaming count the same ones): dense and
+    sparse recordings of one motion then give similar frames; ``None`` (default): every event.
     """
 
     n_frames: int = 16
@@ -56,6 +59,7 @@ class FrameSpec:
     normalize: str = "log1p"
     clip_max: float = 4.0
     time_bins: int = 1
+    max_events: int | None = None
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
@@ -77,6 +81,10 @@ class FrameSpec:
         if self.time_bins > 1 and self.in_chans == 3:
             raise ValueError("in_chans: 3 (an empty third channel for 3-channel weights) takes time_bins: 1; "
                              f"with time_bins: {self.time_bins} the frames have {2 * self.time_bins} channels")
+        if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
+                                            or self.max_events < 1):
+            raise ValueError(f"max_events must be null (every event) or an integer >= 1 (events per frame), "
+                             f"got {self.max_events!r}")
 
     @property
     def channels(self) -> int:
@@ -286,12 +294,31 @@ def crop_resize(x: torch.Tensor, img_size: int, spatial: dict | None = None) -> 
     return x
 
 
+def capped_window(events: np.ndarray, lo: int, hi: int, max_events: int) -> np.ndarray:
+    """The events with ``lo <= t < hi`` (``events`` sorted by ``t``), at most ``max_events`` of them: where there
+    are ``n`` more, the ones at indices ``floor(i * n / max_events)``, evenly spaced in time order."""
+    a, b = np.searchsorted(events["t"], [lo, hi], side="left")
+    n = int(b - a)
+    if n <= max_events:
+        return events[a:b]
+    return events[a + (np.arange(max_events, dtype=np.int64) * n) // max_events]
+
+
 def bin_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float,
-               time_bins: int = 1) -> np.ndarray:
+               time_bins: int = 1, max_events: int | None = None) -> np.ndarray:
     """Count frames ``(n, 2 * time_bins, H, W)`` float32 of windows ``rho_us`` at ``centers``: with ``time_bins``
     > 1 each window is cut into that many consecutive parts (:attr:`FrameSpec.time_bins`), counted per polarity;
     the parts tile the window's integer microseconds exactly (equal to a microsecond), so they sum to the frame of
-    :func:`~eventtransact.events.to_frames`, which ``time_bins = 1`` is."""
+    :func:`~eventtransact.events.to_frames`, which ``time_bins = 1`` is. ``max_events``: each frame counts at most
+    that many of its window's events (:func:`capped_window`)."""
+    if max_events is not None:
+        centers = np.asarray(centers, dtype=np.float64).reshape(-1)
+        lo, hi = window_edges(centers, rho_us)
+        frames = [bin_frames(capped_window(events, int(a), int(b), max_events), sensor_size, centers[k:k + 1], rho_us,
+                             time_bins) for k, (a, b) in enumerate(zip(lo, hi, strict=True))]
+        if frames:
+            return np.concatenate(frames)
+        return np.zeros((0, 2 * time_bins, int(sensor_size[1]), int(sensor_size[0])), np.float32)
     if time_bins == 1:
         return to_frames(events, sensor_size, centers, rho_us)
     centers = np.asarray(centers, dtype=np.float64).reshape(-1)
@@ -320,5 +347,6 @@ def make_clip(
     spatial: dict | None = None,
 ) -> torch.Tensor:
     """Bin ``events`` at ``centers`` with window ``rho_us`` (default ``spec.rho_us``) into a model input."""
-    frames = bin_frames(events, sensor_size, centers, spec.rho_us if rho_us is None else rho_us, spec.time_bins)
+    frames = bin_frames(events, sensor_size, centers, spec.rho_us if rho_us is None else rho_us, spec.time_bins,
+                        spec.max_events)
     return frames_to_input(frames, spec, spatial)

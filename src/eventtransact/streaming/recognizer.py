@@ -367,7 +367,7 @@ class StreamingRecognizer:
         one = make_events([0], [0], [0], [0])  # one event, so that the kernels themselves run
         _scan_packet(one["x"], one["y"], one["t"], one["p"], 1, 1, np.nan, -math.inf, -1.0)
         centers = np.arange(self.n, dtype=np.float64) * self.spacing
-        frames = bin_frames(one, self.sensor_size, centers, self.rho, self.spec.time_bins)
+        frames = bin_frames(one, self.sensor_size, centers, self.rho, self.spec.time_bins, self.spec.max_events)
         with torch.inference_mode():  # inputs made as in a decision (a compiled backend guards on that)
             x = frames_to_input(frames, self.spec).to(self.device)
             for _ in range(2):  # twice: lazily filled state (the attention-mask cache) settles after one call
@@ -625,7 +625,8 @@ class StreamingRecognizer:
         number of events counted into each."""
         centers = np.asarray(ks, dtype=np.float64) * self.spacing - self.rho / 2.0
         view = self._view()
-        frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins)  # (m, 2 * bins, H, W)
+        frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins,  # (m, 2 * bins, H, W)
+                            self.spec.max_events)
         lo, hi = window_edges(centers, self.rho)  # every buffered event is on the sensor: a frame's total is its window's events
         counts = (np.searchsorted(view["t"], hi) - np.searchsorted(view["t"], lo)).tolist()
         return frames_to_input(frames, self.spec).to(self.device), counts
