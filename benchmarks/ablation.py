@@ -380,8 +380,8 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
     """Join the results files ``<source>.json`` (one study split over processes or sessions, e.g. more seeds
     added later) into ``<name>.json`` and render it. They must share the config, the tested checkpoint, the
     number of folds and the overrides, and agree on every variant they share; a (variant, seed, fold) run may
-    appear once. Parts that ran other folds (``--only-folds``) are joined into their union, provided every seed
-    of a variant then holds the same folds (each seed's mean is over the same recordings)."""
+    appear once. Parts that ran other folds (``--only-folds``) are joined into their union, provided every variant
+    and seed then holds the same folds (each mean, and each paired difference, is over the same recordings)."""
     payloads = [json.loads((results / f"{src}.json").read_text()) for src in sources]
     for key in ("config", "checkpoint", "folds", "overrides", "test_variants"):
         found = {json.dumps(p.get(key)) for p in payloads}
@@ -405,11 +405,11 @@ def merge(results: Path, name: str, sources: list[str]) -> Path:
     fold_sets: dict[tuple[str, int], set] = {}
     for r in rows:
         fold_sets.setdefault((r["variant"], r["seed"]), set()).add(r.get("fold"))
-    for v in variants:
-        distinct = {frozenset(f) for (var, _), f in fold_sets.items() if var == v}
-        if len(distinct) > 1:
-            raise SystemExit(f"--merge: the seeds of variant {v!r} ran different folds "
-                             f"({'; '.join(sorted(str(sorted(f)) for f in distinct))}): add the missing runs first")
+    distinct = {frozenset(f) for f in fold_sets.values()}
+    if len(distinct) > 1:  # every mean, and every pair of variants, must be over the same recordings
+        raise SystemExit("--merge: the runs do not cover the same folds for every variant and seed ("
+                         + "; ".join(f"{v} seed {sd}: {sorted(f, key=str)}" for (v, sd), f in sorted(fold_sets.items()))
+                         + "): add the missing runs first")
     ran = sorted({r.get("fold") for r in rows if r.get("fold") is not None})
     notes = list(dict.fromkeys(p["note"] for p in payloads if p.get("note")))
     payload = {"command": " + ".join(p["command"] for p in payloads), "machine": first["machine"],

@@ -729,8 +729,15 @@ def test_ablation_merge_joins_folds_run_apart(tmp_path):
     ab.merge(tmp_path, "some", ["hard", "more"])  # folds 0, 1, 2, 6 and 7 of every seed: still a subset
     assert json.loads((tmp_path / "some.json").read_text())["only_folds"] == [0, 1, 2, 6, 7]
     part("fewer", {0, 2}, seeds=(0, 1))
-    with pytest.raises(SystemExit, match="ran different folds"):  # seed 2 would lack folds 0 and 2
+    with pytest.raises(SystemExit, match="do not cover the same folds"):  # seed 2 would lack folds 0 and 2
         ab.merge(tmp_path, "uneven", ["hard", "fewer"])
+    # a second variant that ran only the hard folds, joined with the first one's other folds: refused
+    hard = json.loads((tmp_path / "hard.json").read_text())
+    other = [{**r, "variant": "other"} for r in hard["rows"]]
+    (tmp_path / "two.json").write_text(json.dumps({**hard, "rows": hard["rows"] + other,
+                                                   "variants": {**hard["variants"], "other": ["--x=1"]}}))
+    with pytest.raises(SystemExit, match="do not cover the same folds"):
+        ab.merge(tmp_path, "mixed", ["two", "rest"])
 
 
 def test_accuracy_latency_labels_do_not_overlap():

@@ -278,6 +278,18 @@ def test_signed_active_mean_normalisation() -> None:
     np.testing.assert_allclose(out[1], out[0], atol=1e-6)
 
 
+def test_nepic_refuses_event_count_options() -> None:
+    from dataclasses import replace as dc_replace
+
+    from eventtransact.data.nepic_kitchens import VOXEL_FRAMES, voxel_steps
+
+    for bad in (dc_replace(VOXEL_FRAMES, max_events=100), dc_replace(VOXEL_FRAMES, time_bins=2, in_chans=2)):
+        with pytest.raises(ValueError, match="N-EPIC frames are sums of voxel grids"):
+            voxel_steps(bad, 100_000.0, None, None)
+        with pytest.raises(ValueError, match="N-EPIC frames are sums of voxel grids"):
+            VoxelClipDataset([], (1, 8, 8), bad, train=False)
+
+
 def test_nepic_voxel_clips(nepic_tree: Path) -> None:
     spec = FrameSpec(n_frames=4, img_size=16, in_chans=3, normalize="none")
     dm = NEPICKitchensDataModule(root=str(nepic_tree), frames=spec, batch_size=2, test_clips=2, val_fraction=0.34)

@@ -271,6 +271,31 @@ def test_numpy_input_normalises_as_training(normalize):
     np.testing.assert_allclose(got, want, atol=1e-6)
 
 
+def test_capped_and_density_normalised_frames_export_to_the_numpy_input(tmp_path):
+    """``max_events`` and ``active_mean`` are written to FILE.json, and the NumPy-only input rebuilds from it the
+    clips of the training path."""
+    from eventtransact import numpy_input
+    from eventtransact.data.synthetic_scenes import simulate_gesture
+    from eventtransact.data.transforms import FrameSpec
+    from eventtransact.export import export_model
+    from eventtransact.inference import recording_clips
+    from eventtransact.models import VTN
+
+    torch.manual_seed(0)
+    spec = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=150_000, img_size=24, time_bins=2, max_events=40,
+                     normalize="active_mean")
+    model = VTN("event_cnn_s", num_classes=3, in_chans=spec.channels, img_size=24, num_frames=4, proj_dim=None).eval()
+    export_model(TrainedModel(model, ("a", "b", "c"), spec, (32, 32), "<memory>"), "torchscript", tmp_path / "vtn.pt",
+                 verify=False)
+    meta = json.loads((tmp_path / "vtn.pt.json").read_text())
+    assert meta["binning"]["max_events"] == 40 and meta["normalization"]["method"] == "active_mean"
+    st = simulate_gesture(1, 4, sensor_size=(32, 32), duration_us=2_000_000)
+    clips = recording_clips(st.events, (32, 32), spec, 3).numpy()
+    np.testing.assert_allclose(numpy_input.clips(st.events, meta, 3), clips, atol=1e-5)
+    uncapped = recording_clips(st.events, (32, 32), FrameSpec(**{**meta["frames"], "max_events": None}), 3).numpy()
+    assert not np.allclose(uncapped, clips)  # the cap counted fewer events somewhere
+
+
 def test_time_bins_export_with_their_channels_and_numpy_input(tmp_path):
     """A model of time-binned frames exports with its channel count and order in FILE.json, and the NumPy-only
     input rebuilds the clips the exported model and the training path make (at 24x24, resized from 32x32)."""

@@ -155,8 +155,16 @@ def test_calibrated_threshold_hits_the_target_rate(tmp_path: Path) -> None:
     # the rate it reports is the rate the chosen threshold gives
     chosen = SimulatorConfig(contrast_threshold=cal.contrast_threshold, noise_rate_hz=1.0, hot_pixel_fraction=0.0)
     assert median_segment_rate(parts, chosen, **kw) == pytest.approx(cal.median_rate_hz)
-    with pytest.raises(ValueError, match=r"out of reach: contrast thresholds 0.02 to 4 give .* noise_rate_hz 1"):
+    assert cal.converged
+    with pytest.raises(ValueError, match=r"out of reach: contrast thresholds 0.02 to 4 give .*lower noise_rate_hz \(1\)"):
         calibrate_threshold(parts, 1.0, config=config, **kw)  # below what the noise alone gives
+    with pytest.raises(ValueError, match="even the lowest threshold gives fewer events"):
+        calibrate_threshold(parts, 1e9, config=config, **kw)
+    steps = []
+    cal = calibrate_threshold(parts, target, config=config, **kw, max_steps=3, rel_tol=1e-9,
+                              progress=lambda c, r: steps.append((c, r)))
+    assert len(steps) == cal.steps == 3 and not cal.converged  # the closest of the 3 thresholds tried
+    assert (cal.contrast_threshold, cal.median_rate_hz) == min(steps, key=lambda cr: abs(cr[1] - target))
     with pytest.raises(ValueError, match="positive number of events per second"):
         calibrate_threshold(parts, float("nan"), config=config, **kw)
 

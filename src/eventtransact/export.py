@@ -142,6 +142,9 @@ def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[s
                    "probabilities": "softmax over classes, averaged over the test clips"},
         "binning": {"n_frames": spec.n_frames, "spacing_us": spec.spacing_us, "rho_us": spec.rho_us,
                     "time_bins": spec.time_bins, "max_events": spec.max_events,
+                    "max_events_rule": "null: every event; else a window of n > max_events events counts those at "
+                                       "indices floor(i * n / max_events), i = 0 .. max_events - 1, in time order "
+                                       "(before the time_bins split)",
                     "window": "[center - rho_us/2, center + rho_us/2), half-open, microseconds",
                     "counts": "events per pixel and polarity, float32", "test_clips": 5,
                     "clip_centers": "n_frames centres spacing_us apart; test_clips clips uniformly spaced from "

@@ -19,7 +19,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object per file")
     parser.add_argument("--sort", action="store_true", help="sort unsorted timestamps instead of failing")
     args = parser.parse_args(argv)
-    status, rates = 0, []
+    status, rates, without_rate = 0, [], 0
     for i, path in enumerate(args.files):
         try:
             summary = describe(read_events(path, sort=args.sort, allow_empty=True))
@@ -30,12 +30,16 @@ def main(argv: list[str]) -> int:
             print(f"eventtransact describe: error: {message}", file=sys.stderr)
             status = EXIT_USAGE
             continue
-        rates.append(summary.rate_ev_per_s)
+        if summary.events > 1 and summary.duration_s > 0:
+            rates.append(summary.rate_ev_per_s)
+        else:
+            without_rate += 1
         if args.json:
             print(json.dumps(summary.as_dict()))
         else:
             print(("\n" if i else "") + str(summary))
-    if len(rates) > 1 and not args.json:
+    if len(rates) + without_rate > 1 and rates and not args.json:
         print(f"\n{len(rates)} recordings: event rate median {statistics.median(rates) / 1e3:,.1f} k events/s "
-              f"(min {min(rates) / 1e3:,.1f}, max {max(rates) / 1e3:,.1f})")
+              f"(min {min(rates) / 1e3:,.1f}, max {max(rates) / 1e3:,.1f})"
+              + (f"; {without_rate} without a rate (fewer than 2 events) left out" if without_rate else ""))
     return status

@@ -133,14 +133,21 @@ def main(argv: list[str]) -> int:
     if args.target_rate_hz is not None:
         from eventtransact.events.video import calibrate_threshold
 
+        def step(threshold: float, rate: float) -> None:
+            print(f"  contrast threshold {threshold:g}: median {rate:,.0f} ev/s", flush=True)
+
+        print(f"choosing the contrast threshold for a median of {args.target_rate_hz:,.0f} ev/s per recording "
+              "(a simulation of every crop per step):")
         try:
             calibration = calibrate_threshold(parts, args.target_rate_hz, seed=args.seed, config=config,
-                                              length_us=length, stride_us=stride)
+                                              length_us=length, stride_us=stride, progress=step)
         except ValueError as err:
             raise UserError(f"--target-rate-hz: {err}") from err
         config = replace(config, contrast_threshold=calibration.contrast_threshold)
         print(f"contrast threshold {calibration.contrast_threshold:g}: median {calibration.median_rate_hz:,.0f} ev/s "
-              f"per recording (target {calibration.target_rate_hz:,.0f}; {calibration.steps} simulations)")
+              f"per recording (target {calibration.target_rate_hz:,.0f}; {calibration.steps} simulations)"
+              + ("" if calibration.converged else "; not within 2 % of the target after the most steps: the "
+                 "closest threshold is used"))
     out.mkdir(parents=True, exist_ok=True)
     rows, empty = [], 0
     for i, part in enumerate(parts):

@@ -99,14 +99,19 @@ def segment_voxels(start_frame: int, stop_frame: int, rgb_frames_per_voxel: int)
     return (int(start_frame) - 1) // r, (int(stop_frame) - 1) // r + 1
 
 
+def check_voxel_frames(frames: FrameSpec) -> None:
+    """N-EPIC frames are sums of voxel grids: the event-count options of :class:`FrameSpec` are refused."""
+    if frames.max_events is not None or frames.time_bins != 1:
+        raise ValueError(f"frames.max_events={frames.max_events} / time_bins={frames.time_bins}: N-EPIC frames are "
+                         "sums of voxel grids, not event counts; leave both at their defaults (null, 1)")
+
+
 def voxel_steps(
     frames: FrameSpec, voxel_us: float, spacing_voxels: float | None, rho_voxels: int | None
 ) -> tuple[float, int]:
     """Frame spacing and window in voxel files: as given, else from ``frames.spacing_us`` / ``rho_us``
     (the window must be a whole number of voxel files)."""
-    if frames.max_events is not None or frames.time_bins != 1:
-        raise ValueError(f"frames.max_events={frames.max_events} / time_bins={frames.time_bins}: N-EPIC frames are "
-                         "sums of voxel grids, not event counts; leave both at their defaults (null, 1)")
+    check_voxel_frames(frames)
     spacing = frames.spacing_us / voxel_us if spacing_voxels is None else spacing_voxels
     if rho_voxels is None:
         k = frames.rho_us / voxel_us
@@ -251,6 +256,7 @@ class VoxelClipDataset(ClipSampling):
         **sampling: Any,
     ) -> None:
         super().__init__(spec, **sampling)  # train, seed, twin, view_aug, spatial, n_clips: see ClipSampling
+        check_voxel_frames(spec)
         if sampling.get("mix") is not None:
             raise ValueError("VoxelClipDataset: mix works on events, and voxel grids hold none; leave it unset")
         self.grid_shape = tuple(int(v) for v in grid_shape)

@@ -9,7 +9,7 @@ the optional ``video`` extra and is imported only here, when a video is read.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -159,41 +159,52 @@ class Calibration:
     median_rate_hz: float
     target_rate_hz: float
     steps: int
+    converged: bool
 
 
 def median_segment_rate(parts: Sequence[VideoFrames], config: SimulatorConfig, *, seed: int, length_us: int,
                         stride_us: int) -> float:
-    """Median event rate (events per second) over the recordings every crop of ``parts`` would be cut into;
-    crop ``i`` is simulated with ``seed + i``, as the ``simulate`` command does."""
+    """Median event rate (events per second of the recording's length) over the recordings every crop of
+    ``parts`` would be cut into, leaving out those without events (``simulate`` writes none of them); crop ``i``
+    is simulated with ``seed + i``, as the ``simulate`` command does."""
     rates = [len(seg) * 1e6 / length_us
              for i, part in enumerate(parts)
-             for _, seg in cut_segments(simulate_video(part, seed=seed + i, config=config), length_us, stride_us)]
+             for _, seg in cut_segments(simulate_video(part, seed=seed + i, config=config), length_us, stride_us)
+             if len(seg)]
     if not rates:
-        raise ValueError("the video is shorter than one recording: no rate to calibrate on")
+        return 0.0
     return float(np.median(rates))
 
 
 def calibrate_threshold(parts: Sequence[VideoFrames], target_rate_hz: float, *, seed: int = 0,
                         config: SimulatorConfig = DEFAULT_CONFIG, length_us: int, stride_us: int,
                         bounds: tuple[float, float] = (0.02, 4.0), rel_tol: float = 0.02,
-                        max_steps: int = 20) -> Calibration:
+                        max_steps: int = 20, progress: Callable[[float, float], None] | None = None) -> Calibration:
     """The contrast threshold (all else of ``config`` kept) whose recordings have a median event rate of
     ``target_rate_hz`` (within ``rel_tol``), by bisection on its logarithm: e.g. the rate a real sensor
     records in the scenes of a data set, so that simulated recordings are not denser or sparser than the
     real ones of other classes. The rate falls as the threshold rises; a target below what the noise and
-    hot pixels alone give, or above what ``bounds[0]`` gives, is a ``ValueError`` naming the reachable range."""
+    hot pixels alone give, or above what ``bounds[0]`` gives, is a ``ValueError`` naming the reachable range.
+    ``progress`` is called with each step's threshold and rate; ``converged`` is false where ``max_steps``
+    simulations did not reach ``rel_tol`` (the closest threshold is returned)."""
     if not (math.isfinite(target_rate_hz) and target_rate_hz > 0):
         raise ValueError(f"target rate must be a positive number of events per second, got {target_rate_hz!r}")
 
     def rate(threshold: float) -> float:
-        return median_segment_rate(parts, replace(config, contrast_threshold=threshold), seed=seed, length_us=length_us, stride_us=stride_us)
+        r = median_segment_rate(parts, replace(config, contrast_threshold=threshold), seed=seed, length_us=length_us,
+                                stride_us=stride_us)
+        if progress is not None:
+            progress(threshold, r)
+        return r
 
     lo, hi = math.log(bounds[0]), math.log(bounds[1])
     r_lo, r_hi = rate(bounds[0]), rate(bounds[1])
     if not r_hi <= target_rate_hz <= r_lo:
+        hint = (f"lower noise_rate_hz ({config.noise_rate_hz:g}) or hot_pixel_fraction for sparser recordings"
+                if target_rate_hz < r_hi else "even the lowest threshold gives fewer events: a larger --size, or "
+                "crops with more motion")
         raise ValueError(f"a median rate of {target_rate_hz:,.0f} ev/s is out of reach: contrast thresholds "
-                         f"{bounds[0]:g} to {bounds[1]:g} give {r_lo:,.0f} to {r_hi:,.0f} ev/s with "
-                         f"noise_rate_hz {config.noise_rate_hz:g} (lower it for sparser recordings)")
+                         f"{bounds[0]:g} to {bounds[1]:g} give {r_lo:,.0f} to {r_hi:,.0f} ev/s ({hint})")
     best = min(((bounds[0], r_lo), (bounds[1], r_hi)), key=lambda tr: abs(tr[1] - target_rate_hz))
     steps = 2
     while abs(best[1] - target_rate_hz) > rel_tol * target_rate_hz and steps < max_steps:
@@ -207,4 +218,5 @@ def calibrate_threshold(parts: Sequence[VideoFrames], target_rate_hz: float, *, 
             lo = mid
         else:
             hi = mid
-    return Calibration(best[0], best[1], float(target_rate_hz), steps)
+    return Calibration(best[0], best[1], float(target_rate_hz), steps,
+                       abs(best[1] - target_rate_hz) <= rel_tol * target_rate_hz)

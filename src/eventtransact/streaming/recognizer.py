@@ -622,7 +622,7 @@ class StreamingRecognizer:
     # -- one decision ------------------------------------------------------------------------------
     def _frames_input(self, ks: list[int]) -> tuple[torch.Tensor, list[int]]:
         """Model input ``(m, C, H, W)`` of grid frames ``ks`` (binned and normalised as in training) and the
-        number of events counted into each."""
+        number of events in each frame's window (all of them, also where ``max_events`` counts fewer)."""
         centers = np.asarray(ks, dtype=np.float64) * self.spacing - self.rho / 2.0
         view = self._view()
         frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins,  # (m, 2 * bins, H, W)
