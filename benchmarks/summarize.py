@@ -639,6 +639,9 @@ GLANCE_ROWS = (
      "DVS128, 8 recordings, leave-one-recording-out (windows)", "dvs128_loro_init", "synthetic_init", 0.90, 900),
     ("`configs/folder_r3d.yaml` + 16 walking recordings simulated from a video (`extra_train_root`)",
      "DVS128, 8 recordings, leave-one-recording-out (windows)", "dvs128_loro_r3d_sim", "r3d_32_sim", 0.90, 900),
+    ("`configs/folder_r3d.yaml` + 16 walking recordings simulated at the recordings' median rate + "
+     "`frames.max_events: 300`", "DVS128, 8 recordings, leave-one-recording-out (windows)", "dvs128_loro_r3d_cap",
+     "r3d_32_simrate_cap300", 0.90, 900),
     ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
      "epochs50", 0.97, 900),
     ("R3D-18 at the same recipe, two fits sharing the CPU", "N-MNIST ids 801-1000 (trained on 1-800)",
@@ -779,6 +782,8 @@ def main() -> None:
               ("DVS128-R3D-CAP", lambda: dvs128_variant("dvs128_r3d_cap_screen", "r3d_32_simrate_cap300",
                                                         against="dvs128_r3d_simrate_screen",
                                                         base_label="r3d_32_simrate")),
+              ("DVS128-R3D-CAP-ALL", lambda: dvs128_variant("dvs128_loro_r3d_cap", "r3d_32_simrate_cap300",
+                                                            against="dvs128_loro_r3d_sim", base_label="r3d_32_sim")),
               ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
               ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
               ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),
