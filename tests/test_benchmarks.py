@@ -765,17 +765,19 @@ def test_ablation_only_folds_are_checked_and_named(tmp_path, capsys):
             for f in (6, 7)]
     md = ab.markdown({"summary": ab.summarize(rows, ["a"], "a", 8), "rows": rows, "folds": 8, "only_folds": [6, 7]})
     assert "mean over folds 6, 7 of 8 only (not every recording is tested)" in md
-    # a merge keeps the subset and refuses files of another subset
+    # a merge keeps the subset, and parts of other folds join into their union
     base = {"config": "c", "checkpoint": "last", "folds": 8, "only_folds": [6, 7], "overrides": [],
             "machine": {"cpu": "cpu", "cpu_count": 2, "torch": "t"},
             "date": "d", "variants": {"a": []}, "summary": {"baseline": "a"}}
     (tmp_path / "x.json").write_text(json.dumps({**base, "command": "x", "rows": rows[:1]}))
     (tmp_path / "y.json").write_text(json.dumps({**base, "command": "y", "rows": rows[1:]}))
-    (tmp_path / "z.json").write_text(json.dumps({**base, "command": "z", "rows": [], "only_folds": [1]}))
+    (tmp_path / "z.json").write_text(json.dumps({**base, "command": "z", "rows": [{**rows[0], "fold": 1}],
+                                                 "only_folds": [1]}))
     ab.merge(tmp_path, "xy", ["x", "y"])
     assert json.loads((tmp_path / "xy.json").read_text())["only_folds"] == [6, 7]
-    with pytest.raises(SystemExit, match="differ in 'only_folds'"):
-        ab.merge(tmp_path, "xz", ["x", "z"])
+    ab.merge(tmp_path, "xyz", ["x", "y", "z"])
+    assert json.loads((tmp_path / "xyz.json").read_text())["only_folds"] == [1, 6, 7]
+    assert "mean over folds 1, 6, 7 of 8 only" in (tmp_path / "xyz.md").read_text()
 
 
 @pytest.mark.slow
