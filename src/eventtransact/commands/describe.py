@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
             print(json.dumps(summary.as_dict()))
         else:
             print(("\n" if i else "") + str(summary))
-    if len(rates) + without_rate > 1 and rates and not args.json:
+    if rates and len(rates) + without_rate > 1 and not args.json:  # several files read, one with a rate at least
         print(f"\n{len(rates)} recordings: event rate median {statistics.median(rates) / 1e3:,.1f} k events/s "
               f"(min {min(rates) / 1e3:,.1f}, max {max(rates) / 1e3:,.1f})"
               + (f"; {without_rate} without a rate (fewer than 2 events) left out" if without_rate else ""))

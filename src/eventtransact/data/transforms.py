@@ -40,8 +40,8 @@ class FrameSpec:
     ``normalize``: ``log1p`` (default: log(1 + count), keeps dense and sparse frames in range),
     ``clip`` (min(count, clip_max) / clip_max), ``binary`` (count > 0), ``active_mean`` (log(1 + count / m),
     ``m`` the mean count of the frame's non-zero entries: a sensor or scene that fires more events per edge gives
-    the same frame, so density is no cue) or ``none`` (raw counts, as the authors' released code). Frames are resized to ``img_size`` x ``img_size`` (bilinear,
-    antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty channel for 3-channel weights.
+    the same frame, so density is no cue) or ``none`` (raw counts, as the authors' released code). Frames are
+    resized to ``img_size`` x ``img_size`` (bilinear, antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty channel for 3-channel weights.
     ``time_bins``: each frame's window cut into this many equal consecutive parts, each counted per polarity,
     as the frame's channels (OFF, ON of the first part, then of the next...: ``2 * time_bins`` channels, the
     stacked histograms of RVT), so that a frame encoder sees the order of events within a frame, e.g. which way an
@@ -316,9 +316,7 @@ def bin_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.nda
         lo, hi = window_edges(centers, rho_us)
         frames = [bin_frames(capped_window(events, int(a), int(b), max_events), sensor_size, centers[k:k + 1], rho_us,
                              time_bins) for k, (a, b) in enumerate(zip(lo, hi, strict=True))]
-        if frames:
-            return np.concatenate(frames)
-        return np.zeros((0, 2 * time_bins, int(sensor_size[1]), int(sensor_size[0])), np.float32)
+        return np.concatenate(frames) if frames else bin_frames(events, sensor_size, centers, rho_us, time_bins)
     if time_bins == 1:
         return to_frames(events, sensor_size, centers, rho_us)
     centers = np.asarray(centers, dtype=np.float64).reshape(-1)
