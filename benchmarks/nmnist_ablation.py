@@ -116,7 +116,12 @@ VARIANTS = {
     # the input size: the 34x34 frames resized to 48x48 (bilinear) before the encoder, whose stages then keep twice
     # the positions (24x24 and 12x12 maps after its poolings instead of 17x17 and 8x8): the same events, more compute
     "img48": ["--data.init_args.frames.img_size=48"],
+    # knowledge distillation (Hinton et al., 2015) from a trained classifier given by --teacher (e.g. the R3D-18 of
+    # ``nmnist_r3d`` fitted on the same training ids): half the loss the teacher's soft labels at temperature 2, the
+    # teacher under bf16 autocast; the student, and what is deployed, is the recipe's VTN
+    "distill": ["--model.distill_weight=0.5", "--model.distill_temperature=2", "--model.distill_precision=bf16"],
 }
+DISTILL = ("distill",)  # the variants that read --teacher
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,
 # the twin's strength, and the negatives
@@ -202,6 +207,8 @@ def main() -> None:
                         "(see benchmarks/ablation.py --test-variant); with --retest, added to the study")
     parser.add_argument("--jobs", type=int, default=1,
                         help="runs at once (default 1; see benchmarks/ablation.py --jobs)")
+    parser.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
+                        help="the teacher checkpoint of the distillation variants (trained on the same training ids)")
     parser.add_argument("extra", nargs="*", help="more CLI overrides, e.g. --trainer.max_epochs=5 (after --)")
     args = parser.parse_args()
     name = args.name or ("nmnist_dev" if args.dev else "nmnist_ablation")
@@ -229,6 +236,13 @@ def main() -> None:
     chosen = args.variants if args.variants is not None else ([] if args.train_ids else
                                                               ["recipe", "lec_paper", "lec_released"])
     variants = {v: VARIANTS[v] for v in chosen}
+    needs_teacher = [v for v in chosen if v in DISTILL]
+    if needs_teacher and args.teacher is None:
+        parser.error(f"the variants {needs_teacher} distil from a teacher: give its checkpoint with --teacher CKPT")
+    if needs_teacher and not args.teacher.is_file():
+        parser.error(f"--teacher: checkpoint not found: {args.teacher}")
+    for v in needs_teacher:
+        variants[v] = [*variants[v], f"--model.distill_from={args.teacher}"]
     for n in args.train_ids:
         tree = make_tree(args.workdir / f"N-MNIST-train{n}", (range(1, n + 1), TEST_IDS[1]))
         variants[f"train{n}"] = [f"--data.init_args.root={tree}"]  # after the common root: this one wins

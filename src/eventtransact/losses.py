@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-__all__ = ["LOSS_VARIANTS", "EventContrastiveLoss", "event_contrastive_loss"]
+__all__ = ["LOSS_VARIANTS", "EventContrastiveLoss", "distillation_loss", "event_contrastive_loss"]
 
 Reduction = Literal["sum", "mean"]
 
@@ -172,3 +172,17 @@ class EventContrastiveLoss(nn.Module):
         return f"tau={self.tau}, variant={self.variant!r}, " + ", ".join(
             f"{k}={v!r}" for k, v in self.options.items()
         )
+
+
+def distillation_loss(student_logits: Tensor, teacher_logits: Tensor, temperature: float = 2.0) -> Tensor:
+    """Knowledge distillation (Hinton et al., 2015): ``T^2 KL(softmax(t / T) || softmax(s / T))``, the mean over the
+    batch; the ``T^2`` keeps its gradient on the scale of the cross-entropy's as ``T`` changes."""
+    if temperature <= 0:
+        raise ValueError(f"distillation temperature must be > 0, got {temperature}")
+    if student_logits.shape != teacher_logits.shape:
+        raise ValueError(f"student logits {tuple(student_logits.shape)} and teacher logits "
+                         f"{tuple(teacher_logits.shape)} differ in shape")
+    log_p_s = F.log_softmax(student_logits.float() / temperature, dim=-1)
+    log_p_t = F.log_softmax(teacher_logits.float() / temperature, dim=-1)
+    kl = F.kl_div(log_p_s, log_p_t, log_target=True, reduction="batchmean")
+    return kl * temperature ** 2

@@ -14,7 +14,7 @@ from torchmetrics.classification import MulticlassAccuracy
 
 from eventtransact.checkpoint import InitReport, check_exclude, init_from_checkpoint
 from eventtransact.inference import check_shifts, shifted_views
-from eventtransact.losses import LOSS_VARIANTS, event_contrastive_loss
+from eventtransact.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
 from eventtransact.reports import evaluation_report
 from eventtransact.schedules import WarmupCosineLR, ramp
@@ -72,6 +72,15 @@ class EventTransAct(L.LightningModule):
             the report is printed and stored in the new checkpoints (``init_from``). A resumed fit
             (``--ckpt_path``) keeps its own weights and does not read it. ``None``: fresh weights.
         init_exclude: glob patterns of the model's keys not to take from ``init_from`` (``["temporal.*"]``).
+        distill_from: a trained checkpoint (of ``eventtransact fit``, any model) to distil from: the classification
+            loss becomes ``(1 - w) CE + w T^2 KL(teacher || student)`` at temperature ``T``, the teacher reading each
+            training clip as the student does (:mod:`eventtransact.distill`). It must have been trained on the same
+            classes with the same ``data.frames``; it is loaded when a fit starts or resumes, and is never part of
+            the student's checkpoints or exports. ``None``: no teacher.
+        distill_weight: ``w`` above, in [0, 1] (1: the teacher's soft labels only).
+        distill_temperature: ``T`` above (> 0).
+        distill_precision: the teacher's forward pass in float32 (``"32"``) or under bf16 autocast (``"bf16"``:
+            about twice as fast on CPUs with bf16 matrix units; its soft labels move by bf16 rounding).
     """
 
     def __init__(
@@ -91,6 +100,10 @@ class EventTransAct(L.LightningModule):
         test_shifts: list[list[int]] | None = None,
         init_from: str | None = None,
         init_exclude: list[str] | None = None,
+        distill_from: str | None = None,
+        distill_weight: float = 0.5,
+        distill_temperature: float = 2.0,
+        distill_precision: str = "32",
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -99,6 +112,14 @@ class EventTransAct(L.LightningModule):
             raise ValueError(f"tau must be > 0, got {tau}")
         if loss_variant not in LOSS_VARIANTS:
             raise ValueError(f"loss_variant must be one of {sorted(LOSS_VARIANTS)}, got {loss_variant!r}")
+        if not 0.0 <= distill_weight <= 1.0:
+            raise ValueError(f"distill_weight must be in [0, 1], got {distill_weight}")
+        if not distill_temperature > 0:
+            raise ValueError(f"distill_temperature must be > 0, got {distill_temperature}")
+        from eventtransact.distill import TEACHER_PRECISIONS
+
+        if distill_precision not in TEACHER_PRECISIONS:
+            raise ValueError(f"distill_precision must be one of {list(TEACHER_PRECISIONS)}, got {distill_precision!r}")
         if alpha > 0 and not isinstance(model, VTN):
             raise ValueError(f"alpha > 0 needs per-frame embeddings (a VTN); {type(model).__name__} has none: "
                              "set alpha: 0")
@@ -107,8 +128,9 @@ class EventTransAct(L.LightningModule):
         # test_shifts is a test protocol, not part of the trained model: kept out of the checkpoint's hyperparameters,
         # which LightningCLI reads back over the command line, so `test --ckpt_path ... --model.test_shifts=...` holds
         # so are the weights a fit started from (read once, when a new fit starts; its checkpoints hold the record)
+        # and the teacher's path: a test of the student reads no teacher (a resumed fit is given it again)
         self.save_hyperparameters(ignore=["model", "optimizer", "scheduler", "test_shifts", "init_from",
-                                          "init_exclude"])
+                                          "init_exclude", "distill_from"])
         self.model = model
         self.alpha = alpha
         self.tau = tau
@@ -130,6 +152,11 @@ class EventTransAct(L.LightningModule):
         self.init_exclude = list(init_exclude or [])
         check_exclude(model, self.init_exclude)  # a typo fails here, not after the data is prepared
         self.init_report: InitReport | None = None
+        self.distill_from = distill_from
+        self.distill_weight = distill_weight
+        self.distill_temperature = distill_temperature
+        self.distill_precision = distill_precision
+        self.teacher = None  # an eventtransact.distill.Teacher while fitting: a plain attribute, not a submodule
         self._restored = False  # set when a checkpoint's state is loaded (a resumed fit, a test)
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
@@ -152,6 +179,10 @@ class EventTransAct(L.LightningModule):
             checkpoint["model_config"] = {"class": type(self.model).__name__, **self.model.config}
         if self.init_report is not None:
             checkpoint["init_from"] = self.init_report.as_dict()
+        if self.distill_from is not None:
+            checkpoint["distilled_from"] = {"path": str(self.distill_from), "weight": self.distill_weight,
+                                            "temperature": self.distill_temperature,
+                                            "precision": self.distill_precision}
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """A resumed fit keeps the record of the weights its first fit started from."""
@@ -163,12 +194,28 @@ class EventTransAct(L.LightningModule):
 
     def on_fit_start(self) -> None:
         """A new fit with ``init_from`` starts from those weights (after the trainer's restore: a resumed fit has
-        restored its own, and reads nothing)."""
+        restored its own, and reads nothing); a fit with ``distill_from`` (new or resumed) loads its teacher."""
+        if self.distill_from is not None:
+            self._load_teacher()
         if self.init_from is None or self._restored:
             return
         self.init_report = init_from_checkpoint(self.model, self.init_from, self._class_names(), self.init_exclude)
         if self.trainer.is_global_zero:
             print(self.init_report, flush=True)
+
+    def on_fit_end(self) -> None:
+        self.teacher = None  # its memory is not held after the fit
+
+    def _load_teacher(self) -> None:
+        from eventtransact.distill import load_teacher
+
+        dm = getattr(self.trainer, "datamodule", None)
+        frames = getattr(dm, "frames", None)
+        self.teacher = load_teacher(self.distill_from, self._class_names(), frames, self.distill_precision)
+        self.teacher.to(self.device)
+        if self.trainer.is_global_zero:
+            print(f"distilling from {self.distill_from} (weight {self.distill_weight}, temperature "
+                  f"{self.distill_temperature}, teacher in {self.distill_precision})", flush=True)
 
     def configure_callbacks(self) -> list[L.Callback]:
         """A VTN with ``frame_norm`` gets its statistics recomputed before validation and at each epoch's end."""
@@ -197,6 +244,13 @@ class EventTransAct(L.LightningModule):
             logits = self.model(clip).logits
         loss_c = mixed_cross_entropy(logits, y, batch.get("mix_label"), batch.get("mix_weight"), self.label_smoothing)
         loss = loss_c
+        if self.teacher is not None:
+            teacher_logits = self.teacher(clip)
+            loss_kd = distillation_loss(logits, teacher_logits, self.distill_temperature)
+            loss = (1.0 - self.distill_weight) * loss_c + self.distill_weight * loss_kd
+            self.log("train/loss_kd", loss_kd, batch_size=B)
+            self.log("train/teacher_acc", (teacher_logits.argmax(-1) == y).float().mean(), on_step=False,
+                     on_epoch=True, batch_size=B)
         if use_ec:
             z = self.model.project(feats)  # (2B, n, 128)
             loss_ec = event_contrastive_loss(z[:B], z[B:], tau=self.tau, **self.loss_kwargs)

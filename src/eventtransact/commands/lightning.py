@@ -104,7 +104,7 @@ class EventTransActCLI(LightningCLI):
 
     def before_instantiate_classes(self) -> None:
         """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``; a new fit's
-        ``model.init_from`` must exist (checked before any data is prepared)."""
+        ``model.init_from`` must exist, and a fit's ``model.distill_from`` (checked before any data is prepared)."""
         if self.subcommand != "fit":
             return
         config = self.config[self.subcommand]
@@ -112,6 +112,9 @@ class EventTransActCLI(LightningCLI):
         start = (config.get("model") or {}).get("init_from")
         if start and not ckpt and not Path(start).expanduser().is_file():
             raise FileNotFoundError(f"model.init_from: checkpoint not found: {Path(start).expanduser()}")
+        teacher = (config.get("model") or {}).get("distill_from")
+        if teacher and not Path(teacher).expanduser().is_file():
+            raise FileNotFoundError(f"model.distill_from: teacher checkpoint not found: {Path(teacher).expanduser()}")
         logger = config.trainer.get("logger")
         if not ckpt or not hasattr(logger, "get") or logger.get("init_args") is None:
             return

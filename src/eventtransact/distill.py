@@ -1,0 +1,73 @@
+"""A trained classifier as a frozen teacher: its logits on the student's own training clips (knowledge distillation).
+
+The teacher is any checkpoint of ``eventtransact fit`` (a VTN or a 3D CNN) trained on the same classes with the same
+clip recipe, so that it reads the very tensors the student trains on, augmentation included (the "consistent
+teacher" of Beyer et al., 2022). It is not part of the student: not in its state dict, its checkpoints, its optimiser
+or its exported model.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+
+from eventtransact.checkpoint import CheckpointError, load_trained
+from eventtransact.data.transforms import FrameSpec
+
+__all__ = ["TEACHER_PRECISIONS", "Teacher", "frame_differences", "load_teacher"]
+
+TEACHER_PRECISIONS: tuple[str, ...] = ("32", "bf16")
+
+
+def frame_differences(teacher: FrameSpec, student: FrameSpec) -> list[str]:
+    """The fields in which two clip recipes differ, as ``name: teacher value != student value``."""
+    a, b = asdict(teacher), asdict(student)
+    return [f"{k}: {a[k]!r} != {b[k]!r}" for k in a if a[k] != b.get(k)]
+
+
+class Teacher:
+    """A frozen classifier called on a batch of clips ``(B, n, C, H, W)`` -> logits ``(B, classes)``, without
+    gradients, in evaluation mode, in float32 or under bf16 autocast (``precision``)."""
+
+    def __init__(self, model: nn.Module, precision: str = "32", path: str = "") -> None:
+        if precision not in TEACHER_PRECISIONS:
+            raise ValueError(f"teacher precision must be one of {list(TEACHER_PRECISIONS)}, got {precision!r}")
+        self.model = model.eval().requires_grad_(False)
+        self.precision = precision
+        self.path = path
+
+    def to(self, device: torch.device | str) -> Teacher:
+        self.model.to(device)
+        return self
+
+    def __call__(self, clip: Tensor) -> Tensor:
+        self.model.eval()  # the student's train() never reaches it (it is not a submodule), but be sure
+        device = clip.device.type
+        cast = (torch.autocast(device, dtype=torch.bfloat16) if self.precision == "bf16"
+                else contextlib.nullcontext())
+        with torch.no_grad(), cast:
+            return self.model(clip).logits.float()
+
+
+def load_teacher(path: str | Path, classes: Sequence[str], frames: FrameSpec | None,
+                 precision: str = "32") -> Teacher:
+    """The classifier of the checkpoint at ``path`` as a :class:`Teacher`, after checking that it was trained on
+    ``classes`` (the same names in the same order) and with the clip recipe ``frames`` (``None``: not checked).
+
+    Raises :class:`~eventtransact.checkpoint.CheckpointError` naming the file and what differs.
+    """
+    trained = load_trained(path)
+    if tuple(trained.classes) != tuple(str(c) for c in classes):
+        raise CheckpointError(f"{path}: the teacher was trained on the classes {list(trained.classes)}, the student "
+                              f"trains on {list(classes)}: distillation needs the same classes in the same order")
+    if frames is not None:
+        diff = frame_differences(trained.frames, frames)
+        if diff:
+            raise CheckpointError(f"{path}: the teacher's clips differ from the student's ({'; '.join(diff)}): it "
+                                  "reads the student's training clips, so train it with the same data.frames")
+    return Teacher(trained.model, precision, str(path))
