@@ -19,6 +19,7 @@ from eventtransact.checkpoint import TrainedModel, load_trained  # noqa: E402
 from eventtransact.data.clips import random_clip_centers  # noqa: E402
 from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
+from eventtransact.events.binning import window_edges  # noqa: E402
 from eventtransact.events import (  # noqa: E402
     EventFormatError,
     iter_chunks,
@@ -298,7 +299,14 @@ def test_capped_frames_stream_as_they_train(trained, recording, cache):
             full = trained.model(make_clip(recording.events, SENSOR, centers, SPEC)[None]).logits.softmax(-1)[0]
         np.testing.assert_allclose(d.probs, p.numpy(), atol=1e-5)
         changed += not np.allclose(p.numpy(), full.numpy(), atol=1e-4)
+        lo, hi = window_edges(centers, spec.rho_us)  # each frame's window, counted by hand
+        t = recording.events["t"]
+        per_frame = np.searchsorted(t, hi) - np.searchsorted(t, lo)
+        assert d.events == int(per_frame.sum()) and d.counted == int(np.minimum(per_frame, 40).sum())
+        assert d.as_dict()["counted"] == d.counted
     assert changed  # the cap counted fewer events in some frames
+    plain = next(StreamingRecognizer(trained, hop_us=200_000).run(packets_of(recording.events)))
+    assert plain.counted is None and "counted" not in plain.as_dict()  # without a cap every event counts
 
 
 def test_hop_must_be_a_multiple_of_the_spacing(trained):

@@ -106,8 +106,9 @@ class Decision:
     probabilities, averaged over the last ``smooth`` decisions of the segment (``raw_probs``: this clip's
     own); ``label``/``index``: their argmax. ``latency_ms``: processing time of this decision (binning of
     the new frames, spatial encoder on them, temporal encoder, head). ``new_frames``: frames embedded for
-    it (``n`` without the cache). ``events``: events counted into the clip's frames (one in two overlapping
-    windows counts twice). ``segment``: 0, then +1 at each reset. ``wall_time``: when it was made (Unix
+    it (``n`` without the cache). ``events``: events in the windows of the clip's frames (one in two overlapping
+    windows counts twice); ``counted``: those the frames counted where ``frames.max_events`` caps each frame
+    (``None`` without a cap, when every event counts). ``segment``: 0, then +1 at each reset. ``wall_time``: when it was made (Unix
     seconds). ``skipped``: decisions left out just before this one to catch up with a live stream
     (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
     """
@@ -124,6 +125,7 @@ class Decision:
     wall_time: float = 0.0
     skipped: int = 0
     classes: tuple[str, ...] = ()
+    counted: int | None = None  # of ``events``, those the frames counted, where ``frames.max_events`` caps them
 
     @property
     def confidence(self) -> float:
@@ -148,6 +150,8 @@ class Decision:
             "segment": self.segment,
             "skipped": self.skipped,
         }
+        if self.counted is not None:
+            d["counted"] = self.counted
         if self.raw_probs != self.probs:
             d["raw_probs"] = {c: round(p, digits) for c, p in zip(names, self.raw_probs, strict=True)}
         return d
@@ -653,6 +657,7 @@ class StreamingRecognizer:
 
     def _decide(self, k_last: int) -> Decision:
         start = time.perf_counter()
+        cap = self.spec.max_events
         k_first = k_last - self.n + 1
         ks = list(range(k_first, k_last + 1))
         with torch.inference_mode():
@@ -664,14 +669,15 @@ class StreamingRecognizer:
                     self._cache.update((k, (e, c)) for k, e, c in zip(missing, new_emb, counts, strict=True))
                 emb = torch.stack([self._cache[k][0] for k in ks])[None]  # (1, n, D)
                 logits = self._timed(self.engine.classify, emb)
-                n_events = sum(self._cache[k][1] for k in ks)
+                counts = [self._cache[k][1] for k in ks]
                 for k in [k for k in self._cache if k < k_first + self.hop_frames]:
                     del self._cache[k]  # no later decision uses it
                 new = len(missing)
             else:
                 x, counts = self._frames_input(ks)
                 logits = self._timed(self.engine.clip, x[None])  # the training forward on the whole clip
-                n_events, new = sum(counts), self.n
+                new = self.n
+            n_events = sum(counts)
             raw = logits.float().softmax(-1)[0].cpu().numpy().astype(np.float64)
         if not np.isfinite(raw).all():
             raise ValueError(
@@ -698,6 +704,7 @@ class StreamingRecognizer:
             wall_time=time.time(),
             skipped=self._take_pending_skip(),
             classes=self.classes,
+            counted=None if cap is None else sum(min(c, cap) for c in counts),
         )
 
     def _take_pending_skip(self) -> int:
