@@ -120,8 +120,12 @@ VARIANTS = {
     # ``nmnist_r3d`` fitted on the same training ids): half the loss the teacher's soft labels at temperature 2, the
     # teacher under bf16 autocast; the student, and what is deployed, is the recipe's VTN
     "distill": ["--model.distill_weight=0.5", "--model.distill_temperature=2", "--model.distill_precision=bf16"],
+    # function matching (Beyer et al., 2022): the teacher's probabilities alone (weight 1, temperature 1) on clips
+    # that CutMix joins from two digits half the time, where the teacher says what the mixed clip shows
+    "distill_mix": ["--model.distill_weight=1", "--model.distill_temperature=1", "--model.distill_precision=bf16",
+                    "--data.init_args.mix={prob: 0.5, area: [0.1, 0.5]}"],
 }
-DISTILL = ("distill",)  # the variants that read --teacher
+DISTILL = ("distill", "distill_mix")  # the variants that read --teacher
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,
 # the twin's strength, and the negatives
