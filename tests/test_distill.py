@@ -140,3 +140,15 @@ def test_a_missing_teacher_fails_before_the_fit(tmp_path, fit_args) -> None:
 
     with pytest.raises(FileNotFoundError, match="model.distill_from: teacher checkpoint not found: .*nowhere.ckpt"):
         run_lightning_cli([*fit_args, f"--model.distill_from={tmp_path / 'nowhere.ckpt'}"])
+
+
+def test_a_resumed_fit_loads_its_teacher_again(tmp_path, fit_args, capsys) -> None:
+    from eventtransact.lightning_cli import run_lightning_cli
+
+    teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
+    args = [*fit_args, f"--model.distill_from={teacher}"]
+    first = Path(run_lightning_cli(args).trainer.checkpoint_callback.last_model_path)
+    capsys.readouterr()
+    resumed = run_lightning_cli([*args, f"--ckpt_path={first}", "--trainer.max_epochs=2"])
+    assert f"distilling from {teacher}" in capsys.readouterr().out
+    assert read_checkpoint(resumed.trainer.checkpoint_callback.last_model_path)["epoch"] == 1

@@ -19,13 +19,13 @@ from eventtransact.checkpoint import TrainedModel, load_trained  # noqa: E402
 from eventtransact.data.clips import random_clip_centers  # noqa: E402
 from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
-from eventtransact.events.binning import window_edges  # noqa: E402
 from eventtransact.events import (  # noqa: E402
     EventFormatError,
     iter_chunks,
     make_events,
     read_events,
 )
+from eventtransact.events.binning import window_edges  # noqa: E402
 from eventtransact.models import VTN  # noqa: E402
 from eventtransact.streaming import (  # noqa: E402
     EventPacket,
