@@ -168,6 +168,11 @@ def test_max_events_counts_evenly_spaced_events_of_each_window(time_bins):
                                   bin_frames(ev, (16, 12), centers, 200_000, time_bins))
     with pytest.raises(ValueError, match="max_events must be null"):
         FrameSpec(max_events=0)
+    from eventtransact.data.transforms import capped_counts
+
+    events, counted = capped_counts(ev, centers, 200_000, 64)  # what the test report says the cap left out
+    per_frame = [np.count_nonzero((ev["t"] >= np.ceil(c - 100_000)) & (ev["t"] < np.ceil(c + 100_000))) for c in centers]
+    assert events == sum(per_frame) and counted == sum(min(64, k) for k in per_frame) == capped.sum()
 
 
 def test_active_mean_normalisation_removes_the_event_density():

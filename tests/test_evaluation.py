@@ -237,3 +237,28 @@ def test_test_shifts_average_the_probabilities_over_the_shifted_clips() -> None:
     assert torch.allclose(m._test_outputs[-1][2], got, atol=1e-6)
     with pytest.raises(ValueError, match="test_shifts"):
         EventTransAct(vtn, alpha=0.0, test_shifts=[[0, 0.5]])
+
+
+def test_the_test_report_counts_what_max_events_left_out(tmp_path, synthetic_config, tiny_overrides, capsys) -> None:
+    """``frames.max_events`` drops events by design; the test says how many, in its output and test_report.json."""
+    from eventtransact.lightning_cli import run_lightning_cli
+
+    args = ["--config", str(synthetic_config), *tiny_overrides(tmp_path), "--model.alpha=0",
+            "--data.init_args.frames.max_events=5"]
+    fit = run_lightning_cli(["fit", *args, "--checkpoint.monitor=null", "--trainer.limit_train_batches=1",
+                             "--trainer.limit_val_batches=1", "--trainer.max_epochs=1"])
+    capsys.readouterr()
+    tested = run_lightning_cli(["test", *args, f"--ckpt_path={fit.trainer.checkpoint_callback.last_model_path}"])
+    out = capsys.readouterr().out
+    report = json.loads((Path(tested.trainer.log_dir) / "test_report.json").read_text())["max_events"]
+    ds = tested.datamodule.datasets["test"]
+    events = counted = 0
+    for i in range(len(ds)):  # by hand: every test clip's frame windows
+        sample = ds[i]
+        centers = sample["centers_us"].numpy().reshape(-1)
+        ev, _ = ds._events(ds.recordings[i])
+        lo, hi = np.ceil(centers - ds.spec.rho_us / 2), np.ceil(centers + ds.spec.rho_us / 2)
+        n = [np.count_nonzero((ev["t"] >= a) & (ev["t"] < b)) for a, b in zip(lo, hi, strict=True)]
+        events, counted = events + sum(n), counted + sum(min(5, k) for k in n)
+    assert report["cap"] == 5 and report["window_events"] == events and report["counted_events"] == counted < events
+    assert f"frames.max_events=5: the test frames counted {counted:,} of the {events:,} events" in out

@@ -16,7 +16,7 @@ from eventtransact.checkpoint import InitReport, check_exclude, init_from_checkp
 from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
-from eventtransact.reports import evaluation_report
+from eventtransact.reports import capped_report, evaluation_report
 from eventtransact.schedules import WarmupCosineLR, ramp
 
 
@@ -168,6 +168,7 @@ class EventTransAct(L.LightningModule):
         self.test_acc = MulticlassAccuracy(n, average="micro")
         self.test_macro_acc = MulticlassAccuracy(n, average="macro")
         self._test_outputs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        self._test_capped: list[tuple[int, int]] = []  # (events in the windows, counted) per batch, frames.max_events
         self.test_report: dict | None = None
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -315,6 +316,8 @@ class EventTransAct(L.LightningModule):
         self.log("test/acc", self.test_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
         self.log("test/macro_acc", self.test_macro_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
         self._test_outputs.append((batch["index"].detach().cpu(), y.detach().cpu(), probs.detach().float().cpu()))
+        if "counted_events" in batch:  # frames.max_events: the events of the clips' windows, and those counted
+            self._test_capped.append((int(batch["window_events"].sum()), int(batch["counted_events"].sum())))
 
     def predict_step(self, batch: dict, batch_idx: int) -> dict:
         probs = self.clip_probabilities(batch["clip"], self.test_shifts)
@@ -330,15 +333,18 @@ class EventTransAct(L.LightningModule):
 
     def on_test_start(self) -> None:
         self._test_outputs = []
+        self._test_capped = []
 
     def on_test_epoch_end(self) -> None:
         """Sample- and recording-level figures over every process (:func:`~eventtransact.reports.evaluation_report`)."""
         outputs, self._test_outputs = self._test_outputs, []
-        parts = [outputs]
+        capped, self._test_capped = self._test_capped, []
+        parts = [(outputs, capped)]
         if torch.distributed.is_available() and torch.distributed.is_initialized():
             parts = [None] * torch.distributed.get_world_size()
-            torch.distributed.all_gather_object(parts, outputs)
-        rows = [r for part in parts for r in part]
+            torch.distributed.all_gather_object(parts, (outputs, capped))
+        rows = [r for part, _ in parts for r in part]
+        capped = [c for _, part in parts for c in part]
         if not rows:
             return
         index, labels, probs = (torch.cat(col) for col in zip(*rows, strict=True))
@@ -348,10 +354,18 @@ class EventTransAct(L.LightningModule):
         names = [ds.recordings[i].name for i in index.tolist()] if ds is not None else [str(i) for i in index.tolist()]
         groups = [ds.recordings[i].group or ds.recordings[i].name for i in index.tolist()] if ds is not None else names
         report = evaluation_report(probs, labels, names, groups, self._class_names())
+        if capped:
+            report["max_events"] = capped_report(capped, self._frames_max_events())
+            if self.trainer.is_global_zero:
+                print(report["max_events"]["summary"], flush=True)
         if report["windows"]:
             self.log("test/rec_acc", report["recording"]["acc"])
             self.log("test/rec_macro_acc", report["recording"]["macro_acc"])
         self.test_report = report  # written to the run folder by eventtransact.callbacks.TestReport
+
+    def _frames_max_events(self) -> int | None:
+        dm = getattr(self.trainer, "datamodule", None)
+        return getattr(getattr(dm, "frames", None), "max_events", None)
 
     def _test_dataset(self):
         dm = getattr(self.trainer, "datamodule", None)

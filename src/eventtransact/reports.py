@@ -60,6 +60,18 @@ def evaluation_report(
     return report
 
 
+def capped_report(batches: list[tuple[int, int]], max_events: int | None) -> dict:
+    """What ``frames.max_events`` left out of the test clips: ``batches`` of (events in the frames' windows, events
+    the capped frames counted), summed, with a one-line ``summary``."""
+    events = sum(e for e, _ in batches)
+    counted = sum(c for _, c in batches)
+    share = counted / events if events else 1.0
+    summary = (f"frames.max_events={max_events}: the test frames counted {counted:,} of the {events:,} events in "
+               f"their windows ({100 * share:.1f} %; {events - counted:,} left out by the cap)")
+    return {"cap": max_events, "window_events": events, "counted_events": counted, "counted_share": share,
+            "summary": summary}
+
+
 def write_report(report: dict, folder: Path) -> tuple[Path, ...]:
     """``confusion_matrix.csv/.png`` (samples), ``recording_confusion_matrix.csv/.png`` when samples are
     windows of longer recordings, ``predictions.csv`` and ``test_report.json``; returns their paths,

@@ -23,6 +23,7 @@ from eventtransact.data.transforms import (
     EventCutMix,
     FrameSpec,
     SpatialAugment,
+    capped_counts,
     make_clip,
 )
 from eventtransact.events import EventStream, validate_events
@@ -156,6 +157,8 @@ class ClipDataset(ClipSampling):
             frames = make_clip(ev, self.sensor_size, centers.reshape(-1), spec)
             out["clip"] = frames.reshape(self.n_clips, spec.n_frames, *frames.shape[1:])
             out["centers_us"] = torch.from_numpy(centers)  # (n_clips, n)
+            if spec.max_events is not None:  # how many events the capped frames left out, for the test report
+                out["window_events"], out["counted_events"] = capped_counts(ev, centers, spec.rho_us, spec.max_events)
             return out
         rng = self.rng_for(epoch, index)
         centers = random_clip_centers(rng, t0, t1, spec.n_frames, spec.spacing_us, spec.rho_us)

@@ -304,6 +304,14 @@ def capped_window(events: np.ndarray, lo: int, hi: int, max_events: int) -> np.n
     return events[a + (np.arange(max_events, dtype=np.int64) * n) // max_events]
 
 
+def capped_counts(events: np.ndarray, centers: np.ndarray, rho_us: float, max_events: int) -> tuple[int, int]:
+    """``(in the windows, counted)``: the events in the windows ``rho_us`` at ``centers`` (``events`` sorted by
+    ``t``; one in two overlapping windows counts twice) and how many of them frames capped at ``max_events`` count."""
+    lo, hi = window_edges(np.asarray(centers, dtype=np.float64).reshape(-1), rho_us)
+    n = np.searchsorted(events["t"], hi, side="left") - np.searchsorted(events["t"], lo, side="left")
+    return int(n.sum()), int(np.minimum(n, max_events).sum())
+
+
 def bin_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.ndarray, rho_us: float,
                time_bins: int = 1, max_events: int | None = None) -> np.ndarray:
     """Count frames ``(n, 2 * time_bins, H, W)`` float32 of windows ``rho_us`` at ``centers``: with ``time_bins``
