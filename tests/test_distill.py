@@ -61,6 +61,8 @@ def test_the_teacher_is_frozen_in_eval_mode_and_gives_float_logits() -> None:
     assert not model.training and not any(p.requires_grad for p in model.parameters())
     exact = Teacher(_vtn(), "32")(clip)
     assert torch.allclose(exact, _vtn().eval()(clip).logits, atol=1e-6)
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # a bf16-mixed fit: "32" still means float32
+        assert torch.allclose(Teacher(_vtn(), "32")(clip), exact, atol=1e-6)
     assert (logits - exact).abs().max() < 0.1  # bf16 rounding of the same model
     with pytest.raises(ValueError, match=r"teacher precision must be one of \['32', 'bf16'\], got '16'"):
         Teacher(model, "16")

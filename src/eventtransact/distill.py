@@ -8,7 +8,6 @@ or its exported model.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -48,8 +47,9 @@ class Teacher:
     def __call__(self, clip: Tensor) -> Tensor:
         self.model.eval()  # the student's train() never reaches it (it is not a submodule), but be sure
         device = clip.device.type
+        # "32" also under a bf16-mixed fit, whose autocast would otherwise reach the teacher
         cast = (torch.autocast(device, dtype=torch.bfloat16) if self.precision == "bf16"
-                else contextlib.nullcontext())
+                else torch.autocast(device, enabled=False))
         with torch.no_grad(), cast:
             return self.model(clip).logits.float()
 
