@@ -243,8 +243,12 @@ def main() -> None:
     needs_teacher = [v for v in chosen if v in DISTILL]
     if needs_teacher and args.teacher is None:
         parser.error(f"the variants {needs_teacher} distil from a teacher: give its checkpoint with --teacher CKPT")
-    if needs_teacher and not args.teacher.is_file():
-        parser.error(f"--teacher: checkpoint not found: {args.teacher}")
+    if args.teacher is not None and not needs_teacher:
+        parser.error(f"--teacher is read only by the variants {list(DISTILL)}, and none of them is chosen")
+    if needs_teacher:
+        args.teacher = args.teacher.expanduser().resolve()  # the fits run in the repository's folder
+        if not args.teacher.is_file():
+            parser.error(f"--teacher: checkpoint not found: {args.teacher}")
     for v in needs_teacher:
         variants[v] = [*variants[v], f"--model.distill_from={args.teacher}"]
     for n in args.train_ids:

@@ -14,7 +14,7 @@ import torch.nn.functional as F
 from eventtransact.checkpoint import CheckpointError, load_trained, read_checkpoint
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.distill import Teacher, frame_differences, load_teacher
-from eventtransact.losses import distillation_loss
+from eventtransact.losses import distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN
 
 
@@ -63,6 +63,8 @@ def test_the_teacher_is_frozen_in_eval_mode_and_gives_float_logits() -> None:
     assert torch.allclose(exact, _vtn().eval()(clip).logits, atol=1e-6)
     with torch.autocast("cpu", dtype=torch.bfloat16):  # a bf16-mixed fit: "32" still means float32
         assert torch.allclose(Teacher(_vtn(), "32")(clip), exact, atol=1e-6)
+    assert torch.allclose(Teacher(_vtn(), "32")(clip.bfloat16()), _vtn().eval()(clip.bfloat16().float()).logits,
+                          atol=1e-6)  # a bf16-true fit's clips meet the float32 teacher
     assert (logits - exact).abs().max() < 0.1  # bf16 rounding of the same model
     with pytest.raises(ValueError, match=r"teacher precision must be one of \['32', 'bf16'\], got '16'"):
         Teacher(model, "16")
@@ -72,7 +74,7 @@ def test_frame_differences_name_each_field() -> None:
     a = FrameSpec(n_frames=4, img_size=16)
     assert frame_differences(a, FrameSpec(n_frames=4, img_size=16)) == []
     assert frame_differences(a, FrameSpec(n_frames=4, img_size=32, rho_us=50_000.0)) == [
-        "rho_us: 25000.0 != 50000.0", "img_size: 16 != 32"]
+        "rho_us: teacher 25000.0, student 50000.0", "img_size: teacher 16, student 32"]
 
 
 def test_module_arguments_are_checked() -> None:
@@ -84,6 +86,32 @@ def test_module_arguments_are_checked() -> None:
         EventTransAct(_vtn(), alpha=0.0, distill_temperature=-1)
     with pytest.raises(ValueError, match="distill_precision must be one of"):
         EventTransAct(_vtn(), alpha=0.0, distill_precision="fp16")
+
+
+def test_with_l_ec_the_distillation_term_is_kept() -> None:
+    """``alpha > 0``: the loss is the distilled classification term plus ``alpha * L_EC``."""
+    from eventtransact.module import EventTransAct
+
+    def vtn(seed: int) -> VTN:
+        torch.manual_seed(seed)
+        return VTN("event_cnn_s", num_classes=3, img_size=16, num_frames=4, temporal_depth=1, temporal_heads=2,
+                   attention_window=None, head_hidden=16, proj_dim=8)
+
+    clip, y = torch.rand(3, 4, 2, 16, 16), torch.tensor([0, 2, 1])
+    batch = {"clip": clip, "twin": torch.rand(3, 4, 2, 16, 16), "label": y}
+    losses = {}
+    for w in (0.0, 1.0):
+        module = EventTransAct(vtn(1), alpha=0.5, distill_weight=w, distill_temperature=2.0).eval()
+        module.teacher = Teacher(_vtn(seed=2))
+        with pytest.warns(UserWarning, match="self.log"):
+            losses[w] = module.training_step(batch, 0)
+        logits = module(clip)
+        feats = module.model.forward_features(torch.cat([clip, batch["twin"]]))
+        z = module.model.project(feats)
+        ec = event_contrastive_loss(z[:3], z[3:], tau=module.tau, **module.loss_kwargs)
+        cls = F.cross_entropy(logits, y) if w == 0 else distillation_loss(logits, module.teacher(clip), 2.0)
+        assert torch.allclose(losses[w], cls + 0.5 * ec, atol=1e-5)
+    assert not torch.allclose(losses[0.0], losses[1.0])
 
 
 def test_the_training_loss_mixes_cross_entropy_and_distillation() -> None:
@@ -129,7 +157,7 @@ def test_a_teacher_of_other_clips_or_classes_is_refused(tmp_path, fit_args) -> N
     from eventtransact.lightning_cli import run_lightning_cli
 
     teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
-    with pytest.raises(CheckpointError, match=r"teacher's clips differ from the student's \(rho_us: .* != 12345.0\)"):
+    with pytest.raises(CheckpointError, match=r"teacher's clips differ from the student's \(rho_us: teacher .*, student 12345.0\)"):
         run_lightning_cli([*fit_args, f"--model.distill_from={teacher}", "--data.init_args.frames.rho_us=12345"])
     classes = list(load_trained(teacher).classes)
     with pytest.raises(CheckpointError, match="the teacher was trained on the classes .* the student trains on"):
@@ -151,6 +179,22 @@ def test_a_resumed_fit_loads_its_teacher_again(tmp_path, fit_args, capsys) -> No
     args = [*fit_args, f"--model.distill_from={teacher}"]
     first = Path(run_lightning_cli(args).trainer.checkpoint_callback.last_model_path)
     capsys.readouterr()
-    resumed = run_lightning_cli([*args, f"--ckpt_path={first}", "--trainer.max_epochs=2"])
+    resumed = run_lightning_cli([*args, f"--ckpt_path={first}", "--trainer.max_epochs=2",
+                                 "--trainer.log_every_n_steps=1"])
     assert f"distilling from {teacher}" in capsys.readouterr().out
     assert read_checkpoint(resumed.trainer.checkpoint_callback.last_model_path)["epoch"] == 1
+    rows = list(csv.DictReader((Path(resumed.trainer.logger.log_dir) / "metrics.csv").open()))
+    assert any(r.get("train/loss_kd") and r["epoch"] == "1" for r in rows)  # the resumed epoch was distilled too
+    with pytest.raises(ValueError, match=f"resumes a checkpoint distilled from {teacher}, but model.distill_from is "
+                                         "not given"):
+        run_lightning_cli([*fit_args, f"--ckpt_path={first}", "--trainer.max_epochs=2"])
+    run_lightning_cli([*fit_args, f"--ckpt_path={first}", "--trainer.max_epochs=2", "--model.distill_weight=0"])
+
+
+def test_a_teacher_path_with_a_tilde_is_expanded(tmp_path, fit_args, monkeypatch) -> None:
+    from eventtransact.lightning_cli import run_lightning_cli
+
+    teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
+    monkeypatch.setenv("HOME", str(teacher.parent))
+    classes = list(load_trained(teacher).classes)
+    assert load_teacher(f"~/{teacher.name}", classes, None).path == str(teacher)

@@ -24,9 +24,9 @@ TEACHER_PRECISIONS: tuple[str, ...] = ("32", "bf16")
 
 
 def frame_differences(teacher: FrameSpec, student: FrameSpec) -> list[str]:
-    """The fields in which two clip recipes differ, as ``name: teacher value != student value``."""
+    """The fields in which two clip recipes differ, as ``name: teacher X, student Y``."""
     a, b = asdict(teacher), asdict(student)
-    return [f"{k}: {a[k]!r} != {b[k]!r}" for k in a if a[k] != b.get(k)]
+    return [f"{k}: teacher {a[k]!r}, student {b[k]!r}" for k in a if a[k] != b[k]]
 
 
 class Teacher:
@@ -41,6 +41,7 @@ class Teacher:
         self.path = path
 
     def to(self, device: torch.device | str) -> Teacher:
+        """Moves the teacher's weights to ``device``."""
         self.model.to(device)
         return self
 
@@ -50,8 +51,8 @@ class Teacher:
         # "32" also under a bf16-mixed fit, whose autocast would otherwise reach the teacher
         cast = (torch.autocast(device, dtype=torch.bfloat16) if self.precision == "bf16"
                 else torch.autocast(device, enabled=False))
-        with torch.no_grad(), cast:
-            return self.model(clip).logits.float()
+        with torch.no_grad(), cast:  # float32 input: a bf16-true fit's clips meet the teacher's float32 weights
+            return self.model(clip.float()).logits.float()
 
 
 def load_teacher(path: str | Path, classes: Sequence[str], frames: FrameSpec | None,
@@ -61,6 +62,7 @@ def load_teacher(path: str | Path, classes: Sequence[str], frames: FrameSpec | N
 
     Raises :class:`~eventtransact.checkpoint.CheckpointError` naming the file and what differs.
     """
+    path = Path(path).expanduser()
     trained = load_trained(path)
     if tuple(trained.classes) != tuple(str(c) for c in classes):
         raise CheckpointError(f"{path}: the teacher was trained on the classes {list(trained.classes)}, the student "

@@ -13,6 +13,7 @@ from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
 from eventtransact.checkpoint import InitReport, check_exclude, init_from_checkpoint
+from eventtransact.distill import TEACHER_PRECISIONS, Teacher, load_teacher
 from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
@@ -116,8 +117,6 @@ class EventTransAct(L.LightningModule):
             raise ValueError(f"distill_weight must be in [0, 1], got {distill_weight}")
         if not distill_temperature > 0:
             raise ValueError(f"distill_temperature must be > 0, got {distill_temperature}")
-        from eventtransact.distill import TEACHER_PRECISIONS
-
         if distill_precision not in TEACHER_PRECISIONS:
             raise ValueError(f"distill_precision must be one of {list(TEACHER_PRECISIONS)}, got {distill_precision!r}")
         if alpha > 0 and not isinstance(model, VTN):
@@ -156,7 +155,8 @@ class EventTransAct(L.LightningModule):
         self.distill_weight = distill_weight
         self.distill_temperature = distill_temperature
         self.distill_precision = distill_precision
-        self.teacher = None  # an eventtransact.distill.Teacher while fitting: a plain attribute, not a submodule
+        self.teacher: Teacher | None = None  # while fitting: a plain attribute, not a submodule
+        self._distill_record: dict | None = None  # a restored checkpoint's ``distilled_from``
         self._restored = False  # set when a checkpoint's state is loaded (a resumed fit, a test)
         n = model.num_classes
         self.train_acc = MulticlassAccuracy(n, average="micro")
@@ -188,6 +188,8 @@ class EventTransAct(L.LightningModule):
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """A resumed fit keeps the record of the weights its first fit started from."""
         self._restored = True
+        distilled = checkpoint.get("distilled_from")
+        self._distill_record = dict(distilled) if isinstance(distilled, dict) else None
         record = checkpoint.get("init_from")
         if isinstance(record, dict):
             known = {f.name for f in fields(InitReport)}
@@ -198,6 +200,10 @@ class EventTransAct(L.LightningModule):
         restored its own, and reads nothing); a fit with ``distill_from`` (new or resumed) loads its teacher."""
         if self.distill_from is not None:
             self._load_teacher()
+        elif self._restored and self._distill_record and self.distill_weight > 0:
+            raise ValueError(f"this fit resumes a checkpoint distilled from {self._distill_record.get('path')}, but "
+                             "model.distill_from is not given: pass it again (--model.distill_from=PATH), or "
+                             "--model.distill_weight=0 to go on without a teacher")
         if self.init_from is None or self._restored:
             return
         self.init_report = init_from_checkpoint(self.model, self.init_from, self._class_names(), self.init_exclude)
@@ -205,11 +211,11 @@ class EventTransAct(L.LightningModule):
             print(self.init_report, flush=True)
 
     def on_fit_end(self) -> None:
-        self.teacher = None  # its memory is not held after the fit
+        """The teacher's memory is not held after the fit."""
+        self.teacher = None
 
     def _load_teacher(self) -> None:
-        from eventtransact.distill import load_teacher
-
+        """The teacher of ``distill_from``, checked against the data module's classes and clips, on this device."""
         dm = getattr(self.trainer, "datamodule", None)
         frames = getattr(dm, "frames", None)
         self.teacher = load_teacher(self.distill_from, self._class_names(), frames, self.distill_precision)
@@ -256,12 +262,13 @@ class EventTransAct(L.LightningModule):
             z = self.model.project(feats)  # (2B, n, 128)
             loss_ec = event_contrastive_loss(z[:B], z[B:], tau=self.tau, **self.loss_kwargs)
             alpha = self._alpha_now(batch_idx)
-            loss = loss_c + alpha * loss_ec
+            loss_cls = loss  # the classification term: cross-entropy, with the teacher's share where distilling
+            loss = loss_cls + alpha * loss_ec
             self.log("train/loss_ec", loss_ec, batch_size=B)
             if self.alpha_warmup_epochs:
                 self.log("train/alpha", alpha, batch_size=B)
             if self.grad_norm_every and batch_idx % self.grad_norm_every == 0:
-                self._log_grad_norms(loss_c, alpha * loss_ec, B)
+                self._log_grad_norms(loss_cls, alpha * loss_ec, B)
         self.train_acc(logits.detach(), y)
         self.log("train/loss_c", loss_c, batch_size=B)
         self.log("train/loss", loss, prog_bar=True, batch_size=B)

@@ -106,10 +106,10 @@ class Decision:
     probabilities, averaged over the last ``smooth`` decisions of the segment (``raw_probs``: this clip's
     own); ``label``/``index``: their argmax. ``latency_ms``: processing time of this decision (binning of
     the new frames, spatial encoder on them, temporal encoder, head). ``new_frames``: frames embedded for
-    it (``n`` without the cache). ``events``: events in the windows of the clip's frames (one in two overlapping
-    windows counts twice); ``counted``: those the frames counted where ``frames.max_events`` caps each frame
-    (``None`` without a cap, when every event counts). ``segment``: 0, then +1 at each reset. ``wall_time``: when it was made (Unix
-    seconds). ``skipped``: decisions left out just before this one to catch up with a live stream
+    it (``n`` without the cache). ``events``: events in the windows of the clip's frames (one in two
+    overlapping windows counts twice); ``counted``: those the frames counted where ``frames.max_events`` caps
+    each frame (``None`` without a cap, when every event counts). ``segment``: 0, then +1 at each reset.
+    ``wall_time``: when it was made (Unix seconds). ``skipped``: decisions left out just before this one to catch up with a live stream
     (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
     """
 
@@ -125,7 +125,7 @@ class Decision:
     wall_time: float = 0.0
     skipped: int = 0
     classes: tuple[str, ...] = ()
-    counted: int | None = None  # of ``events``, those the frames counted, where ``frames.max_events`` caps them
+    counted: int | None = None  # of ``events``, those counted where ``frames.max_events`` caps the frames
 
     @property
     def confidence(self) -> float:
