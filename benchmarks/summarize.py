@@ -404,17 +404,36 @@ def nmnist_dev_more_seeds(name: str, variant: str, first: str, base: str = "nmni
     text = ablation(name)
     if text is None:
         return None
+    line = _pooled_with_first(name, variant, first, base, recipe_also, first_variant)
+    return text if line is None else text + f"\n\n{line}."
+
+
+def nmnist_dev_more_seeds_of(name: str, firsts: dict[str, str], base: str = "nmnist_dev_tta",
+                             recipe_also: tuple[str, ...] = ()) -> str | None:
+    """:func:`nmnist_dev_more_seeds` for several variants of one results file, ``firsts``: each variant's first
+    seeds' results file."""
+    text = ablation(name)
+    if text is None:
+        return None
+    lines = [_pooled_with_first(name, v, first, base, recipe_also) for v, first in firsts.items()]
+    lines = [line for line in lines if line is not None]
+    return text + "".join(f"\n\n{line}." for line in lines)
+
+
+def _pooled_with_first(name: str, variant: str, first: str, base: str, recipe_also: tuple[str, ...],
+                       first_variant: str | None = None) -> str | None:
+    """The line pairing ``variant`` (its seeds in ``first`` and ``name``) by seed with the recipe."""
     before = _accuracies("recipe", base, name, *recipe_also)
     earlier, new = _accuracies(first_variant or variant, first), _accuracies(variant, name)
     if set(earlier) & set(new):
         raise SystemExit(f"{name}.json and {first}.json both hold seeds {sorted(set(earlier) & set(new))}")
     paired = _paired_by_seed(before, {**earlier, **new})
     if paired is None:
-        return text
+        return None
     recipes = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
     seeds = ", ".join(map(str, sorted(set(before) & (set(earlier) | set(new)))))
-    return (text + f"\n\nPooled with the first seeds (`recipe` of {recipes}, `{first_variant or variant}` of "
-            f"`benchmarks/results/{first}.md`; seeds {seeds}), `{variant}` against the recipe: {paired}.")
+    return (f"Pooled with the first seeds (`recipe` of {recipes}, `{first_variant or variant}` of "
+            f"`benchmarks/results/{first}.md`; seeds {seeds}), `{variant}` against the recipe: {paired}")
 
 
 def nmnist_rerun(name: str, old: str = "nmnist_final", old_variant: str = "epochs50") -> str | None:
@@ -760,6 +779,9 @@ def main() -> None:
               ("NMNIST-DISTILL", lambda: _joined(nmnist_dev_variant("nmnist_dev_distill", "distill", base="nmnist_dev_tta"),
                                                  nmnist_dev_variant("nmnist_dev_distill_mix", "distill_mix",
                                                                     base="nmnist_dev_tta"))),
+              ("NMNIST-DISTILL5", lambda: nmnist_dev_more_seeds_of(
+                  "nmnist_dev_distill_s34", {"distill": "nmnist_dev_distill", "distill_mix": "nmnist_dev_distill_mix"},
+                  recipe_also=("nmnist_dev_resnet_s34",))),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
