@@ -269,6 +269,35 @@ def test_describe_summarises_several_recordings(tmp_path, capsys):
     assert "recordings:" not in capsys.readouterr().out  # JSON lines only
 
 
+def test_describe_says_what_the_denoise_filter_keeps(tmp_path, capsys):
+    """``--denoise-us``: the events a background-activity filter keeps, per file and as rates over the files."""
+    from eventtransact.events.filters import background_activity_mask
+
+    rng = np.random.default_rng(1)
+    n = 4000  # isolated noise over 64 x 64 and a bar sweeping across it: the filter keeps most of the bar
+    noise = make_events(rng.integers(0, 64, n), rng.integers(0, 64, n), np.sort(rng.integers(0, 2_000_000, n)),
+                        rng.integers(0, 2, n))
+    t = np.arange(0, 2_000_000, 500)
+    bar = make_events((t // 31_250) % 64, np.arange(t.size) % 64, t, np.ones(t.size, dtype=np.int64))
+    ev = np.sort(np.concatenate([noise, bar]), order="t", kind="stable")
+    path = tmp_path / "bar.npz"
+    np.savez(path, events=ev, sensor_size=np.array([64, 64]))
+    kept = int(background_activity_mask(ev, (64, 64), 5000).sum())
+    assert 0 < kept < len(ev)
+    assert main(["describe", str(path), "--denoise-us", "5000"]) == 0
+    out = capsys.readouterr().out
+    duration = (ev["t"][-1] - ev["t"][0]) / 1e6
+    assert (f"denoised      {kept:,} events kept by a 5 ms background-activity filter ({100 * kept / len(ev):.1f} %), "
+            f"{kept / duration / 1e3:,.1f} k events/s") in out
+    assert main(["describe", "--json", str(path), "--denoise-us", "5000"]) == 0
+    record = json.loads(capsys.readouterr().out)["denoised"]
+    assert record["kept"] == kept and record["filter_us"] == 5000
+    assert main(["describe", str(path), str(path), "--denoise-us", "5000"]) == 0
+    assert f"after the 5 ms filter: median {kept / duration / 1e3:,.1f}" in capsys.readouterr().out
+    assert main(["describe", str(path), "--denoise-us", "0"]) == 2
+    assert "--denoise-us must be a number of microseconds >= 1, got 0.0" in capsys.readouterr().err
+
+
 # -- describe (moved from test_training.py: a bad file is a user error, status 2) -------------------
 def test_describe_reports_a_bad_file_in_one_line(tmp_path, capsys):
     bad = tmp_path / "zeros.aedat"

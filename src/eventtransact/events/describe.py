@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from eventtransact.events.filters import background_activity_mask
 from eventtransact.events.types import EventStream
 
 
@@ -68,3 +69,30 @@ def describe(stream: EventStream) -> StreamSummary:
         active_pixels=active,
         active_pixel_fraction=active / float(w * h),
     )
+
+
+@dataclass(frozen=True)
+class FilterSummary:
+    """What the background-activity filter (``data.denoise_us``) keeps of one recording."""
+
+    filter_us: float
+    kept: int
+    kept_fraction: float
+    rate_ev_per_s: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def __str__(self) -> str:
+        return (f"denoised      {self.kept:,} events kept by a {self.filter_us / 1e3:g} ms background-activity filter "
+                f"({100 * self.kept_fraction:.1f} %), {self.rate_ev_per_s / 1e3:,.1f} k events/s")
+
+
+def describe_filter(stream: EventStream, filter_us: float) -> FilterSummary:
+    """How many events of ``stream`` the background-activity filter of ``filter_us`` keeps
+    (:func:`~eventtransact.events.filters.background_activity_mask`), and the rate they make."""
+    n = int(stream.events.shape[0])
+    kept = int(np.count_nonzero(background_activity_mask(stream.events, stream.sensor_size, filter_us))) if n else 0
+    duration = stream.duration_us / 1e6
+    return FilterSummary(filter_us=float(filter_us), kept=kept, kept_fraction=kept / n if n else 1.0,
+                         rate_ev_per_s=kept / duration if duration > 0 else 0.0)
