@@ -41,7 +41,10 @@ def count_frames(events: np.ndarray, sensor_size: tuple[int, int], centers: np.n
         if max_events is not None:
             a, b = np.searchsorted(t, lo[k], "left"), np.searchsorted(t, hi[k], "left")
             n = int(b - a)
-            frame_events = events[a:b] if n <= max_events else events[a + (np.arange(max_events, dtype=np.int64) * n) // max_events]
+            if n <= max_events:
+                frame_events = events[a:b]
+            else:  # every (n / max_events)-th, as eventtransact.data.transforms.capped_window
+                frame_events = events[a + (np.arange(max_events, dtype=np.int64) * n) // max_events]
         ft = frame_events["t"]
         edges = lo[k] + np.round(np.arange(time_bins + 1) * ((hi[k] - lo[k]) / time_bins)).astype(np.int64)
         for j in range(time_bins):

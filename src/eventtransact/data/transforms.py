@@ -41,7 +41,8 @@ class FrameSpec:
     ``clip`` (min(count, clip_max) / clip_max), ``binary`` (count > 0), ``active_mean`` (log(1 + count / m),
     ``m`` the mean count of the frame's non-zero entries: a sensor or scene that fires more events per edge gives
     the same frame, so density is no cue) or ``none`` (raw counts, as the authors' released code). Frames are
-    resized to ``img_size`` x ``img_size`` (bilinear, antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty channel for 3-channel weights.
+    resized to ``img_size`` x ``img_size`` (bilinear, antialiased); ``in_chans`` 2 = (OFF, ON), 3 adds an empty
+    channel for 3-channel weights.
     ``time_bins``: each frame's window cut into this many equal consecutive parts, each counted per polarity,
     as the frame's channels (OFF, ON of the first part, then of the next...: ``2 * time_bins`` channels, the
     stacked histograms of RVT), so that a frame encoder sees the order of events within a frame, e.g. which way an
@@ -304,11 +305,16 @@ def capped_window(events: np.ndarray, lo: int, hi: int, max_events: int) -> np.n
     return events[a + (np.arange(max_events, dtype=np.int64) * n) // max_events]
 
 
-def capped_counts(events: np.ndarray, centers: np.ndarray, rho_us: float, max_events: int) -> tuple[int, int]:
-    """``(in the windows, counted)``: the events in the windows ``rho_us`` at ``centers`` (``events`` sorted by
-    ``t``; one in two overlapping windows counts twice) and how many of them frames capped at ``max_events`` count."""
+def window_counts(events: np.ndarray, centers: np.ndarray, rho_us: float) -> np.ndarray:
+    """The number of events (sorted by ``t``) in each window ``rho_us`` at ``centers``, as the frames count them."""
     lo, hi = window_edges(np.asarray(centers, dtype=np.float64).reshape(-1), rho_us)
-    n = np.searchsorted(events["t"], hi, side="left") - np.searchsorted(events["t"], lo, side="left")
+    return np.searchsorted(events["t"], hi, side="left") - np.searchsorted(events["t"], lo, side="left")
+
+
+def capped_counts(events: np.ndarray, centers: np.ndarray, rho_us: float, max_events: int) -> tuple[int, int]:
+    """``(in the windows, counted)``: the events in the windows ``rho_us`` at ``centers`` (one in two overlapping
+    windows counts twice) and how many of them frames capped at ``max_events`` count."""
+    n = window_counts(events, centers, rho_us)
     return int(n.sum()), int(np.minimum(n, max_events).sum())
 
 

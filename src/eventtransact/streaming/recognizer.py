@@ -52,8 +52,8 @@ import numpy as np
 import torch
 
 from eventtransact.checkpoint import TrainedModel, load_trained
-from eventtransact.data.transforms import bin_frames, frames_to_input
-from eventtransact.events.binning import window_edges, window_start
+from eventtransact.data.transforms import bin_frames, frames_to_input, window_counts
+from eventtransact.events.binning import window_start
 from eventtransact.events.filters import BackgroundActivityFilter
 from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
@@ -109,8 +109,8 @@ class Decision:
     it (``n`` without the cache). ``events``: events in the windows of the clip's frames (one in two
     overlapping windows counts twice); ``counted``: those the frames counted where ``frames.max_events`` caps
     each frame (``None`` without a cap, when every event counts). ``segment``: 0, then +1 at each reset.
-    ``wall_time``: when it was made (Unix seconds). ``skipped``: decisions left out just before this one to catch up with a live stream
-    (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
+    ``wall_time``: when it was made (Unix seconds). ``skipped``: decisions left out just before this one to
+    catch up with a live stream (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
     """
 
     t_us: float
@@ -631,8 +631,7 @@ class StreamingRecognizer:
         view = self._view()
         frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins,  # (m, 2 * bins, H, W)
                             self.spec.max_events)
-        lo, hi = window_edges(centers, self.rho)  # every buffered event is on the sensor: a frame's total is its window's events
-        counts = (np.searchsorted(view["t"], hi) - np.searchsorted(view["t"], lo)).tolist()
+        counts = window_counts(view, centers, self.rho).tolist()  # every buffered event is on the sensor
         return frames_to_input(frames, self.spec).to(self.device), counts
 
     def _embed(self, x: torch.Tensor) -> torch.Tensor:
