@@ -47,6 +47,44 @@ def test_balanced_accuracy_by_hand() -> None:
     assert class_accuracies(confusion(torch.tensor([0, 1]), torch.tensor([0, 0]), 3)) == [1.0, 0.0, None]
 
 
+def test_first_of_each_keeps_one_row_per_sample() -> None:
+    from eventtransact.reports import first_of_each
+
+    index = torch.tensor([4, 0, 2, 1, 0, 3, 2])  # 0 and 2 twice, as a distributed sampler pads its shards
+    keep = first_of_each(index)
+    assert index[keep].tolist() == [0, 1, 2, 3, 4] and keep.tolist() == [1, 3, 2, 5, 0]
+    assert first_of_each(torch.tensor([], dtype=torch.long)).tolist() == []
+
+
+def test_test_figures_count_a_repeated_sample_once(capsys) -> None:
+    """Two processes' rows, one sample repeated to pad the shards (as torch's DistributedSampler does): the
+    report, the logged figures and the max_events counts hold each sample once."""
+    from types import SimpleNamespace
+
+    from eventtransact.models import VTN
+    from eventtransact.module import EventTransAct
+
+    vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
+    m = EventTransAct(vtn, alpha=0.0)
+    m._trainer = SimpleNamespace(is_global_zero=True, datamodule=None)
+    logged = {}
+    m.log = lambda name, value, **kw: logged.__setitem__(name, value)
+    eye = torch.eye(3)
+    # samples 0, 1, 2 with labels 0, 1, 2; predictions right, wrong (class 0), right; sample 0 repeated on rank 1
+    rank0 = (torch.tensor([0, 2]), torch.tensor([0, 2]), eye[[0, 2]])
+    rank1 = (torch.tensor([1, 0]), torch.tensor([1, 0]), eye[[0, 0]])
+    m._test_outputs = [rank0, rank1]
+    m._test_capped = [(torch.tensor([0, 2]), torch.tensor([10, 30]), torch.tensor([5, 6])),
+                      (torch.tensor([1, 0]), torch.tensor([20, 10]), torch.tensor([7, 5]))]
+    m.on_test_epoch_end()
+    report = m.test_report
+    assert report["samples"] == 3 and report["repeated_samples"] == 1
+    assert report["sample"]["acc"] == pytest.approx(2 / 3) and logged["test/acc"] == pytest.approx(2 / 3)
+    assert logged["test/macro_acc"] == pytest.approx((1 + 0 + 1) / 3)
+    assert report["max_events"]["window_events"] == 60 and report["max_events"]["counted_events"] == 18
+    assert "1 test samples repeated by the distributed sampler" in capsys.readouterr().out
+
+
 def test_module_logs_macro_accuracy_like_the_hand_computation() -> None:
     from torchmetrics.classification import MulticlassAccuracy
 

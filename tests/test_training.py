@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -137,7 +138,8 @@ def test_ddp_on_two_cpu_processes(tmp_path, synthetic_config, tiny_overrides):
     """Scale-out through Lightning: 2 CPU processes, recordings sharded, metrics reduced over processes.
 
     7 validation recordings split 4 / 3 over the processes (no padding): the reduced ``val/acc`` and
-    ``val/loss`` of a 2-process validation must equal a 1-process validation of the same checkpoint.
+    ``val/loss`` of a 2-process validation must equal a 1-process validation of the same checkpoint, and so
+    must the figures of a 2-process test (7 test recordings, 4 / 3).
     """
     ddp = ["--trainer.strategy=ddp", "--trainer.devices=2", "--trainer.accelerator=cpu"]
     proc = _cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=1", *ddp], tmp_path)
@@ -158,6 +160,18 @@ def test_ddp_on_two_cpu_processes(tmp_path, synthetic_config, tiny_overrides):
     assert results["one"][0] == pytest.approx(results["two"][0], abs=1e-6)
     assert results["one"][1] == pytest.approx(results["two"][1], rel=1e-4)
     assert results["one"][0] == pytest.approx(fit_val[0], abs=1e-6)
+    reports = {}
+    for name, extra in (("one", ["--trainer.devices=1"]), ("two", ddp)):  # the test: every sample counted once
+        save = tmp_path / f"test_{name}"
+        over = [a for a in tiny_overrides(tmp_path) if not a.startswith("--trainer.logger.init_args.save_dir")]
+        _cli(["test", "--config", str(synthetic_config), *over, f"--trainer.logger.init_args.save_dir={save}",
+              f"--ckpt_path={best}", *extra], tmp_path)
+        reports[name] = json.loads(next(save.rglob("test_report.json")).read_text())
+        reports[name]["logged"] = _logged(next(save.rglob("metrics.csv")), "test/acc")[0]
+    one, two = reports["one"], reports["two"]
+    # 7 test recordings split 4 / 3 by the data module's ShardSampler: none repeated, none lost
+    assert two["samples"] == one["samples"] == 7 and one["repeated_samples"] == two["repeated_samples"] == 0
+    assert two["sample"] == one["sample"] and two["logged"] == pytest.approx(one["logged"], abs=1e-6)
 
 
 @pytest.mark.slow

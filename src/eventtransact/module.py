@@ -17,7 +17,7 @@ from eventtransact.distill import TEACHER_PRECISIONS, Teacher, load_teacher
 from eventtransact.inference import check_shifts, shifted_views
 from eventtransact.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN, VideoClassifier
-from eventtransact.reports import capped_report, evaluation_report
+from eventtransact.reports import capped_report, evaluation_report, first_of_each
 from eventtransact.schedules import WarmupCosineLR, ramp
 
 
@@ -165,10 +165,9 @@ class EventTransAct(L.LightningModule):
         # prediction scores 1 / classes, not the majority share (the default checkpoint monitor)
         self.val_macro_acc = MulticlassAccuracy(n, average="macro")
         self.val_loss = MeanMetric()  # reduced over processes once per epoch (shards may differ in length)
-        self.test_acc = MulticlassAccuracy(n, average="micro")
-        self.test_macro_acc = MulticlassAccuracy(n, average="macro")
+        # the test figures come from the test report (each sample counted once, however the processes padded)
         self._test_outputs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
-        self._test_capped: list[tuple[int, int]] = []  # (events in the windows, counted) per batch, frames.max_events
+        self._test_capped: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []  # (index, in windows, counted)
         self.test_report: dict | None = None
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -318,13 +317,12 @@ class EventTransAct(L.LightningModule):
     def test_step(self, batch: dict, batch_idx: int) -> None:
         probs = self.clip_probabilities(batch["clip"], self.test_shifts)
         y = batch["label"]
-        self.test_acc(probs, y)
-        self.test_macro_acc(probs, y)
-        self.log("test/acc", self.test_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
-        self.log("test/macro_acc", self.test_macro_acc, on_step=False, on_epoch=True, batch_size=y.shape[0])
-        self._test_outputs.append((batch["index"].detach().cpu(), y.detach().cpu(), probs.detach().float().cpu()))
-        if "counted_events" in batch:  # frames.max_events: the events of the clips' windows, and those counted
-            self._test_capped.append((int(batch["window_events"].sum()), int(batch["counted_events"].sum())))
+        index = batch["index"].detach().cpu()
+        self._test_outputs.append((index, y.detach().cpu(), probs.detach().float().cpu()))
+        if "counted_events" in batch:  # frames.max_events: the events of each clip's windows, and those counted
+            per_sample = [torch.as_tensor(batch[k]).detach().cpu().reshape(len(index), -1).sum(1)
+                          for k in ("window_events", "counted_events")]
+            self._test_capped.append((index, *per_sample))
 
     def predict_step(self, batch: dict, batch_idx: int) -> dict:
         probs = self.clip_probabilities(batch["clip"], self.test_shifts)
@@ -355,19 +353,32 @@ class EventTransAct(L.LightningModule):
         if not rows:
             return
         index, labels, probs = (torch.cat(col) for col in zip(*rows, strict=True))
-        order = index.argsort()
-        index, labels, probs = index[order], labels[order], probs[order]
+        # torch's DistributedSampler (Lightning's default for a data module of one's own) repeats samples to even
+        # out its shards; this project's data modules shard without repeats (ShardSampler). Either way: once each
+        keep = first_of_each(index)
+        repeated = len(index) - len(keep)
+        index, labels, probs = index[keep], labels[keep], probs[keep]
         ds = self._test_dataset()
         names = [ds.recordings[i].name for i in index.tolist()] if ds is not None else [str(i) for i in index.tolist()]
         groups = [ds.recordings[i].group or ds.recordings[i].name for i in index.tolist()] if ds is not None else names
         report = evaluation_report(probs, labels, names, groups, self._class_names())
+        report["repeated_samples"] = repeated
+        if repeated and self.trainer.is_global_zero:
+            print(f"{repeated} test samples repeated by the distributed sampler (to give every process as many) "
+                  "were counted once", flush=True)
         if capped:
-            report["max_events"] = capped_report(capped, self._frames_max_events())
+            c_index, c_events, c_counted = (torch.cat(col) for col in zip(*capped, strict=True))
+            once = first_of_each(c_index)
+            pairs = list(zip(c_events[once].tolist(), c_counted[once].tolist(), strict=True))
+            report["max_events"] = capped_report(pairs, self._frames_max_events())
             if self.trainer.is_global_zero:
                 print(report["max_events"]["summary"], flush=True)
+        # the same values on every process (all gathered above)
+        self.log("test/acc", report["sample"]["acc"], sync_dist=True)
+        self.log("test/macro_acc", report["sample"]["macro_acc"], sync_dist=True)
         if report["windows"]:
-            self.log("test/rec_acc", report["recording"]["acc"])
-            self.log("test/rec_macro_acc", report["recording"]["macro_acc"])
+            self.log("test/rec_acc", report["recording"]["acc"], sync_dist=True)
+            self.log("test/rec_macro_acc", report["recording"]["macro_acc"], sync_dist=True)
         self.test_report = report  # written to the run folder by eventtransact.callbacks.TestReport
 
     def _frames_max_events(self) -> int | None:

@@ -22,6 +22,16 @@ def balanced_accuracy(cm: torch.Tensor) -> float:
     return float(sum(accs) / len(accs)) if accs else float("nan")
 
 
+def first_of_each(index: torch.Tensor) -> torch.Tensor:
+    """Positions of the first row of each sample ``index``, in the order of the indices: rows that a
+    distributed sampler repeated to give every process as many samples are kept once."""
+    order = torch.sort(index, stable=True).indices
+    ordered = index[order]
+    new = torch.ones(len(ordered), dtype=torch.bool)
+    new[1:] = ordered[1:] != ordered[:-1]
+    return order[new]
+
+
 def confusion(labels: torch.Tensor, preds: torch.Tensor, n: int) -> torch.Tensor:
     """Counts ``(n, n)``: rows = true class, columns = predicted."""
     return torch.bincount(labels.long() * n + preds.long(), minlength=n * n).view(n, n)
