@@ -38,8 +38,7 @@ recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the dev
 * ``cutmix``: CutMix on events (``data.mix``: half the training clips take a box of 10-50 % of the sensor from
   another training recording, the labels weighted by their shares of the events);
 * ``combo``: ``affine`` + ``epochs50`` + ``ema`` together.
-* ``long_all``: ``epochs100`` + ``all_train`` together (the two that scored above the recipe, each within its
-  interval).
+* ``long_all``: ``epochs100`` + ``all_train`` together (each alone within its interval of the recipe).
 
 The ``L_EC`` study (each against ``recipe``, its ``alpha = 0``): ``lec_a0.03``, ``lec_paper_small`` (0.1),
 ``lec_a0.3`` and ``lec_paper`` (1) sweep Eq. 2's weight; ``lec_tau0.5`` (alpha 0.1, tau 0.5),
@@ -129,8 +128,9 @@ VARIANTS = {
 }
 DISTILL = ("distill", "distill_mix")  # the variants that read --teacher
 VARIANTS["combo"] = VARIANTS["affine"] + VARIANTS["epochs50"] + VARIANTS["ema"]
-# the two changes that scored above the recipe on the development split, each alone within its interval, joined:
-# twice the epochs and the validation tenth trained on (nothing is chosen on it; the curve is given up)
+# twice the epochs and the validation tenth trained on (nothing is chosen on it; the curve is given up), together:
+# each alone left the development score within its interval (nmnist_dev_epochs100, nmnist_dev_all); more training
+# in both ways at once, within the fit budget
 VARIANTS["long_all"] = VARIANTS["epochs100"] + VARIANTS["all_train"]
 # the L_EC study on top of a recipe (alpha 0 = ``recipe``): Eq. 2's weight, temperature, a warm-up of alpha,
 # the twin's strength, and the negatives

@@ -366,10 +366,11 @@ def _accuracies(variant: str, *names: str) -> dict[int, float]:
     return found
 
 
-def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> str | None:
+def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev",
+                       recipe_also: tuple[str, ...] = ()) -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
     ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
-    with ``base``, the ``recipe`` runs of that file (run with the same code as the change)."""
+    with ``base``, the ``recipe`` runs of that file (run with the same code as the change), and of ``recipe_also``."""
     text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
         return text
@@ -381,9 +382,11 @@ def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev") -> s
     else:
         if dev.get("checkpoint") != "last":
             return text
-        before = _accuracies("recipe", base)
-        head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code on the same day (`recipe` of "
-                f"`benchmarks/results/{base}.md`, its final epoch; the same split and seeds)")
+        before = _accuracies("recipe", base, *recipe_also)
+        files = " and ".join(f"`benchmarks/results/{n}.md`" for n in (base, *recipe_also))
+        when = "" if recipe_also else " on the same day"
+        head = (f"Paired by seed with the recipe of `configs/nmnist.yaml` run with the same code{when} (`recipe` of "
+                f"{files}, its final epoch; the same split and seeds)")
     lines = []
     for variant in variants:
         paired = _paired_by_seed(before, _accuracies(variant, name))
