@@ -785,6 +785,9 @@ def main() -> None:
               ("NMNIST-DISTILL5", lambda: nmnist_dev_more_seeds_of(
                   "nmnist_dev_distill_s34", {"distill": "nmnist_dev_distill", "distill_mix": "nmnist_dev_distill_mix"},
                   recipe_also=("nmnist_dev_resnet_s34",))),
+              ("NMNIST-LONG-ALL", lambda: nmnist_dev_variant("nmnist_dev_long_all", "long_all", base="nmnist_dev_tta",
+                                                             recipe_also=("nmnist_dev_resnet_s34",))),
+              ("NMNIST-LONG-ALL-HELD", lambda: nmnist_held_variant("nmnist_held_long_all")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
