@@ -33,17 +33,19 @@ bench: install
 	$(PY) benchmarks/plot_accuracy_latency.py --latency benchmarks/results/latency-cpu.json
 	$(PY) benchmarks/summarize.py
 
-# bench-results: make demo's figures (a few minutes). ablation: the N-MNIST recipe on the held-out ids (5 seeds), the
-# development-split studies (the N-MNIST samples are read from the folder beside the checkout, see the script) and
-# the DVS128 leave-one-recording-out of the config and of Eq. 2 (5 seeds x 8 folds each) on the folder DVS128_ROOT
-# of those 8 recordings (not shipped): 115 fits.
+# bench-results: make demo's figures (a few minutes). ablation: the N-MNIST recipe (configs/nmnist.yaml as it is)
+# on the held-out ids and on the development split (5 seeds each), two earlier development-split studies (run on
+# the recipe of their day, which their results files name), the N-MNIST samples read from the folder beside the
+# checkout (see the script), and the DVS128 leave-one-recording-out of the config and of Eq. 2 (5 seeds x 8 folds
+# each) on the folder DVS128_ROOT of those 8 recordings (not shipped): 120 fits.
 DVS128_ROOT ?= $(error set DVS128_ROOT=PATH, the folder of the 8 DVS128 recordings)
 bench-results: install
 	$(PY) benchmarks/demo.py
 	$(PY) benchmarks/summarize.py
 
 ablation: install
-	$(PY) benchmarks/nmnist_ablation.py --name nmnist_final --variants epochs50 --checkpoint last --seeds 0 1 2 3 4
+	$(PY) benchmarks/nmnist_ablation.py --name nmnist_held_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
+	$(PY) benchmarks/nmnist_ablation.py --dev --name nmnist_dev_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
 	$(PY) benchmarks/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
 	$(PY) benchmarks/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small lec_a0.3
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_loro \

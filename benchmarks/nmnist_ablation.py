@@ -12,10 +12,14 @@ They are laid out as ``Train/`` (ids 1-800; the data module holds a validation s
 * ``lec_released_batch``: NT-Xent with the frames of every clip in the batch as negatives.
 
 Recipe changes, one at a time against ``recipe`` (run them with ``--dev``, so that no choice of the
-recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the development ids 641-800):
+recipe is made on ids 801-1000: ``Train`` is then ids 1-640 and ``Test`` the development ids 641-800). Each was
+measured against the recipe of its day, which its results file names: 25 epochs with the checkpoint chosen on
+validation (``git show 195d10c:configs/nmnist.yaml``), then 50 epochs with a validation tenth and the final epoch
+kept (``git show 11d8ead:configs/nmnist.yaml``); since ``long_all`` the config trains 100 epochs on every
+``Train`` recording, so ``epochs100``, ``all_train`` and ``long_all`` now repeat it and ``epochs50`` halves it:
 
 * ``epochs50``: 50 epochs instead of 25;
-* ``epochs100``: 100 epochs (against the 50-epoch recipe of ``configs/nmnist.yaml``);
+* ``epochs100``: 100 epochs (against the 50-epoch recipe);
 * ``frames8``: 8 frames of 50 ms every 40 ms instead of 4 of 100 ms every 75 ms (the same ~330 ms, each
   frame about half a saccade);
 * ``affine``: the events themselves moved (``domain: events``): crops keeping 80-100 % of the area

@@ -664,8 +664,10 @@ GLANCE_ROWS = (
     ("`configs/folder_r3d.yaml` + 16 walking recordings simulated at the recordings' median rate + "
      "`frames.max_events: 300`", "DVS128, 8 recordings, leave-one-recording-out (windows)", "dvs128_loro_r3d_cap",
      "r3d_32_simrate_cap300", 0.90, 900),
-    ("`configs/nmnist.yaml` (VTN, event CNN-S)", "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final",
-     "epochs50", 0.97, 900),
+    ("`configs/nmnist.yaml` until 11d8ead (VTN, event CNN-S, 50 epochs, a validation tenth)",
+     "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_final", "epochs50", 0.97, 900),
+    ("`configs/nmnist.yaml` (VTN, event CNN-S, 100 epochs on every Train recording), two fits sharing the CPU",
+     "N-MNIST ids 801-1000 (trained on 1-800)", "nmnist_held_long_all", "long_all", 0.97, 900),
     ("R3D-18 at the same recipe, two fits sharing the CPU", "N-MNIST ids 801-1000 (trained on 1-800)",
      "nmnist_held_r3d", "r3d", 0.97, 900),
     ("`configs/nmnist.yaml` + `configs/nmnist_r3d.yaml` (R3D-18, fused AdamW), fitted alone",

@@ -86,14 +86,16 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
 
 def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> None:
     """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16 with the fused AdamW, the N-MNIST
-    clips, schedule and optimizer settings kept."""
+    clips and optimizer settings kept, at the schedule it was measured with (50 epochs, a validation tenth)."""
     printed, nmnist = _composed("nmnist.yaml", "nmnist_r3d.yaml", tmp_path)
     assert printed["model"]["model"]["class_path"] == "eventtransact.models.VideoClassifier"
     assert printed["model"]["model"]["init_args"]["arch"] == "r3d_18" and printed["model"]["alpha"] == 0.0
     assert printed["trainer"]["precision"] == "bf16-mixed"
     assert printed["data"]["init_args"]["frames"] == {**printed["data"]["init_args"]["frames"],
                                                       **nmnist["data"]["init_args"]["frames"]}
-    assert printed["trainer"]["max_epochs"] == nmnist["trainer"]["max_epochs"]
+    assert nmnist["trainer"]["max_epochs"] == 100 and nmnist["data"]["init_args"]["val_fraction"] == 0.0
+    assert printed["trainer"]["max_epochs"] == 50 and printed["trainer"]["limit_val_batches"] == 1.0
+    assert printed["data"]["init_args"]["val_fraction"] == 0.1
     assert printed["model"]["label_smoothing"] == nmnist["model"]["label_smoothing"]
     # the one-kernel AdamW, added to the recipe's optimizer, whose settings are kept
     optimizer = printed["model"]["optimizer"]
