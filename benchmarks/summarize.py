@@ -314,9 +314,10 @@ def nmnist_held_variant(name: str) -> str | None:
     if paired is None:
         return text
     fits = [r["fit_seconds"] for r in d["rows"]]
+    threads = (d.get("jobs") or {}).get("threads_per_run") or d["machine"].get("torch_threads")
     return (text + f"\n\nPaired by seed with the 50-epoch `event_cnn_s` runs above (both tested at their last epoch): "
             f"{paired}. Fit {min(fits) / 60:.0f}-"
-            f"{max(fits) / 60:.0f} min per seed ({d['machine'].get('torch_threads')} torch thread(s); load average "
+            f"{max(fits) / 60:.0f} min per seed ({threads} torch thread(s) per fit; load average "
             f"{d['load_average_at_end'][0]:.1f} when the run ended: other trainings shared the CPU).")
 
 
@@ -350,6 +351,26 @@ def fit_alone(name: str, variant: str, before: str, before_variant: str, budget_
                  f"fit {min(fits):.0f}-{max(fits):.0f} s ({within} of {len(mine)} within the "
                  f"{budget_s / 60:.0f}-minute budget).")
     return text
+
+
+def held_more_seeds(name: str, variant: str, first: str, against: str = "nmnist_final") -> str | None:
+    """More seeds of a configuration fitted alone on ids 801-1000 (:func:`fit_alone` of ``name``), pooled with its
+    first seeds in ``first`` and paired by seed with the VTN recipe's runs in ``against`` (their last epochs)."""
+    text = fit_alone(name, variant, first, variant)
+    if text is None:
+        return None
+    earlier, new = _accuracies(variant, first), _accuracies(variant, name)
+    if set(earlier) & set(new):
+        raise SystemExit(f"{name}.json and {first}.json both hold seeds {sorted(set(earlier) & set(new))}")
+    pooled = {**earlier, **new}
+    vtn = {r["seed"]: r["test_acc"] for r in (_load(f"{against}.json") or {}).get("rows", [])}
+    paired = _paired_by_seed(vtn, pooled)
+    seeds = ", ".join(map(str, sorted(pooled)))
+    text += (f"\n\nPooled with the first seeds (`benchmarks/results/{first}.md`; seeds {seeds}): test accuracy "
+             f"{_mean_sd_pct(list(pooled.values()))} %")
+    if paired is not None:
+        text += f"; against the VTN recipe's runs of `benchmarks/results/{against}.md`: {paired}"
+    return text + "."
 
 
 def _accuracies(variant: str, *names: str) -> dict[int, float]:
@@ -765,6 +786,8 @@ def main() -> None:
               ("NMNIST-R3D-ALONE", lambda: fit_alone("nmnist_held_r3d_alone", "nmnist_r3d", "nmnist_held_r3d", "r3d")),
               ("NMNIST-R3D-FUSED", lambda: fit_alone("nmnist_held_r3d_fused", "nmnist_r3d", "nmnist_held_r3d_alone",
                                                      "nmnist_r3d")),
+              ("NMNIST-R3D-HELD5", lambda: held_more_seeds("nmnist_held_r3d_fused_s34", "nmnist_r3d",
+                                                           first="nmnist_held_r3d_fused")),
               ("NMNIST-R3D-DEV5", lambda: nmnist_dev_more_seeds("nmnist_dev_r3d_fused", "nmnist_r3d", first="nmnist_dev_r3d",
                                                                 first_variant="r3d",
                                                                 recipe_also=("nmnist_dev_resnet_s34",))),
@@ -790,6 +813,8 @@ def main() -> None:
               ("NMNIST-LONG-ALL", lambda: nmnist_dev_variant("nmnist_dev_long_all", "long_all", base="nmnist_dev_tta",
                                                              recipe_also=("nmnist_dev_resnet_s34",))),
               ("NMNIST-LONG-ALL-HELD", lambda: nmnist_held_variant("nmnist_held_long_all")),
+              ("NMNIST-LONG-ALL-ALONE", lambda: fit_alone("nmnist_held_long_all_alone", "long_all", "nmnist_held_long_all",
+                                                          "long_all")),
               ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
               ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
               ("DVS128", lambda: ablation("dvs128_loro")),
