@@ -693,7 +693,7 @@ GLANCE_ROWS = (
      "nmnist_held_r3d", "r3d", 0.97, 900),
     ("`configs/nmnist.yaml` + `configs/nmnist_r3d.yaml` (R3D-18, fused AdamW), fitted alone",
      "N-MNIST ids 801-1000 (trained on 1-800)",
-     "nmnist_held_r3d_fused", "nmnist_r3d", 0.97, 900),
+     "nmnist_held_r3d_fused+nmnist_held_r3d_fused_s34", "nmnist_r3d", 0.97, 900),
 )
 
 #: The L_EC rows: (data set, results file, variant, baseline file, baseline variant): Eq. 2 against alpha = 0.
@@ -720,8 +720,19 @@ def at_a_glance() -> str | None:
                      f"{demo_d['test_recordings']} unseen recordings | 1 (`make demo`) | {100 * demo_d['test_acc']:.1f} "
                      f"| - | {demo_d['fit_seconds']:.0f} | - | `demo.json` |")
     for label, protocol, name, variant, goal, budget in GLANCE_ROWS:
-        d = _load(f"{name}.json")
-        v = (d or {}).get("summary", {}).get("variants", {}).get(variant)
+        if "+" in name:  # seeds of one configuration in several results files, pooled
+            parts = [_load(f"{n}.json") or {} for n in name.split("+")]
+            rows = [r for part in parts for r in part.get("rows", []) if r["variant"] == variant]
+            if not rows or not all(part.get("rows") for part in parts):
+                continue
+            d = {"rows": rows}
+            accs = [r["test_acc"] for r in rows]
+            v = {"test_acc": (statistics.mean(accs), statistics.stdev(accs) if len(accs) > 1 else 0.0),
+                 "fit_seconds": statistics.mean(r["fit_seconds"] for r in rows), "seeds": sorted({r["seed"] for r in rows})}
+            name = ".json`, `".join(name.split("+"))
+        else:
+            d = _load(f"{name}.json")
+            v = (d or {}).get("summary", {}).get("variants", {}).get(variant)
         if not v:
             continue
         folds = f" x {d['folds']} folds" if d.get("folds") else ""
