@@ -720,16 +720,20 @@ def at_a_glance() -> str | None:
                      f"{demo_d['test_recordings']} unseen recordings | 1 (`make demo`) | {100 * demo_d['test_acc']:.1f} "
                      f"| - | {demo_d['fit_seconds']:.0f} | - | `demo.json` |")
     for label, protocol, name, variant, goal, budget in GLANCE_ROWS:
-        if "+" in name:  # seeds of one configuration in several results files, pooled
-            parts = [_load(f"{n}.json") or {} for n in name.split("+")]
-            rows = [r for part in parts for r in part.get("rows", []) if r["variant"] == variant]
-            if not rows or not all(part.get("rows") for part in parts):
+        if "+" in name:  # seeds of one configuration in several results files: those present, pooled
+            parts = {n: [r for r in (_load(f"{n}.json") or {}).get("rows", []) if r["variant"] == variant]
+                     for n in name.split("+")}
+            parts = {n: rows for n, rows in parts.items() if rows}
+            rows = [r for part in parts.values() for r in part]
+            if not rows:
                 continue
+            if len({r["seed"] for r in rows}) < len(rows):
+                raise SystemExit(f"{' and '.join(parts)} repeat seeds of {variant}: pooled files must hold other seeds")
             d = {"rows": rows}
             accs = [r["test_acc"] for r in rows]
             v = {"test_acc": (statistics.mean(accs), statistics.stdev(accs) if len(accs) > 1 else 0.0),
                  "fit_seconds": statistics.mean(r["fit_seconds"] for r in rows), "seeds": sorted({r["seed"] for r in rows})}
-            name = ".json`, `".join(name.split("+"))
+            name = ".json`, `".join(parts)
         else:
             d = _load(f"{name}.json")
             v = (d or {}).get("summary", {}).get("variants", {}).get(variant)

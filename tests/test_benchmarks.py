@@ -856,6 +856,17 @@ def test_summarize_at_a_glance(tmp_path, monkeypatch):
     assert "| 2 seeds x 2 folds | 52.5 ± 10.6; recordings 50.0 ± 0.0 | >= 90 %" in block
     assert "| 2 seeds x 2 folds | 57.5 | 52.5 | +5.0 [" in block and "`dvs128_lec.json`, `dvs128_loro.json`" in block
     assert "synthetic gestures" not in block  # no synthetic_lec.json and no demo.json
+    # more seeds of the fused recipe in a second file: pooled into one row naming both files
+    (tmp_path / "nmnist_held_r3d_fused.json").write_text(json.dumps({**fused, "rows": fused["rows"][:2]}))
+    write("nmnist_held_r3d_fused_s34", "nmnist_r3d", [0.96, 0.96], fit=700.0)
+    with pytest.raises(SystemExit, match="repeat seeds"):  # seeds 0 and 1 in both files
+        summarize.at_a_glance()
+    more = json.loads((tmp_path / "nmnist_held_r3d_fused_s34.json").read_text())
+    more["rows"] = [{**r, "seed": r["seed"] + 3} for r in more["rows"]]
+    (tmp_path / "nmnist_held_r3d_fused_s34.json").write_text(json.dumps(more))
+    block = summarize.at_a_glance()
+    assert ("| 4 seeds | 97.0 ± 1.2 | >= 97 %, fit <= 15 min | 750 (slowest 800) | yes | `nmnist_held_r3d_fused.json`, "
+            "`nmnist_held_r3d_fused_s34.json` |") in block
 
 
 @pytest.mark.parametrize("jobs", [1, 3])
