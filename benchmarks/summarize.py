@@ -359,10 +359,7 @@ def held_more_seeds(name: str, variant: str, first: str, against: str = "nmnist_
     text = fit_alone(name, variant, first, variant)
     if text is None:
         return None
-    earlier, new = _accuracies(variant, first), _accuracies(variant, name)
-    if set(earlier) & set(new):
-        raise SystemExit(f"{name}.json and {first}.json both hold seeds {sorted(set(earlier) & set(new))}")
-    pooled = {**earlier, **new}
+    pooled = _accuracies(variant, first, name)  # refuses a seed in both files
     vtn = {r["seed"]: r["test_acc"] for r in (_load(f"{against}.json") or {}).get("rows", [])}
     paired = _paired_by_seed(vtn, pooled)
     seeds = ", ".join(map(str, sorted(pooled)))
@@ -729,10 +726,10 @@ def at_a_glance() -> str | None:
                 continue
             if len({r["seed"] for r in rows}) < len(rows):
                 raise SystemExit(f"{' and '.join(parts)} repeat seeds of {variant}: pooled files must hold other seeds")
+            from ablation import summarize as summarize_rows
+
             d = {"rows": rows}
-            accs = [r["test_acc"] for r in rows]
-            v = {"test_acc": (statistics.mean(accs), statistics.stdev(accs) if len(accs) > 1 else 0.0),
-                 "fit_seconds": statistics.mean(r["fit_seconds"] for r in rows), "seeds": sorted({r["seed"] for r in rows})}
+            v = summarize_rows(rows, [variant], variant, None)["variants"][variant]
             name = ".json`, `".join(parts)
         else:
             d = _load(f"{name}.json")

@@ -74,8 +74,8 @@ def test_test_figures_count_a_repeated_sample_once(capsys) -> None:
     rank0 = (torch.tensor([0, 2]), torch.tensor([0, 2]), eye[[0, 2]])
     rank1 = (torch.tensor([1, 0]), torch.tensor([1, 0]), eye[[0, 0]])
     m._test_outputs = [rank0, rank1]
-    m._test_capped = [(torch.tensor([0, 2]), torch.tensor([10, 30]), torch.tensor([5, 6])),
-                      (torch.tensor([1, 0]), torch.tensor([20, 10]), torch.tensor([7, 5]))]
+    m._test_capped = [(torch.tensor([10, 30]), torch.tensor([5, 6])),  # row for row with the outputs
+                      (torch.tensor([20, 10]), torch.tensor([7, 5]))]
     m.on_test_epoch_end()
     report = m.test_report
     assert report["samples"] == 3 and report["repeated_samples"] == 1

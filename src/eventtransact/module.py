@@ -167,7 +167,8 @@ class EventTransAct(L.LightningModule):
         self.val_loss = MeanMetric()  # reduced over processes once per epoch (shards may differ in length)
         # the test figures come from the test report (each sample counted once, however the processes padded)
         self._test_outputs: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
-        self._test_capped: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []  # (index, in windows, counted)
+        # frames.max_events: per sample, the events in its windows and those counted, batch by batch as _test_outputs
+        self._test_capped: list[tuple[torch.Tensor, torch.Tensor]] = []
         self.test_report: dict | None = None
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -320,9 +321,8 @@ class EventTransAct(L.LightningModule):
         index = batch["index"].detach().cpu()
         self._test_outputs.append((index, y.detach().cpu(), probs.detach().float().cpu()))
         if "counted_events" in batch:  # frames.max_events: the events of each clip's windows, and those counted
-            per_sample = [torch.as_tensor(batch[k]).detach().cpu().reshape(len(index), -1).sum(1)
-                          for k in ("window_events", "counted_events")]
-            self._test_capped.append((index, *per_sample))
+            self._test_capped.append(tuple(torch.as_tensor(batch[k]).detach().cpu().reshape(len(index), -1).sum(1)
+                                           for k in ("window_events", "counted_events")))
 
     def predict_step(self, batch: dict, batch_idx: int) -> dict:
         probs = self.clip_probabilities(batch["clip"], self.test_shifts)
@@ -366,11 +366,9 @@ class EventTransAct(L.LightningModule):
         if repeated and self.trainer.is_global_zero:
             print(f"{repeated} test samples repeated by the distributed sampler (to give every process as many) "
                   "were counted once", flush=True)
-        if capped:
-            c_index, c_events, c_counted = (torch.cat(col) for col in zip(*capped, strict=True))
-            once = first_of_each(c_index)
-            pairs = list(zip(c_events[once].tolist(), c_counted[once].tolist(), strict=True))
-            report["max_events"] = capped_report(pairs, self._frames_max_events())
+        if capped:  # row for row with the outputs, so the same rows are kept
+            events, counted = (torch.cat(col)[keep].tolist() for col in zip(*capped, strict=True))
+            report["max_events"] = capped_report(list(zip(events, counted, strict=True)), self._frames_max_events())
             if self.trainer.is_global_zero:
                 print(report["max_events"]["summary"], flush=True)
         # the same values on every process (all gathered above)
