@@ -240,7 +240,7 @@ def fit_then_test(args: list[str], *, cwd: Path | None = None, ckpt: str = "best
     t0 = time.perf_counter()
     run_dir = fit_only(args, cwd=cwd)
     fit_s = time.perf_counter() - t0
-    from eventtransact.checkpoint import read_checkpoint
+    from eventtransact.training.checkpoint import read_checkpoint
 
     tested = run_dir / "checkpoints" / f"{ckpt}.ckpt"
     state = read_checkpoint(tested)

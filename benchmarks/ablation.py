@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 from _support import evaluate_checkpoint, fit_then_test, machine_info, mean_sd, write_json
-from eventtransact.checkpoint import read_checkpoint
+from eventtransact.training.checkpoint import read_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"

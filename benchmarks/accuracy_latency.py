@@ -79,10 +79,10 @@ def measure_latency(ckpt: str | Path, recording: str | Path, repeats: int = 10, 
     import numpy as np
     import torch
 
-    from eventtransact.checkpoint import load_trained
     from eventtransact.data.clips import uniform_clip_centers
     from eventtransact.data.transforms import make_clip
     from eventtransact.events import read_events
+    from eventtransact.training.checkpoint import load_trained
 
     latency = _module("latency")
     trained = load_trained(ckpt)

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from _support import machine_info, time_call, write_json
-from eventtransact.config import load_data_module
+from eventtransact.commands.config import load_data_module
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
@@ -44,7 +44,7 @@ def loader_rate(dm, workers: int, batches: int) -> float:
 def step_rate(dm, model_cfg: dict, steps: int) -> float:
     """Clips per second of a full training step (both views, L_C + L_EC, backward, AdamW)."""
     from eventtransact.models import VTN
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     init = dict(model_cfg.get("init_args", {}))
     init.update(num_classes=dm.num_classes, num_frames=dm.num_frames, img_size=dm.img_size, in_chans=dm.in_chans)

@@ -41,9 +41,9 @@ def train(args: argparse.Namespace) -> int:
     import lightning.pytorch as pl
     import torch
 
-    from eventtransact.config import load_data_module
+    from eventtransact.commands.config import load_data_module
     from eventtransact.models import VTN
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     config = REPO / "configs" / "vtn_vit_b.yaml"
     dm = load_data_module(config, [f"--data.init_args.{o}" for o in args.data] + [

@@ -44,7 +44,7 @@ def order_report(ckpt: Path, x, y) -> dict:
     """The probabilities' change when the frames are reversed, accuracy both ways, token and position norms."""
     import torch
 
-    from eventtransact.checkpoint import load_trained
+    from eventtransact.training.checkpoint import load_trained
 
     model = load_trained(ckpt).model.eval()
     with torch.no_grad():

@@ -27,11 +27,11 @@ import numpy as np
 import torch
 
 from _support import machine_info, write_json
-from eventtransact.checkpoint import load_trained
 from eventtransact.data.augment import drop_random, warp_events
+from eventtransact.deploy.inference import predict_recording
 from eventtransact.events import read_events
 from eventtransact.events.filters import background_activity_filter
-from eventtransact.inference import predict_recording
+from eventtransact.training.checkpoint import load_trained
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"

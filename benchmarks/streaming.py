@@ -32,11 +32,11 @@ import numpy as np
 import torch
 
 from _support import machine_info, write_json
-from eventtransact.checkpoint import TrainedModel
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.models import VTN
 from eventtransact.streaming import StreamingRecognizer, iter_packets, open_recording
 from eventtransact.streaming.backends import Backend, make_backend, resolve_backend
+from eventtransact.training.checkpoint import TrainedModel
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "dvs128_human_actions"

@@ -68,7 +68,7 @@ def measure(
 ) -> dict:
     """Step time and clips/s of one backbone with (``use_ec``) or without L_EC."""
     from eventtransact.models import VTN, count_parameters
-    from eventtransact.module import EventTransAct, default_optimizer
+    from eventtransact.training.module import EventTransAct, default_optimizer
 
     torch.manual_seed(0)
     model = VTN(

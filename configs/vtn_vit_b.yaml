@@ -12,7 +12,7 @@ trainer:
   devices: 1
   log_every_n_steps: 20
   callbacks:
-    - class_path: eventtransact.pretrained_report.PretrainedReport  # writes pretrained_report.json to the run folder
+    - class_path: eventtransact.training.PretrainedReport  # writes pretrained_report.json to the run folder
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args:

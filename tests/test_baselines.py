@@ -151,7 +151,7 @@ def test_bad_arguments():
 
 def test_video_classifier_checks_its_clip_and_refuses_lec():
     from eventtransact.models import VideoClassifier
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     model = VideoClassifier("r3d_18", num_classes=3, num_frames=2, img_size=16)
     out = model(torch.rand(2, 2, 2, 16, 16))
@@ -175,9 +175,9 @@ def test_fit_test_and_load_a_baseline_from_its_config(tmp_path, synthetic_config
     import subprocess
     import sys
 
-    from eventtransact.checkpoint import load_trained
     from eventtransact.models import VideoClassifier
     from eventtransact.streaming import StreamingRecognizer
+    from eventtransact.training.checkpoint import load_trained
 
     repo = synthetic_config.parents[1]
     args = ["--config", str(synthetic_config), "--config", str(repo / "configs" / "accuracy_latency" / "models" / "r3d_18.yaml"),

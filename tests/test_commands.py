@@ -31,7 +31,7 @@ def _err_lines(capsys) -> list[str]:
 @pytest.fixture(scope="module")
 def ckpt128(tmp_path_factory, synthetic_config, tiny_overrides) -> Path:
     """A 1-batch fit of configs/synthetic.yaml on a 128x128 sensor (the real DVS128 recordings fit it)."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     tmp = tmp_path_factory.mktemp("ckpt128")
     cli = run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp), "--data.init_args.sensor_size=[128, 128]",
@@ -117,10 +117,10 @@ def test_outputs_and_threads_are_checked_before_work(ckpt128, shared_data, tmp_p
 
 # -- predict ----------------------------------------------------------------------------------------
 def test_predict_a_real_recording_as_the_test_protocol(ckpt128, shared_data, tmp_path, capsys):
-    from eventtransact.checkpoint import load_trained
     from eventtransact.data.clips import uniform_clip_centers
     from eventtransact.data.transforms import make_clip
     from eventtransact.events import read_events
+    from eventtransact.training.checkpoint import load_trained
 
     rec = shared_data / HUMAN / "alex_walking_again.aedat"
     out = tmp_path / "preds.jsonl"
@@ -171,9 +171,9 @@ def test_lightning_predict_writes_predictions_csv(ckpt128, tmp_path, capsys, syn
 
 # -- export metadata: the input rebuilt with NumPy alone ---------------------------------------------
 def test_exported_metadata_rebuilds_the_input_with_numpy_alone(ckpt128, shared_data, tmp_path, capsys):
-    from eventtransact import numpy_input
+    from eventtransact.deploy import numpy_input
+    from eventtransact.deploy.export import ExportedModel
     from eventtransact.events import read_events
-    from eventtransact.export import ExportedModel
 
     out = tmp_path / "vtn.pt"
     assert main(["export", "--ckpt_path", str(ckpt128), "--output", str(out), "--no-verify"]) == 0

@@ -145,7 +145,7 @@ def test_frames_to_input_normalises_and_pads_channels():
 @pytest.mark.parametrize("time_bins", [1, 3])
 def test_max_events_counts_evenly_spaced_events_of_each_window(time_bins):
     from eventtransact.data.transforms import bin_frames, capped_window
-    from eventtransact.numpy_input import count_frames
+    from eventtransact.deploy.numpy_input import count_frames
 
     rng = np.random.default_rng(0)
     n = 5000
@@ -522,7 +522,7 @@ def test_cutmix_filters_each_recording_as_the_whole_recording_filter_does():
 
 
 def test_mixed_cross_entropy_weighs_the_two_labels():
-    from eventtransact.module import mixed_cross_entropy
+    from eventtransact.training.module import mixed_cross_entropy
 
     logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 0.0]])
     y, y2 = torch.tensor([0, 1]), torch.tensor([2, 1])

@@ -11,11 +11,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from eventtransact.checkpoint import CheckpointError, load_trained, read_checkpoint
 from eventtransact.data.transforms import FrameSpec
-from eventtransact.distill import Teacher, frame_differences, load_teacher
-from eventtransact.losses import distillation_loss, event_contrastive_loss
 from eventtransact.models import VTN
+from eventtransact.training.checkpoint import CheckpointError, load_trained, read_checkpoint
+from eventtransact.training.distill import Teacher, frame_differences, load_teacher
+from eventtransact.training.losses import distillation_loss, event_contrastive_loss
 
 
 def _vtn(num_classes: int = 3, seed: int = 0) -> VTN:
@@ -78,7 +78,7 @@ def test_frame_differences_name_each_field() -> None:
 
 
 def test_module_arguments_are_checked() -> None:
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     with pytest.raises(ValueError, match="distill_weight must be in \\[0, 1\\], got 1.5"):
         EventTransAct(_vtn(), alpha=0.0, distill_weight=1.5)
@@ -90,7 +90,7 @@ def test_module_arguments_are_checked() -> None:
 
 def test_with_l_ec_the_distillation_term_is_kept() -> None:
     """``alpha > 0``: the loss is the distilled classification term plus ``alpha * L_EC``."""
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     def vtn(seed: int) -> VTN:
         torch.manual_seed(seed)
@@ -115,7 +115,7 @@ def test_with_l_ec_the_distillation_term_is_kept() -> None:
 
 
 def test_the_training_loss_mixes_cross_entropy_and_distillation() -> None:
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     module = EventTransAct(_vtn(seed=1), alpha=0.0, distill_weight=0.25, distill_temperature=3.0)
     module.teacher = Teacher(_vtn(seed=2))
@@ -136,7 +136,7 @@ def fit_args(tmp_path, synthetic_config, tiny_overrides) -> list[str]:
 
 
 def test_a_fit_distils_from_a_teacher_without_keeping_it(tmp_path, fit_args, capsys) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
     student = run_lightning_cli([*fit_args, "--seed_everything=1", f"--model.distill_from={teacher}",
@@ -154,7 +154,7 @@ def test_a_fit_distils_from_a_teacher_without_keeping_it(tmp_path, fit_args, cap
 
 
 def test_a_teacher_of_other_clips_or_classes_is_refused(tmp_path, fit_args) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
     with pytest.raises(CheckpointError, match=r"teacher's clips differ from the student's \(rho_us: teacher .*, student 12345.0\)"):
@@ -166,14 +166,14 @@ def test_a_teacher_of_other_clips_or_classes_is_refused(tmp_path, fit_args) -> N
 
 
 def test_a_missing_teacher_fails_before_the_fit(tmp_path, fit_args) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     with pytest.raises(FileNotFoundError, match="model.distill_from: teacher checkpoint not found: .*nowhere.ckpt"):
         run_lightning_cli([*fit_args, f"--model.distill_from={tmp_path / 'nowhere.ckpt'}"])
 
 
 def test_a_resumed_fit_loads_its_teacher_again(tmp_path, fit_args, capsys) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
     args = [*fit_args, f"--model.distill_from={teacher}"]
@@ -192,7 +192,7 @@ def test_a_resumed_fit_loads_its_teacher_again(tmp_path, fit_args, capsys) -> No
 
 
 def test_a_teacher_path_with_a_tilde_is_expanded(tmp_path, fit_args, monkeypatch) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     teacher = Path(run_lightning_cli(fit_args).trainer.checkpoint_callback.last_model_path)
     monkeypatch.setenv("HOME", str(teacher.parent))

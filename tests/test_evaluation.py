@@ -15,7 +15,7 @@ import torch
 from eventtransact.data import EventFolderDataModule, FrameSpec, Recording
 from eventtransact.data.dataset import BalancedEpochSampler
 from eventtransact.data.splits import SplitWarning, check_class_coverage, seeded_split, stratified_folds
-from eventtransact.reports import (
+from eventtransact.training.reports import (
     balanced_accuracy,
     class_accuracies,
     confusion,
@@ -48,7 +48,7 @@ def test_balanced_accuracy_by_hand() -> None:
 
 
 def test_first_of_each_keeps_one_row_per_sample() -> None:
-    from eventtransact.reports import first_of_each
+    from eventtransact.training.reports import first_of_each
 
     index = torch.tensor([4, 0, 2, 1, 0, 3, 2])  # 0 and 2 twice, as a distributed sampler pads its shards
     keep = first_of_each(index)
@@ -62,7 +62,7 @@ def test_test_figures_count_a_repeated_sample_once(capsys) -> None:
     from types import SimpleNamespace
 
     from eventtransact.models import VTN
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
     m = EventTransAct(vtn, alpha=0.0)
@@ -201,7 +201,7 @@ def test_report_counts_windows_and_recordings(tmp_path: Path) -> None:
 
 def test_grad_norms_of_both_loss_terms_are_logged() -> None:
     from eventtransact.models import VTN
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
     m = EventTransAct(vtn, alpha=0.5, grad_norm_every=1)
@@ -221,7 +221,7 @@ def test_grad_norms_of_both_loss_terms_are_logged() -> None:
 
 
 def test_shifted_views_move_each_clip_by_whole_pixels_with_empty_borders() -> None:
-    from eventtransact.inference import shifted_views
+    from eventtransact.deploy.inference import shifted_views
 
     clips = torch.arange(2 * 3 * 4, dtype=torch.float32).view(1, 1, 1, 2, 3, 4) + 1  # (B, k, n, C, H, W), no zeros
     views = shifted_views(clips, [(0, 0), (1, 0), (-2, 0), (0, 1), (1, -1)])
@@ -243,7 +243,7 @@ def test_shifted_views_move_each_clip_by_whole_pixels_with_empty_borders() -> No
 
 
 def test_check_shifts_refuses_what_is_not_a_list_of_pixel_offsets() -> None:
-    from eventtransact.inference import check_shifts
+    from eventtransact.deploy.inference import check_shifts
 
     assert check_shifts([[0, 0], [1, -1]]) == [(0, 0), (1, -1)]
     for bad, match in [("01", "list of"), ([[1]], "entry"), ([[0.5, 0]], "entry"), ([[True, 0]], "entry"),
@@ -255,9 +255,9 @@ def test_check_shifts_refuses_what_is_not_a_list_of_pixel_offsets() -> None:
 def test_test_shifts_average_the_probabilities_over_the_shifted_clips() -> None:
     """test_shifts: a test batch's probabilities are the mean softmax over every clip moved by every offset;
     validation reads each clip once."""
-    from eventtransact.inference import shifted_views
+    from eventtransact.deploy.inference import shifted_views
     from eventtransact.models import VTN
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     torch.manual_seed(0)
     vtn = VTN(backbone="event_cnn_s", num_classes=3, img_size=16, num_frames=2, attention_window=None, head_hidden=16)
@@ -279,7 +279,7 @@ def test_test_shifts_average_the_probabilities_over_the_shifted_clips() -> None:
 
 def test_the_test_report_counts_what_max_events_left_out(tmp_path, synthetic_config, tiny_overrides, capsys) -> None:
     """``frames.max_events`` drops events by design; the test says how many, in its output and test_report.json."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     args = ["--config", str(synthetic_config), *tiny_overrides(tmp_path), "--model.alpha=0",
             "--data.init_args.frames.max_events=5"]

@@ -16,12 +16,12 @@ import torch
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 torch.set_num_threads(1)
 
-from eventtransact.checkpoint import TrainedModel  # noqa: E402
 from eventtransact.data.clips import uniform_clip_centers  # noqa: E402
 from eventtransact.data.synthetic_scenes import simulate_gesture  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
-from eventtransact.export import ExportedModel, ExportVerificationError, export_model, metadata_path  # noqa: E402
+from eventtransact.deploy.export import ExportedModel, ExportVerificationError, export_model, metadata_path  # noqa: E402
 from eventtransact.models import VTN  # noqa: E402
+from eventtransact.training.checkpoint import TrainedModel  # noqa: E402
 
 SPEC = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32)
 
@@ -212,7 +212,7 @@ def test_a_failed_verification_removes_the_exported_files(trained, tmp_path):
 
 def test_cli_export(tmp_path, capsys):
     from eventtransact.cli import main
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     config = Path(__file__).resolve().parents[1] / "configs" / "synthetic.yaml"
     cli = run_lightning_cli([
@@ -251,8 +251,8 @@ def test_cli_export(tmp_path, capsys):
 
 
 def test_the_export_command_offers_the_runtimes_exported_models_take():
-    from eventtransact import export
     from eventtransact.commands import export as command
+    from eventtransact.deploy import export
 
     assert command.ONNX_RUNTIMES == export.ONNX_RUNTIMES and command.FORMATS == export.EXPORT_FORMATS
 
@@ -260,8 +260,8 @@ def test_the_export_command_offers_the_runtimes_exported_models_take():
 @pytest.mark.parametrize("normalize", ["log1p", "clip", "binary", "active_mean", "none"])
 def test_numpy_input_normalises_as_training(normalize):
     """Every normalisation of the NumPy-only input equals the training path's, from the same count frames."""
-    from eventtransact import numpy_input
     from eventtransact.data.transforms import normalize_counts
+    from eventtransact.deploy import numpy_input
 
     rng = np.random.default_rng(1)
     frames = (rng.random((4, 2, 16, 16)) < 0.2) * rng.integers(1, 9, size=(4, 2, 16, 16)).astype(np.float32)
@@ -274,11 +274,11 @@ def test_numpy_input_normalises_as_training(normalize):
 def test_capped_and_density_normalised_frames_export_to_the_numpy_input(tmp_path):
     """``max_events`` and ``active_mean`` are written to FILE.json, and the NumPy-only input rebuilds from it the
     clips of the training path."""
-    from eventtransact import numpy_input
     from eventtransact.data.synthetic_scenes import simulate_gesture
     from eventtransact.data.transforms import FrameSpec
-    from eventtransact.export import export_model
-    from eventtransact.inference import recording_clips
+    from eventtransact.deploy import numpy_input
+    from eventtransact.deploy.export import export_model
+    from eventtransact.deploy.inference import recording_clips
     from eventtransact.models import VTN
 
     torch.manual_seed(0)
@@ -299,11 +299,11 @@ def test_capped_and_density_normalised_frames_export_to_the_numpy_input(tmp_path
 def test_time_bins_export_with_their_channels_and_numpy_input(tmp_path):
     """A model of time-binned frames exports with its channel count and order in FILE.json, and the NumPy-only
     input rebuilds the clips the exported model and the training path make (at 24x24, resized from 32x32)."""
-    from eventtransact import numpy_input
     from eventtransact.data.synthetic_scenes import simulate_gesture
     from eventtransact.data.transforms import FrameSpec
-    from eventtransact.export import ExportedModel, export_model
-    from eventtransact.inference import recording_clips
+    from eventtransact.deploy import numpy_input
+    from eventtransact.deploy.export import ExportedModel, export_model
+    from eventtransact.deploy.inference import recording_clips
     from eventtransact.models import VTN
 
     torch.manual_seed(0)

@@ -93,7 +93,7 @@ def test_bad_input_is_refused_with_the_value():
 
 # -- the filter of training follows the model into every inference path --------------------------------
 def test_numpy_input_filter_equals_the_compiled_one():
-    from eventtransact import numpy_input
+    from eventtransact.deploy import numpy_input
 
     for seed in range(3):
         ev = _events(seed, n=5_000, size=(20, 12), duration=1_000_000)
@@ -114,9 +114,9 @@ def test_numpy_input_filter_equals_the_compiled_one():
 def _denoising_model():
     import torch
 
-    from eventtransact.checkpoint import TrainedModel
     from eventtransact.data.transforms import FrameSpec
     from eventtransact.models import VTN
+    from eventtransact.training.checkpoint import TrainedModel
 
     torch.manual_seed(0)
     model = VTN("event_cnn_s", num_classes=3, img_size=32, num_frames=4, proj_dim=None).eval()
@@ -135,10 +135,10 @@ def _noisy_gesture():
 def test_prediction_export_and_stream_filter_as_in_training(tmp_path):
     import torch
 
-    from eventtransact import numpy_input
-    from eventtransact.export import ExportedModel, export_model
-    from eventtransact.inference import predict_recording, recording_clips
-    from eventtransact.streaming.recognizer import StreamingRecognizer, iter_packets
+    from eventtransact.deploy import numpy_input
+    from eventtransact.deploy.export import ExportedModel, export_model
+    from eventtransact.deploy.inference import predict_recording, recording_clips
+    from eventtransact.streaming import StreamingRecognizer, iter_packets
 
     trained = _denoising_model()
     st, noisy = _noisy_gesture()
@@ -167,7 +167,7 @@ def test_prediction_export_and_stream_filter_as_in_training(tmp_path):
 def test_a_checkpoint_names_its_filter(tmp_path):
     import torch
 
-    from eventtransact.checkpoint import CheckpointError, load_trained
+    from eventtransact.training.checkpoint import CheckpointError, load_trained
 
     trained = _denoising_model()
     ckpt = {"vtn_config": {"backbone": "event_cnn_s", "num_classes": 3, "img_size": 32, "num_frames": 4, "proj_dim": None},

@@ -8,8 +8,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from eventtransact.checkpoint import CheckpointError, classifier_keys, init_from_checkpoint, read_checkpoint
 from eventtransact.models import VTN, VideoClassifier
+from eventtransact.training.checkpoint import (
+    CheckpointError,
+    classifier_keys,
+    init_from_checkpoint,
+    read_checkpoint,
+)
 
 
 def _vtn(num_classes: int = 3, seed: int = 0) -> VTN:
@@ -137,7 +142,7 @@ def test_a_plain_state_dict_is_read_too(tmp_path: Path, wrap) -> None:
 def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthetic_config, tiny_overrides, capsys):
     """The second fit starts from the first one's final weights (the same classes: every tensor), says so, stores the
     report in its checkpoints, and does not ask for the file again when its checkpoint is tested."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--checkpoint.monitor=null",
             "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1", "--trainer.max_epochs=1"]
@@ -166,7 +171,7 @@ def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthet
 def test_a_resumed_fit_keeps_its_own_weights_and_the_record(tmp_path, synthetic_config, tiny_overrides, capsys):
     """``fit --ckpt_path`` with ``init_from`` (as the printed resume command has it) restores the run's own weights,
     reads nothing else and keeps the first fit's record."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--checkpoint.monitor=null",
             "--trainer.limit_train_batches=1", "--trainer.limit_val_batches=1", "--trainer.max_epochs=1"]
@@ -185,7 +190,7 @@ def test_a_resumed_fit_keeps_its_own_weights_and_the_record(tmp_path, synthetic_
 
 
 def test_a_missing_init_from_fails_before_the_fit(tmp_path, synthetic_config, tiny_overrides) -> None:
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     with pytest.raises(FileNotFoundError, match="model.init_from: checkpoint not found: .*nowhere.ckpt"):
         run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path),
@@ -193,7 +198,7 @@ def test_a_missing_init_from_fails_before_the_fit(tmp_path, synthetic_config, ti
 
 
 def test_an_exclude_pattern_that_matches_nothing_fails_when_the_module_is_built() -> None:
-    from eventtransact.module import EventTransAct
+    from eventtransact.training.module import EventTransAct
 
     with pytest.raises(ValueError, match="init_exclude pattern 'tempral.\\*' matches no tensor of the VTN"):
         EventTransAct(_vtn(), alpha=0.0, init_exclude=["tempral.*"])

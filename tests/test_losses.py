@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from eventtransact.losses import LOSS_VARIANTS, EventContrastiveLoss, event_contrastive_loss
+from eventtransact.training.losses import LOSS_VARIANTS, EventContrastiveLoss, event_contrastive_loss
 
 
 def _cos(u: list[float], v: list[float]) -> float:

@@ -11,7 +11,6 @@ import torch.nn.functional as F
 from timm.layers import resample_abs_pos_embed
 from timm.models import adapt_input_conv
 
-from eventtransact.losses import event_contrastive_loss
 from eventtransact.models import (
     VTN,
     ClassificationHead,
@@ -22,6 +21,7 @@ from eventtransact.models import (
     longformer_attention_mask,
 )
 from eventtransact.models.vtn import coordinate_channels
+from eventtransact.training.losses import event_contrastive_loss
 
 VIT = "vit_tiny_patch16_224"
 IMG = 32

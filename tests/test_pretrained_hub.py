@@ -15,7 +15,7 @@ from timm.models import adapt_input_conv
 from eventtransact.models import VTN
 from eventtransact.models.hub import PretrainedUnavailableError, resolve_pretrained
 from eventtransact.models.vtn import SpatialEncoder
-from eventtransact.pretrained_report import REPORT_NAME, write_report
+from eventtransact.training.callbacks import REPORT_NAME, write_report
 
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
 
@@ -121,7 +121,7 @@ def test_pretrained_and_path_together_refused(tmp_path):
 
 def test_load_trained_never_fetches(hub, tmp_path):
     """A checkpoint of a pretrained VTN rebuilds offline with an empty hub cache: weights come from it."""
-    from eventtransact.checkpoint import load_trained
+    from eventtransact.training.checkpoint import load_trained
 
     hub("timm/resnet10t.c3_in1k", _imagenet_state("resnet10t"))
     vtn = VTN("resnet10t", num_classes=2, img_size=32, num_frames=2, temporal_heads=1, head_hidden=8,

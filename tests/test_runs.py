@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from eventtransact.checkpoint import read_checkpoint
+from eventtransact.training.checkpoint import read_checkpoint
 
 
 def _epochs_logged(metrics_csv: Path) -> list[int]:
@@ -22,7 +22,7 @@ def _epochs_logged(metrics_csv: Path) -> list[int]:
 
 
 def test_last_ckpt_is_the_latest_epoch_when_val_does_not_improve(tmp_path, synthetic_config, tiny_overrides):
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     cli = run_lightning_cli(["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--trainer.max_epochs=3",
                              "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=1"])
@@ -48,7 +48,7 @@ def test_with_no_monitor_last_ckpt_is_a_link_to_best_ckpt_and_a_resumed_fit_keep
     link, two files hold the same state."""
     import shutil
 
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     args = ["fit", "--config", str(synthetic_config), *tiny_overrides(tmp_path), "--checkpoint.monitor=null",
             "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=1"]

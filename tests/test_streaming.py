@@ -15,7 +15,6 @@ import torch
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 torch.set_num_threads(1)
 
-from eventtransact.checkpoint import TrainedModel, load_trained  # noqa: E402
 from eventtransact.data.clips import random_clip_centers  # noqa: E402
 from eventtransact.data.synthetic_scenes import GESTURE_CLASSES, simulate_gesture  # noqa: E402
 from eventtransact.data.transforms import FrameSpec, make_clip  # noqa: E402
@@ -34,6 +33,7 @@ from eventtransact.streaming import (  # noqa: E402
     open_recording,
     paced,
 )
+from eventtransact.training.checkpoint import TrainedModel, load_trained  # noqa: E402
 
 SENSOR = (32, 32)
 SPEC = FrameSpec(n_frames=4, spacing_us=100_000, rho_us=50_000, img_size=32)
@@ -605,7 +605,7 @@ def test_predictions_follow_a_class_change():
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory) -> Path:
     """A real checkpoint of the synthetic config, one training step of a tiny model."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     tmp = tmp_path_factory.mktemp("ckpt")
     config = Path(__file__).resolve().parents[1] / "configs" / "synthetic.yaml"
@@ -680,7 +680,7 @@ def test_cli_stream_writes_json_lines(checkpoint, tmp_path, capsys):
 
 def test_hop_defaults_to_a_multiple_of_the_models_spacing(trained):
     """A model with 200 ms frame spacing used to fail with the fixed 100 ms default hop."""
-    from eventtransact.streaming.recognizer import default_hop_us
+    from eventtransact.streaming.types import default_hop_us
 
     slow = TrainedModel(trained.model, trained.classes, FrameSpec(n_frames=4, spacing_us=200_000, rho_us=50_000,
                                                                   img_size=32), SENSOR, "<memory>")
@@ -701,7 +701,7 @@ def test_feed_latest_drops_to_the_newest_decision(trained, recording):
 
 def test_realtime_replay_that_falls_behind_does_not_queue(trained, recording):
     """Each decision takes 0.35 s of (simulated) wall time for 0.1 s of stream: decisions skip, lag stays bounded."""
-    from eventtransact.streaming.recognizer import Pacer
+    from eventtransact.streaming.sources import Pacer
 
     now = [0.0]
     pacer = Pacer(1.0, clock=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s))
@@ -765,7 +765,7 @@ def test_cli_stream_checks_arguments_before_work(checkpoint, tmp_path, capsys, a
 def test_packet_scan_matches_the_array_checks():
     """The one-pass packet check finds what the array formulation does: the first event outside the sensor (x,
     then y), the first bad polarity, and every break (backward, or a jump past max_gap) with its kind."""
-    from eventtransact.streaming.recognizer import _scan_packet
+    from eventtransact.streaming.checks import scan_packet as _scan_packet
 
     rng = np.random.default_rng(0)
     for trial in range(200):

@@ -14,8 +14,8 @@ import yaml
 
 from eventtransact.data import FrameSpec, SyntheticGesturesDataModule
 from eventtransact.models import VTN
-from eventtransact.module import EventTransAct
-from eventtransact.schedules import ramp
+from eventtransact.training.module import EventTransAct
+from eventtransact.training.schedules import ramp
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,7 +102,7 @@ def test_describe_command(shared_data):
 def test_resume_continues_the_same_run(tmp_path, synthetic_config, tiny_overrides):
     """1 epoch + resume to 2 epochs gives the same weights as 2 epochs straight (no dropout), in the same
     run folder, whose metrics.csv keeps the first epoch's rows."""
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     common = [
         "--config", str(synthetic_config), *tiny_overrides(tmp_path),
@@ -198,8 +198,8 @@ def test_frame_norm_statistics_follow_the_weights(tmp_path):
     behind them (ViT embeddings drift by several standard deviations within an epoch)."""
     import lightning as L
 
-    from eventtransact.callbacks import FrameNormCalibration
-    from eventtransact.checkpoint import load_trained
+    from eventtransact.training.callbacks import FrameNormCalibration
+    from eventtransact.training.checkpoint import load_trained
 
     torch.manual_seed(0)
     dm = SyntheticGesturesDataModule(

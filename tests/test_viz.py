@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from eventtransact.commands import main as cli_main
-from eventtransact.config import load_data_module, split_data_args
+from eventtransact.commands.config import load_data_module, split_data_args
 from eventtransact.data.synthetic_scenes import simulate_gesture
 from eventtransact.events import make_events
 from eventtransact.viz import render
@@ -232,7 +232,7 @@ def test_show_clip_with_its_twin(tiny_cache, tmp_path, tiny_data):
 
 
 def test_show_errors_on_a_tiny_checkpoint(tiny_cache, tmp_path, monkeypatch, tiny_overrides, tiny_data):
-    from eventtransact.lightning_cli import run_lightning_cli
+    from eventtransact.commands.lightning import run_lightning_cli
 
     monkeypatch.chdir(tmp_path)
     run_lightning_cli(["fit", "--config", str(CONFIG), "--trainer.max_epochs=1", "--trainer.limit_train_batches=1",

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from eventtransact.checkpoint import CheckpointError, load_trained, read_checkpoint
 from eventtransact.data.transforms import EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.models import VTN
+from eventtransact.training.checkpoint import CheckpointError, load_trained, read_checkpoint
 
 CLASSES = ["a", "b", "c"]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from eventtransact.config import load_data_module
+from eventtransact.commands.config import load_data_module
 
 
 def main(argv: list[str]) -> int:

@@ -69,9 +69,9 @@ def checkpoint_file(value: str | os.PathLike) -> Path:
 
 
 def load_checkpoint(value: str | os.PathLike):
-    """:func:`~eventtransact.checkpoint.load_trained` of a checked ``--ckpt_path``; any failure to read it is
+    """:func:`~eventtransact.training.checkpoint.load_trained` of a checked ``--ckpt_path``; any failure to read it is
     a :class:`UserError` naming the file."""
-    from eventtransact.checkpoint import CheckpointError, load_trained
+    from eventtransact.training.checkpoint import CheckpointError, load_trained
 
     path = checkpoint_file(value)
     try:

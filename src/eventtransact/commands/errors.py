@@ -15,7 +15,7 @@ import sys
 import traceback
 from collections.abc import Callable
 
-from eventtransact.config import summarize_parse_error
+from eventtransact.commands.config import summarize_parse_error
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
 TRACEBACK_FLAG = "--traceback"
@@ -47,8 +47,8 @@ def _user_types() -> tuple[type[BaseException], ...]:
 
     types: list[type[BaseException]] = [UserError, EventFormatError, FileNotFoundError, NotADirectoryError,
                                         IsADirectoryError, PermissionError]
-    if "eventtransact.checkpoint" in sys.modules:
-        types.append(sys.modules["eventtransact.checkpoint"].CheckpointError)
+    if "eventtransact.training.checkpoint" in sys.modules:
+        types.append(sys.modules["eventtransact.training.checkpoint"].CheckpointError)
     return tuple(types)
 
 
@@ -96,7 +96,7 @@ def describe_error(err: BaseException) -> str | None:
 def _failure_types() -> tuple[type[BaseException], ...]:
     """Known failures that are not the user's mistake (exit 1, but one line): a download or export check."""
     found = []
-    for module, name in (("eventtransact.data.download", "DownloadError"), ("eventtransact.export", "ExportVerificationError")):
+    for module, name in (("eventtransact.data.download", "DownloadError"), ("eventtransact.deploy.export", "ExportVerificationError")):
         if module in sys.modules:
             found.append(getattr(sys.modules[module], name))
     return tuple(found)

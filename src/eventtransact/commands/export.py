@@ -10,7 +10,7 @@ from eventtransact.commands import checks
 from eventtransact.commands.errors import UserError
 
 FORMATS = ("onnx", "torchscript")
-ONNX_RUNTIMES = ("onnxruntime", "openvino", "openvino-bf16")  # eventtransact.export.ONNX_RUNTIMES (not imported: fast --help)
+ONNX_RUNTIMES = ("onnxruntime", "openvino", "openvino-bf16")  # eventtransact.deploy.export.ONNX_RUNTIMES (not imported: fast --help)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
-    from eventtransact.export import export_model, format_of
+    from eventtransact.deploy.export import export_model, format_of
 
     fmt = args.format or format_of(args.output)
     if fmt is None:

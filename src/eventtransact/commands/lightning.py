@@ -35,12 +35,12 @@ from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-from eventtransact.callbacks import RunCheckpoint, RunFolder, TestReport
-from eventtransact.checkpoint import CHECKPOINT_TYPES, read_checkpoint
 from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, EXIT_USAGE
 from eventtransact.data.base import EventDataModule
-from eventtransact.module import EventTransAct
-from eventtransact.predictions import Prediction, PredictionWriter
+from eventtransact.deploy.predictions import Prediction, PredictionWriter
+from eventtransact.training.callbacks import RunCheckpoint, RunFolder, TestReport
+from eventtransact.training.checkpoint import CHECKPOINT_TYPES, read_checkpoint
+from eventtransact.training.module import EventTransAct
 
 __all__ = ["EXIT_SIGINT", "EXIT_SIGTERM", "EventTransActCLI", "FitInterrupted", "PredictionsCSV", "main",
            "run_lightning_cli"]

@@ -71,9 +71,9 @@ def windows_us(t_start: float, t_end: float, window_us: float, stride_us: float)
 def _rows(trained, recordings, args, progress) -> Iterator:
     import numpy as np
 
+    from eventtransact.deploy.inference import predict_recording
+    from eventtransact.deploy.predictions import Prediction
     from eventtransact.events import read_events
-    from eventtransact.inference import predict_recording
-    from eventtransact.predictions import Prediction
 
     model = trained.model.to(args.device).eval()
     sensor = tuple(args.sensor_size) if args.sensor_size else None
@@ -118,7 +118,7 @@ def main(argv: list[str]) -> int:
 
         return lightning_main(["predict", *argv])
     args = build_parser().parse_args(argv)
-    from eventtransact.predictions import FORMATS
+    from eventtransact.deploy.predictions import FORMATS
 
     to_stdout = args.output == "-"
     fmt = args.out_format or (FORMATS.get(Path(args.output).suffix.lower()) if not to_stdout else "csv")
@@ -139,7 +139,7 @@ def main(argv: list[str]) -> int:
     trained = checks.load_checkpoint(args.ckpt_path)
     from tqdm.auto import tqdm
 
-    from eventtransact.predictions import PredictionWriter
+    from eventtransact.deploy.predictions import PredictionWriter
 
     out = sys.stdout if to_stdout else open(args.output, "w", newline="")  # noqa: SIM115 - closed below
     try:

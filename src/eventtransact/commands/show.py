@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from eventtransact.commands import checks
+from eventtransact.commands.config import load_data_module, split_data_args
 from eventtransact.commands.errors import UserError
-from eventtransact.config import load_data_module, split_data_args
 from eventtransact.viz.windows import DEFAULT_FRAMES, DEFAULT_GIF_FRAMES, render_events
 
 #: The most frames a picture may have (each is a panel of the grid or a GIF frame).
@@ -222,7 +222,7 @@ def show_errors(argv: list[str]) -> int:
     from torch.utils.data import DataLoader, Subset
 
     from eventtransact.data.dataset import collate
-    from eventtransact.inference import average_clip_probabilities
+    from eventtransact.deploy.inference import average_clip_probabilities
     from eventtransact.viz import render
 
     trained = checks.load_checkpoint(args.ckpt)

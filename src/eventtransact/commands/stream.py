@@ -106,7 +106,8 @@ def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     _check(args)
     trained = checks.load_checkpoint(args.ckpt_path)
-    from eventtransact.streaming.recognizer import Pacer, StreamingRecognizer, iter_packets, open_recording
+    from eventtransact.streaming.recognizer import StreamingRecognizer
+    from eventtransact.streaming.sources import Pacer, iter_packets, open_recording
 
     source = open_recording(args.input, format=args.format, sensor_size=args.sensor_size,
                             chunk_events=args.chunk_events)

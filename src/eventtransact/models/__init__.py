@@ -4,16 +4,9 @@ from . import encoders  # noqa: F401  (registers the EventCNN encoders in timm)
 from .baselines import BASELINES, VideoBaseline, VideoClassifier, build_baseline, count_parameters
 from .heads import ClassificationHead, ProjectionHead
 from .logits import ClipLogits
+from .pretrained import LoadReport, load_pretrained_weights
 from .temporal import LongformerTemporalEncoder, TemporalBlock, longformer_attention_mask
-from .vtn import (
-    VTN,
-    FrameNorm,
-    LoadReport,
-    SpatialEncoder,
-    VTNOutput,
-    load_pretrained_weights,
-    recalibrate_frame_norm,
-)
+from .vtn import VTN, FrameNorm, SpatialEncoder, VTNOutput, recalibrate_frame_norm
 
 __all__ = [
     "BASELINES",

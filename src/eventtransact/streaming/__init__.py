@@ -1,6 +1,9 @@
-"""Streaming: online recognition on a live or replayed event stream (see :mod:`.recognizer`).
+"""Streaming: online recognition on a live or replayed event stream.
 
-The names are imported on first use, so ``eventtransact stream --help`` does not pay for torch and timm.
+:mod:`.types` (packets, decisions, the run summary), :mod:`.checks` (a packet's layout and order),
+:mod:`.recognizer` (the recogniser), :mod:`.sources` (recordings in chunks, packets, pacing) and
+:mod:`.backends` (PyTorch, ONNX Runtime, OpenVINO). The names are imported on first use, so
+``eventtransact stream --help`` does not pay for torch and timm.
 """
 
 from __future__ import annotations
@@ -8,35 +11,36 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__all__ = [
-    "CHUNKED_FORMATS",
-    "GAP_POLICIES",
-    "Decision",
-    "EventPacket",
-    "RecordingSource",
-    "RunSummary",
-    "StreamingRecognizer",
-    "iter_packets",
-    "open_recording",
-    "paced",
-]
+_HOMES = {
+    "GAP_POLICIES": "types",
+    "Decision": "types",
+    "EventPacket": "types",
+    "RunSummary": "types",
+    "default_hop_us": "types",
+    "StreamingRecognizer": "recognizer",
+    "CHUNKED_FORMATS": "sources",
+    "Pacer": "sources",
+    "RecordingSource": "sources",
+    "iter_packets": "sources",
+    "open_recording": "sources",
+    "paced": "sources",
+}
+__all__ = sorted(_HOMES)
 
 if TYPE_CHECKING:  # pragma: no cover
-    from eventtransact.streaming.recognizer import (  # noqa: F401
+    from eventtransact.streaming.recognizer import StreamingRecognizer  # noqa: F401
+    from eventtransact.streaming.sources import (  # noqa: F401
         CHUNKED_FORMATS,
-        GAP_POLICIES,
-        Decision,
-        EventPacket,
+        Pacer,
         RecordingSource,
-        RunSummary,
-        StreamingRecognizer,
         iter_packets,
         open_recording,
         paced,
     )
+    from eventtransact.streaming.types import GAP_POLICIES, Decision, EventPacket, RunSummary, default_hop_us  # noqa: F401
 
 
 def __getattr__(name: str) -> Any:
-    if name in __all__:
-        return getattr(importlib.import_module("eventtransact.streaming.recognizer"), name)
+    if name in _HOMES:
+        return getattr(importlib.import_module(f"eventtransact.streaming.{_HOMES[name]}"), name)
     raise AttributeError(f"module 'eventtransact.streaming' has no attribute {name!r}")

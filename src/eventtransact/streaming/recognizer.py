@@ -43,224 +43,36 @@ import os
 import statistics
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass
-from typing import NamedTuple
+from collections.abc import Iterable, Iterator, Sequence
 
-import numba
 import numpy as np
 import torch
 
-from eventtransact.checkpoint import TrainedModel, load_trained
 from eventtransact.data.transforms import bin_frames, frames_to_input, window_counts
 from eventtransact.events.binning import window_start
 from eventtransact.events.filters import BackgroundActivityFilter
-from eventtransact.events.io import REGISTRY, iter_chunks, read_header
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
 from eventtransact.streaming.backends import Backend, make_backend, why_no_embedding_cache
+from eventtransact.streaming.checks import as_events, scan_packet
+from eventtransact.streaming.types import (
+    GAP_POLICIES,
+    LATENCY_WINDOW,
+    Decision,
+    EventPacket,
+    RunSummary,
+    default_hop_us,
+    percentile,
+)
+from eventtransact.training.checkpoint import TrainedModel, load_trained
 
-__all__ = [
-    "GAP_POLICIES",
-    "CHUNKED_FORMATS",
-    "Decision",
-    "EventPacket",
-    "Pacer",
-    "RecordingSource",
-    "RunSummary",
-    "StreamingRecognizer",
-    "default_hop_us",
-    "iter_packets",
-    "open_recording",
-    "paced",
-]
-
-GAP_POLICIES = ("error", "reset")
-#: How many decision latencies are kept for the summary's percentiles (the most recent ones).
-LATENCY_WINDOW = 100_000
-#: The time between decisions aimed at when none is given: the multiple of the frame spacing nearest to it.
-DEFAULT_HOP_US = 100_000.0
-
-
-def default_hop_us(spacing_us: float, target_us: float = DEFAULT_HOP_US) -> float:
-    """The multiple of ``spacing_us`` nearest to ``target_us`` (at least one spacing): the default hop."""
-    return max(1, round(target_us / spacing_us)) * float(spacing_us)
-
-
-# ---------------------------------------------------------------------------------------------------------
-# packets, decisions, summary
-
-
-class EventPacket(NamedTuple):
-    """Events delivered together (sorted by ``t``). ``t_end_us``: the source declares that every event
-    with ``t < t_end_us`` has now arrived (None: only up to the packet's last event)."""
-
-    events: np.ndarray
-    t_end_us: float | None = None
-
-
-@dataclass(frozen=True)
-class Decision:
-    """One prediction of the streaming recogniser.
-
-    ``t_us``: decision time on the stream clock (end of the clip's last window). ``probs``: class
-    probabilities, averaged over the last ``smooth`` decisions of the segment (``raw_probs``: this clip's
-    own); ``label``/``index``: their argmax. ``latency_ms``: processing time of this decision (binning of
-    the new frames, spatial encoder on them, temporal encoder, head). ``new_frames``: frames embedded for
-    it (``n`` without the cache). ``events``: events in the windows of the clip's frames (one in two
-    overlapping windows counts twice); ``counted``: those the frames counted where ``frames.max_events`` caps
-    each frame (``None`` without a cap, when every event counts). ``segment``: 0, then +1 at each reset.
-    ``wall_time``: when it was made (Unix seconds). ``skipped``: decisions left out just before this one to
-    catch up with a live stream (:meth:`StreamingRecognizer.feed_latest`). ``classes``: the class names, in the order of ``probs``.
-    """
-
-    t_us: float
-    label: str
-    index: int
-    probs: tuple[float, ...]
-    raw_probs: tuple[float, ...]
-    latency_ms: float
-    new_frames: int
-    events: int
-    segment: int
-    wall_time: float = 0.0
-    skipped: int = 0
-    classes: tuple[str, ...] = ()
-    counted: int | None = None  # of ``events``, those counted where ``frames.max_events`` caps the frames
-
-    @property
-    def confidence(self) -> float:
-        return float(self.probs[self.index])
-
-    def as_dict(self, digits: int = 6, *, min_confidence: float = 0.0, lag_ms: float | None = None) -> dict:
-        """A JSON-ready dict: ``probs`` (and ``raw_probs``, only where they differ) by class name, rounded to
-        ``digits``; ``label`` is ``"none"`` when the confidence is below ``min_confidence``."""
-        names = self.classes if len(self.classes) == len(self.probs) else tuple(map(str, range(len(self.probs))))
-        confident = self.confidence >= min_confidence
-        d = {
-            "t_us": int(self.t_us) if float(self.t_us).is_integer() else self.t_us,
-            "wall_time": round(self.wall_time, 6),
-            "lag_ms": None if lag_ms is None else round(lag_ms, 3),
-            "label": self.label if confident else "none",
-            "index": self.index if confident else None,
-            "confidence": round(self.confidence, digits),
-            "probs": {c: round(p, digits) for c, p in zip(names, self.probs, strict=True)},
-            "latency_ms": round(self.latency_ms, 3),
-            "new_frames": self.new_frames,
-            "events": self.events,
-            "segment": self.segment,
-            "skipped": self.skipped,
-        }
-        if self.counted is not None:
-            d["counted"] = self.counted
-        if self.raw_probs != self.probs:
-            d["raw_probs"] = {c: round(p, digits) for c, p in zip(names, self.raw_probs, strict=True)}
-        return d
-
-
-@dataclass(frozen=True)
-class RunSummary:
-    """Throughput of a stream so far. ``real_time_factor`` = stream time / processing time (> 1: faster
-    than real time); ``processing_s`` is the time spent inside :meth:`StreamingRecognizer.feed` (reading
-    the source and pacing excluded), ``model_s`` the part of it inside the backend's calls (the spatial encoder,
-    the temporal part and head; the rest is packet checks, binning and bookkeeping). Latency percentiles are over
-    the last ``LATENCY_WINDOW`` decisions."""
-
-    decisions: int
-    events: int
-    segments: int
-    stream_s: float
-    processing_s: float
-    decisions_per_s: float
-    latency_median_ms: float
-    latency_p95_ms: float
-    latency_max_ms: float
-    real_time_factor: float
-    frames_embedded: int
-    cache_embeddings: bool
-    hop_ms: float
-    skipped: int = 0
-    backend: str = "torch"
-    events_filtered: int = 0  # removed by the background-activity filter of training (denoise_us)
-    model_s: float = 0.0
-
-    def as_dict(self) -> dict:
-        """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
-
-    def __str__(self) -> str:
-        skipped = f", {self.skipped} skipped to keep up" if self.skipped else ""
-        if self.events_filtered:
-            skipped += f", {self.events_filtered:,} events removed by the background-activity filter"
-        if not self.decisions:
-            return (f"no decision over {self.stream_s:.2f} s of stream ({self.events:,} events, "
-                    f"{self.segments} segment(s)){skipped}")
-        return (
-            f"{self.decisions} decisions{skipped} over {self.stream_s:.2f} s of stream ({self.events:,} events, "
-            f"{self.segments} segment(s)) in {self.processing_s:.2f} s ({self.model_s:.2f} s of it in the model): "
-            f"{self.decisions_per_s:.1f} decisions/s, "
-            f"latency median {self.latency_median_ms:.1f} ms, p95 {self.latency_p95_ms:.1f} ms, "
-            f"real-time factor {self.real_time_factor:.2f} (cache {'on' if self.cache_embeddings else 'off'}, "
-            f"hop {self.hop_ms:g} ms, backend {self.backend})"
-        )
-
-
-def _percentile(values: list[float], q: float) -> float:
-    if not values:
-        return float("nan")
-    return float(np.percentile(np.asarray(values, dtype=np.float64), q))
-
-
-def _as_events(events: np.ndarray) -> np.ndarray:
-    if not isinstance(events, np.ndarray) or events.dtype.names is None:
-        raise EventFormatError(f"expected a structured event array (x, y, t, p), got {type(events).__name__}")
-    missing = {"x", "y", "t", "p"} - set(events.dtype.names)
-    if missing:
-        raise EventFormatError(f"event packet lacks field(s) {sorted(missing)}; has {events.dtype.names}")
-    if events.ndim != 1:
-        raise EventFormatError(f"event packet must be one-dimensional, has shape {events.shape}")
-    if events.dtype != EVENT_DTYPE:
-        events = make_events(events["x"], events["y"], events["t"], events["p"])
-    return events
-
-
-@numba.njit(cache=True, nogil=True)
-def _scan_packet(x, y, t, p, width, height, prev_t, floor, max_gap):  # pragma: no cover - compiled
-    """One pass over a packet: the first event with x (then y) outside ``width`` x ``height`` and with a polarity
-    other than 0/1 (-1: none), and the events where it breaks, with whether each is backward: earlier than the
-    previous event (the first: than ``floor``) rather than more than ``max_gap`` after it (``max_gap < 0``: no
-    limit; ``prev_t`` NaN: no previous event)."""
-    n = t.shape[0]
-    bad_x, bad_y, bad_p = -1, -1, -1
-    breaks = np.empty(n, dtype=np.int64)
-    backward = np.empty(n, dtype=np.bool_)
-    nb = 0
-    for i in range(n):
-        if bad_x < 0 and (x[i] < 0 or x[i] >= width):
-            bad_x = i
-        if bad_y < 0 and (y[i] < 0 or y[i] >= height):
-            bad_y = i
-        if bad_p < 0 and p[i] != 0 and p[i] != 1:
-            bad_p = i
-        ti = np.float64(t[i])
-        back = ti < floor
-        if back or (max_gap >= 0.0 and ti - prev_t > max_gap):
-            breaks[nb] = i
-            backward[nb] = back
-            nb += 1
-        prev_t = ti
-        floor = ti
-    return bad_x, bad_y, bad_p, breaks[:nb], backward[:nb]
-
-
-# ---------------------------------------------------------------------------------------------------------
-# the recogniser
+__all__ = ["StreamingRecognizer"]
 
 
 class StreamingRecognizer:
     """Online recognition with a trained VTN (see the module docstring for the clock, grid and policies).
 
     Args:
-        trained: the model and how its clips were made (:func:`~eventtransact.checkpoint.load_trained`).
+        trained: the model and how its clips were made (:func:`~eventtransact.training.checkpoint.load_trained`).
         hop_us: time between decisions; a positive multiple of ``trained.frames.spacing_us`` (default: the
             multiple nearest to 100 ms, :func:`default_hop_us`).
         smooth: report the mean of the last ``smooth`` decisions' probabilities (1: no smoothing).
@@ -369,7 +181,7 @@ class StreamingRecognizer:
         allocator, a compiled backend's compilations), so that the first real decision's latency is a steady one.
         Changes no state."""
         one = make_events([0], [0], [0], [0])  # one event, so that the kernels themselves run
-        _scan_packet(one["x"], one["y"], one["t"], one["p"], 1, 1, np.nan, -math.inf, -1.0)
+        scan_packet(one["x"], one["y"], one["t"], one["p"], 1, 1, np.nan, -math.inf, -1.0)
         centers = np.arange(self.n, dtype=np.float64) * self.spacing
         frames = bin_frames(one, self.sensor_size, centers, self.rho, self.spec.time_bins, self.spec.max_events)
         with torch.inference_mode():  # inputs made as in a decision (a compiled backend guards on that)
@@ -441,7 +253,7 @@ class StreamingRecognizer:
             events, t_end = packet.events, packet.t_end_us if t_end_us is None else t_end_us
         else:
             events, t_end = packet, t_end_us
-        events = _as_events(events)
+        events = as_events(events)
         pieces = self._split(events, t_end)  # checks everything before anything is used
         out: list[Decision] = []
         for i, (piece, piece_end) in enumerate(pieces):
@@ -498,7 +310,7 @@ class StreamingRecognizer:
         breaks_at = backward = None
         if t.shape[0]:  # one pass: the sensor bounds, the polarities and where the packet breaks
             width, height = self.sensor_size
-            bad_x, bad_y, bad_p, breaks_at, backward = _scan_packet(
+            bad_x, bad_y, bad_p, breaks_at, backward = scan_packet(
                 events["x"], events["y"], t, events["p"], width, height,
                 np.nan if self._last_t is None else float(self._last_t), float(self._floor),
                 -1.0 if self.max_gap_us is None else float(self.max_gap_us))
@@ -726,7 +538,7 @@ class StreamingRecognizer:
             processing_s=proc,
             decisions_per_s=self._decisions / proc if proc > 0 else float("nan"),
             latency_median_ms=statistics.median(lat) if lat else float("nan"),
-            latency_p95_ms=_percentile(lat, 95),
+            latency_p95_ms=percentile(lat, 95),
             latency_max_ms=max(lat) if lat else float("nan"),
             real_time_factor=(stream_us / 1e6) / proc if proc > 0 else float("nan"),
             frames_embedded=self._frames_embedded,
@@ -738,166 +550,3 @@ class StreamingRecognizer:
             model_s=self._model_s,
         )
 
-
-# ---------------------------------------------------------------------------------------------------------
-# sources: recordings in chunks, packets, pacing
-
-DEFAULT_CHUNK_EVENTS = 1 << 20
-#: Every readable format streams: the source only paces and packets what the reader's decoder yields.
-CHUNKED_FORMATS = tuple(REGISTRY)
-
-
-@dataclass(frozen=True)
-class RecordingSource:
-    """A recording to replay: its format, the sensor size its header states (None: it states none) and
-    how many events are read at a time. Its :meth:`chunks` are those of
-    :func:`~eventtransact.events.io.iter_chunks`, the decoder :func:`~eventtransact.events.read_events`
-    uses, so a recording streams in bounded memory exactly as it reads."""
-
-    path: str
-    format: str
-    sensor_size: tuple[int, int] | None
-    chunked: bool = True
-    chunk_events: int = DEFAULT_CHUNK_EVENTS
-
-    def chunks(self) -> Iterator[np.ndarray]:
-        """The recording's events in file order, about ``chunk_events`` at a time (an empty recording, or
-        any fault in the file, raises :class:`~eventtransact.events.EventFormatError`)."""
-        return iter_chunks(self.path, format=self.format, chunk_events=self.chunk_events, allow_empty=False)
-
-
-def open_recording(
-    path: str | os.PathLike,
-    *,
-    format: str | None = None,
-    sensor_size: tuple[int, int] | None = None,
-    chunk_events: int = DEFAULT_CHUNK_EVENTS,
-    max_sensor_size: tuple[int, int] | None = None,
-) -> RecordingSource:
-    """Open a recording for replay in chunks of ``chunk_events``: its header is read and checked now (an
-    oversized sensor is refused as :func:`~eventtransact.events.read_events` refuses it), its events as
-    they are consumed. ``sensor_size`` overrides the size the file or format states."""
-    if isinstance(chunk_events, bool) or not isinstance(chunk_events, (int, np.integer)) or chunk_events < 1:
-        raise ValueError(f"chunk_events must be a positive number of events, got {chunk_events!r}")
-    fmt, header = read_header(path, format=format, max_sensor_size=max_sensor_size)
-    size = header.sensor_size if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
-    return RecordingSource(os.fspath(path), fmt, size, True, int(chunk_events))
-
-
-def iter_packets(
-    chunks: Iterable[np.ndarray], packet_us: float = 10_000.0, *, max_fill_us: float = 1_000_000.0
-) -> Iterator[EventPacket]:
-    """Cut a stream of event chunks into packets of the time grid ``[j * packet_us, (j + 1) * packet_us)``,
-    each declaring its end (``t_end_us``), as a camera driver delivers them.
-
-    Silences up to ``max_fill_us`` are filled with empty packets (the clock keeps moving); a longer one is
-    not, so the recogniser sees it as a gap. Unsorted data is passed on as it is, in one packet without a
-    declared end, for the recogniser to reject or reset on.
-    """
-    if not (math.isfinite(packet_us) and packet_us > 0):
-        raise ValueError(f"packet_us must be a positive number of microseconds, got {packet_us!r}")
-    pending = np.empty(0, dtype=EVENT_DTYPE)
-    last_j: int | None = None
-    for chunk in chunks:
-        chunk = _as_events(chunk)
-        if chunk.shape[0] == 0:
-            continue
-        ev = chunk if pending.shape[0] == 0 else np.concatenate([pending, chunk])
-        t = ev["t"]
-        if t.shape[0] > 1 and bool(np.any(t[1:] < t[:-1])):
-            yield EventPacket(ev, None)
-            pending, last_j = np.empty(0, dtype=EVENT_DTYPE), None
-            continue
-        j = np.floor_divide(t, packet_us).astype(np.int64)
-        done = j < j[-1]  # packets before the last event's are complete
-        n_done = int(np.count_nonzero(done))
-        if n_done:
-            last_j = yield from _emit(ev[:n_done], j[:n_done], packet_us, max_fill_us, last_j)
-        pending = ev[n_done:].copy()
-    if pending.shape[0]:  # the last packet ends with the recording: one microsecond past its last event
-        j = np.floor_divide(pending["t"], packet_us).astype(np.int64)
-        yield from _emit(pending, j, packet_us, max_fill_us, last_j, final_end=float(pending["t"][-1]) + 1)
-
-
-def _emit(
-    ev: np.ndarray, j: np.ndarray, packet_us: float, max_fill_us: float, last_j: int | None,
-    final_end: float | None = None,
-) -> Iterator[EventPacket]:
-    """Packets of sorted events ``ev`` with packet indices ``j``; returns the last packet index."""
-    starts = np.flatnonzero(np.r_[True, j[1:] != j[:-1]])
-    stops = np.r_[starts[1:], j.shape[0]]
-    for a, b in zip(starts, stops, strict=True):
-        jj = int(j[a])
-        if last_j is not None and jj - last_j - 1 > 0 and (jj - last_j - 1) * packet_us <= max_fill_us:
-            for e in range(last_j + 1, jj):
-                yield EventPacket(ev[:0], (e + 1) * packet_us)
-        end = (jj + 1) * packet_us if final_end is None or b < j.shape[0] else final_end
-        yield EventPacket(ev[a:b], end)
-        last_j = jj
-    return last_j
-
-
-def paced(
-    packets: Iterable[EventPacket], speed: float = 1.0, *, clock: Callable[[], float] = time.perf_counter,
-    sleep: Callable[[float], None] = time.sleep,
-) -> Iterator[EventPacket]:
-    """Yield packets no faster than real time times ``speed``: a packet is released once the wall clock has
-    advanced as far as its end (``t_end_us``, else its last event) since the first packet."""
-    if not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be a positive factor, got {speed!r}")
-    wall0 = t0 = None
-    for packet in packets:
-        ref = packet.t_end_us
-        if ref is None and packet.events.shape[0]:
-            ref = float(packet.events["t"][-1])
-        if ref is not None:
-            if t0 is None:
-                wall0, t0 = clock(), ref
-            wait = wall0 + (ref - t0) / 1e6 / speed - clock()
-            if wait > 0:
-                sleep(wait)
-        yield packet
-
-
-class Pacer:
-    """Real-time replay that never queues: packets are released when the wall clock reaches them (times
-    ``speed``), and those that came due while the caller was busy are released together, for
-    :meth:`StreamingRecognizer.feed_latest` to decide on the newest only (drop to newest). ``lag_ms`` says
-    how far the wall clock is past the moment a stream time was due."""
-
-    def __init__(self, speed: float = 1.0, *, clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
-        if not (math.isfinite(speed) and speed > 0):
-            raise ValueError(f"speed must be a positive factor, got {speed!r}")
-        self.speed, self.clock, self.sleep = float(speed), clock, sleep
-        self._wall0: float | None = None
-        self._t0: float | None = None
-
-    def due(self, t_us: float) -> float:
-        """The wall-clock time at which stream time ``t_us`` is due (the first packet's is its arrival)."""
-        if self._wall0 is None:
-            self._wall0, self._t0 = self.clock(), float(t_us)
-        return self._wall0 + (float(t_us) - self._t0) / 1e6 / self.speed
-
-    def lag_ms(self, t_us: float) -> float | None:
-        """How long after stream time ``t_us`` was due the wall clock is now (None before the first packet)."""
-        return None if self._wall0 is None else (self.clock() - self.due(t_us)) * 1e3
-
-    def batches(self, packets: Iterable[EventPacket]) -> Iterator[list[EventPacket]]:
-        """Lists of packets: each packet once it is due; every packet already due is added to the list."""
-        batch: list[EventPacket] = []
-        for packet in packets:
-            ref = packet.t_end_us
-            if ref is None and packet.events.shape[0]:
-                ref = float(packet.events["t"][-1])
-            if ref is not None:
-                due = self.due(ref)
-                if batch and due > self.clock():
-                    yield batch
-                    batch = []
-                wait = due - self.clock()
-                if wait > 0:
-                    self.sleep(wait)
-            batch.append(packet)
-        if batch:
-            yield batch

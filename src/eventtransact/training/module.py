@@ -12,13 +12,13 @@ from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from torchmetrics import MeanMetric
 from torchmetrics.classification import MulticlassAccuracy
 
-from eventtransact.checkpoint import InitReport, check_exclude, init_from_checkpoint
-from eventtransact.distill import TEACHER_PRECISIONS, Teacher, load_teacher
-from eventtransact.inference import check_shifts, shifted_views
-from eventtransact.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
+from eventtransact.deploy.inference import check_shifts, shifted_views
 from eventtransact.models import VTN, VideoClassifier
-from eventtransact.reports import capped_report, evaluation_report, first_of_each
-from eventtransact.schedules import WarmupCosineLR, ramp
+from eventtransact.training.checkpoint import InitReport, check_exclude, init_from_checkpoint
+from eventtransact.training.distill import TEACHER_PRECISIONS, Teacher, load_teacher
+from eventtransact.training.losses import LOSS_VARIANTS, distillation_loss, event_contrastive_loss
+from eventtransact.training.reports import capped_report, evaluation_report, first_of_each
+from eventtransact.training.schedules import WarmupCosineLR, ramp
 
 
 def default_optimizer(params: Iterable) -> torch.optim.Optimizer:
@@ -48,7 +48,7 @@ class EventTransAct(L.LightningModule):
         alpha: weight of ``L_EC`` (paper: 1); 0 turns it off and the twin view is not used.
         tau: temperature of ``L_EC`` (paper: 0.1).
         loss_variant: ``paper`` (Eq. 2 as written), ``released`` (the authors' code: NT-Xent style), or another
-            preset of :data:`eventtransact.losses.LOSS_VARIANTS` (``paper_mean``, ``released_batch``,
+            preset of :data:`eventtransact.training.losses.LOSS_VARIANTS` (``paper_mean``, ``released_batch``,
             ``released_other_clips``).
         optimizer: a callable that takes the parameters (LightningCLI ``OptimizerCallable``).
         warmup_epochs: linear warm-up epochs of the default warm-up + cosine schedule (paper: 10).
@@ -65,17 +65,17 @@ class EventTransAct(L.LightningModule):
         test_shifts: test-time augmentation: every clip of ``test`` (and of Lightning's ``predict`` step) is also
             read moved by each of these whole-pixel ``[dx, dy]`` offsets (``[0, 0]``: as it is; list it to keep
             the clip itself), and the class probabilities are averaged over the offsets and clips
-            (:func:`~eventtransact.inference.shifted_views`). ``None``: each clip once. Validation, streaming
+            (:func:`~eventtransact.deploy.inference.shifted_views`). ``None``: each clip once. Validation, streaming
             and exported models read each clip once.
         init_from: a trained checkpoint (of ``eventtransact fit``, or a state dict) to start a new fit from: every
             tensor whose name and shape match is loaded before the first step, the classifier only when the file
-            was trained on the same classes in the same order (:func:`~eventtransact.checkpoint.init_from_checkpoint`);
+            was trained on the same classes in the same order (:func:`~eventtransact.training.checkpoint.init_from_checkpoint`);
             the report is printed and stored in the new checkpoints (``init_from``). A resumed fit
             (``--ckpt_path``) keeps its own weights and does not read it. ``None``: fresh weights.
         init_exclude: glob patterns of the model's keys not to take from ``init_from`` (``["temporal.*"]``).
         distill_from: a trained checkpoint (of ``eventtransact fit``, any model) to distil from: the classification
             loss becomes ``(1 - w) CE + w T^2 KL(teacher || student)`` at temperature ``T``, the teacher reading each
-            training clip as the student does (:mod:`eventtransact.distill`). It must have been trained on the same
+            training clip as the student does (:mod:`eventtransact.training.distill`). It must have been trained on the same
             classes with the same ``data.frames``; it is loaded when a fit starts or resumes, and is never part of
             the student's checkpoints or exports. ``None``: no teacher.
         distill_weight: ``w`` above, in [0, 1] (1: the teacher's soft labels only).
@@ -172,7 +172,7 @@ class EventTransAct(L.LightningModule):
         self.test_report: dict | None = None
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        """Store the VTN's constructor arguments, so :func:`eventtransact.checkpoint.load_trained` can
+        """Store the VTN's constructor arguments, so :func:`eventtransact.training.checkpoint.load_trained` can
         rebuild it (kept out of ``hyper_parameters``, which the CLI reads back as options)."""
         if isinstance(self.model, VTN):
             checkpoint["vtn_config"] = dict(self.model.config)
@@ -226,8 +226,8 @@ class EventTransAct(L.LightningModule):
 
     def configure_callbacks(self) -> list[L.Callback]:
         """A VTN with ``frame_norm`` gets its statistics recomputed before validation and at each epoch's end."""
-        from eventtransact.callbacks import FrameNormCalibration
         from eventtransact.models import FrameNorm
+        from eventtransact.training.callbacks import FrameNormCalibration
 
         if any(isinstance(m, FrameNorm) for m in self.model.modules()):
             return [FrameNormCalibration()]
@@ -297,7 +297,7 @@ class EventTransAct(L.LightningModule):
         """``(B, k, n, C, H, W)`` -> class probabilities averaged over the ``k`` clips ``(B, classes)``; with
         ``shifts``, over each clip moved by each offset too (one offset at a time: the batch's memory, not times
         the offsets)."""
-        from eventtransact.inference import average_clip_probabilities
+        from eventtransact.deploy.inference import average_clip_probabilities
 
         if shifts is not None:
             return torch.stack([self.clip_probabilities(shifted_views(clips, [s])) for s in shifts]).mean(0)
@@ -341,7 +341,7 @@ class EventTransAct(L.LightningModule):
         self._test_capped = []
 
     def on_test_epoch_end(self) -> None:
-        """Sample- and recording-level figures over every process (:func:`~eventtransact.reports.evaluation_report`)."""
+        """Sample- and recording-level figures over every process (:func:`~eventtransact.training.reports.evaluation_report`)."""
         outputs, self._test_outputs = self._test_outputs, []
         capped, self._test_capped = self._test_capped, []
         parts = [(outputs, capped)]
@@ -377,7 +377,7 @@ class EventTransAct(L.LightningModule):
         if report["windows"]:
             self.log("test/rec_acc", report["recording"]["acc"], sync_dist=True)
             self.log("test/rec_macro_acc", report["recording"]["macro_acc"], sync_dist=True)
-        self.test_report = report  # written to the run folder by eventtransact.callbacks.TestReport
+        self.test_report = report  # written to the run folder by eventtransact.training.callbacks.TestReport
 
     def _frames_max_events(self) -> int | None:
         dm = getattr(self.trainer, "datamodule", None)

@@ -15,8 +15,8 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from eventtransact.checkpoint import CheckpointError, load_trained
 from eventtransact.data.transforms import FrameSpec
+from eventtransact.training.checkpoint import CheckpointError, load_trained
 
 __all__ = ["TEACHER_PRECISIONS", "Teacher", "frame_differences", "load_teacher"]
 
@@ -60,7 +60,7 @@ def load_teacher(path: str | Path, classes: Sequence[str], frames: FrameSpec | N
     """The classifier of the checkpoint at ``path`` as a :class:`Teacher`, after checking that it was trained on
     ``classes`` (the same names in the same order) and with the clip recipe ``frames`` (``None``: not checked).
 
-    Raises :class:`~eventtransact.checkpoint.CheckpointError` naming the file and what differs.
+    Raises :class:`~eventtransact.training.checkpoint.CheckpointError` naming the file and what differs.
     """
     path = Path(path).expanduser()
     trained = load_trained(path)

@@ -27,8 +27,8 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-    from eventtransact.checkpoint import TrainedModel
     from eventtransact.data.transforms import FrameSpec
+    from eventtransact.training.checkpoint import TrainedModel
 
 __all__ = ["EXPORT_FORMATS", "ONNX_RUNTIMES", "ExportReport", "ExportVerificationError", "ExportedModel", "export_model", "format_of",
            "metadata_path"]
@@ -127,7 +127,7 @@ def _channel_order(spec) -> list[str]:
 
 
 def _metadata(trained: TrainedModel, fmt: str, shape: tuple[int, ...]) -> dict[str, Any]:
-    """Everything a deployment without torch needs to rebuild the input (see :mod:`eventtransact.numpy_input`)."""
+    """Everything a deployment without torch needs to rebuild the input (see :mod:`eventtransact.deploy.numpy_input`)."""
     spec = trained.frames
     width, height = trained.sensor_size
     return {
@@ -337,14 +337,14 @@ class ExportedModel:
 
     def clips_from_events(self, events: np.ndarray, sensor_size: tuple[int, int], n_clips: int = 5) -> np.ndarray:
         """``n_clips`` uniformly spaced clips ``(n_clips, n, C, H, W)`` of a recording, as at test time."""
-        from eventtransact.inference import recording_clips
+        from eventtransact.deploy.inference import recording_clips
 
         return recording_clips(events, sensor_size, self.frames, n_clips, denoise_us=self.denoise_us).numpy()
 
     def predict_file(self, path: str | os.PathLike, n_clips: int = 5) -> tuple[str, np.ndarray]:
         """The label and class probabilities of the recording at ``path`` (``n_clips`` clips averaged)."""
+        from eventtransact.deploy.inference import predict_recording
         from eventtransact.events import read_events
-        from eventtransact.inference import predict_recording
 
         stream = read_events(path)
         probs = predict_recording(self, stream.events, stream.sensor_size, self.frames, n_clips,

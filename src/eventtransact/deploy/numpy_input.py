@@ -2,7 +2,7 @@
 eventtransact needed: this file can be copied beside a deployment).
 
 ``clips(events, meta)`` gives ``(n_clips, n, C, H, W)`` float32, equal to what
-:class:`~eventtransact.export.ExportedModel` (and ``eventtransact test``) feeds the model: test-time clip
+:class:`~eventtransact.deploy.export.ExportedModel` (and ``eventtransact test``) feeds the model: test-time clip
 centres, half-open windows counted per pixel and polarity, the normalisation, an antialiased bilinear
 resize (PIL's and torch's ``interpolate(..., antialias=True)`` triangle filter) and the channel layout; where the
 model was trained with the background-activity filter (``meta["denoise_us"]``), that filter first.

@@ -1,14 +1,18 @@
-"""Callbacks: a run's checkpoints, telling the user where a run's files are, and the frame norm's statistics."""
+"""Callbacks of a run: checkpoints named and linked in the run folder, the frame-norm calibration, the run
+folder's files, the test report line, and the pretrained-weights loading report (``pretrained_report.json``)."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Any
 from weakref import proxy
 
 import lightning as L
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.trainer.states import TrainerFn
+from torch import nn
 
 
 class RunCheckpoint(ModelCheckpoint):
@@ -205,15 +209,50 @@ def _fmt(score) -> str:
 class TestReport(L.Callback):
     """Writes the test figures the module computed (``pl_module.test_report``) into the test's run folder:
     the confusion matrices (PNG, CSV with per-class accuracy), ``predictions.csv`` and ``test_report.json``
-    (see :func:`eventtransact.reports.write_report`)."""
+    (see :func:`eventtransact.training.reports.write_report`)."""
 
     def on_test_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         folder = Path(trainer.log_dir or trainer.default_root_dir)  # a broadcast: on every process
         report = getattr(pl_module, "test_report", None)
         if not trainer.is_global_zero or report is None:
             return
-        from eventtransact.reports import write_report
+        from eventtransact.training.reports import write_report
 
         paths = write_report(report, folder)
         print(f"confusion matrix: {paths[0]} and {paths[1]}")
         print(f"test report: {paths[-1]}")
+
+
+REPORT_NAME = "pretrained_report.json"
+
+
+def load_reports(module: nn.Module) -> dict[str, dict[str, Any]]:
+    """The loading reports of every submodule that holds one (``load_report``), by submodule name."""
+    reports: dict[str, dict[str, Any]] = {}
+    for name, sub in module.named_modules():
+        report = sub.__dict__.get("load_report")  # an attribute, not the VTN's property of the same name
+        if report is not None:
+            reports[name or "."] = report.as_dict()
+    return reports
+
+
+def write_report(module: nn.Module, folder: str | Path) -> Path | None:
+    """Write :func:`load_reports` of ``module`` to ``folder/pretrained_report.json``; None (nothing
+    written) when the model was built from random weights."""
+    reports = load_reports(module)
+    if not reports:
+        return None
+    path = Path(folder) / REPORT_NAME
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(reports, indent=2) + "\n")
+    return path
+
+
+class PretrainedReport(L.Callback):
+    """At the start of a fit, write the loading report of the pretrained backbone to ``trainer.log_dir``."""
+
+    def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.is_global_zero and trainer.log_dir is not None:
+            path = write_report(pl_module, trainer.log_dir)
+            if path is not None:
+                print(f"pretrained weights report: {path}", flush=True)
