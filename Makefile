@@ -44,10 +44,10 @@ bench-results: install
 	$(PY) benchmarks/summarize.py
 
 ablation: install
-	$(PY) benchmarks/nmnist_ablation.py --name nmnist_held_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
-	$(PY) benchmarks/nmnist_ablation.py --dev --name nmnist_dev_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
-	$(PY) benchmarks/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
-	$(PY) benchmarks/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small lec_a0.3
+	$(PY) studies/nmnist_ablation.py --name nmnist_held_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
+	$(PY) studies/nmnist_ablation.py --dev --name nmnist_dev_long_all --variants long_all --checkpoint last --seeds 0 1 2 3 4 --jobs 2
+	$(PY) studies/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
+	$(PY) studies/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small lec_a0.3
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_loro \
 		-- --data.init_args.root=$(DVS128_ROOT)
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_lec \

@@ -93,7 +93,7 @@ def nmnist_baseline() -> str | None:
     if not d:
         return None
     s = d["summary"]
-    lines = [f"Measured by `python benchmarks/nmnist_baseline.py --split` on {_machine(d['machine'])}, {d['date']} "
+    lines = [f"Measured by `python studies/nmnist_baseline.py --split` on {_machine(d['machine'])}, {d['date']} "
              f"(load average {d['load_average'][0]:.1f}), {len(d['seeds'])} seeds, {d['epochs']} epochs:", "",
              "| summed-frame CNN trained on | validation acc % | held-out test acc % (ids 801-1000) | fit s |",
              "|---|---|---|---|"]
@@ -601,7 +601,7 @@ def nmnist_lec5() -> str | None:
     lines = [f"Paired by seed on the development split (train ids 1-640, test 641-800), seeds {seeds[0]}-{seeds[-1]}, "
              f"each run tested at the epoch chosen on validation, as the earlier config did; measured by {commands} "
              f"(the overrides restore the earlier config's 25 epochs and checkpoint chosen on validation). "
-             f"The twin view's settings, weights and loss forms of each variant: `benchmarks/nmnist_ablation.py`.", "",
+             f"The twin view's settings, weights and loss forms of each variant: `studies/nmnist_ablation.py`.", "",
              "| variant | seeds | test acc % | minus `recipe` (95 % interval) | per seed | \\|d(alpha L_EC)/dF\\| / \\|dL_C/dF\\| |",
              "|---|---|---|---|---|---|"]
     m, sd = mean_sd([100 * base[k] for k in seeds])
@@ -628,7 +628,7 @@ def vit_memorise() -> str | None:
     d = _load("vit_memorise.json")
     if not d:
         return None
-    lines = [f"Measured by `python benchmarks/vit_memorise.py` on {_machine(d['machine'])}, {d['date']}: one batch of "
+    lines = [f"Measured by `python studies/vit_memorise.py` on {_machine(d['machine'])}, {d['date']}: one batch of "
              f"{d['clips']} synthetic training clips, {d['steps']} AdamW steps from random weights (seed {d['seed']}); "
              f"the best constant prediction's loss is {d['prior_loss']:.3f}.", "",
              "| encoder | learning rate | final loss | lowest loss | under 0.9 x the constant prediction's | "
@@ -747,7 +747,7 @@ def at_a_glance() -> str | None:
     base = _load("nmnist_baseline.json")
     if base and "ids_1_800" in base["summary"]:
         b = base["summary"]["ids_1_800"]
-        lines.append(f"| summed-frame CNN (`benchmarks/nmnist_baseline.py`) | N-MNIST ids 801-1000 (trained on 1-800) | "
+        lines.append(f"| summed-frame CNN (`studies/nmnist_baseline.py`) | N-MNIST ids 801-1000 (trained on 1-800) | "
                      f"{len(base['seeds'])} seeds | {b['test_acc'][0]:.1f} ± {b['test_acc'][1]:.1f} | the baseline the "
                      f"VTN must beat | {b['fit_seconds']:.0f} | - | `nmnist_baseline.json` |")
     if len(lines) == 2:

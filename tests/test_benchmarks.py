@@ -24,6 +24,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
+STUDIES = ROOT / "studies"
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 TINY_LATENCY = ["--models", "vtn/vit_tiny_patch16_224@32", "r3d_18@32", "--frames", "4", "--repeats", "1",
                 "--warmup", "0", "--threads", "1"]
@@ -36,13 +37,15 @@ LATENCY_ROW_KEYS = {
 
 
 def _load(name: str):
-    """A benchmark script as a module (they are scripts, not a package; their helpers import as ``_support``,
-    from the scripts' folder, as when a script runs)."""
-    if str(BENCH) not in sys.path:
-        sys.path.insert(0, str(BENCH))
+    """A benchmark or study script as a module (they are scripts, not a package; their helpers import as
+    ``_support``, from the tools' folder, as when a script runs)."""
+    for folder in (STUDIES, BENCH):  # the tools' folder first
+        if str(folder) not in sys.path:
+            sys.path.insert(0, str(folder))
     key = f"_benchmark_{name}"
     if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, BENCH / f"{name}.py")
+        path = BENCH / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(key, path if path.is_file() else STUDIES / f"{name}.py")
         module = importlib.util.module_from_spec(spec)
         sys.modules[key] = module  # before executing: dataclasses look their module up
         spec.loader.exec_module(module)
@@ -471,7 +474,7 @@ def test_summarize_lec_study_at_the_other_checkpoint_and_against_the_control(tmp
                     reason="../shared/data/nmnist_small (the real N-MNIST samples) is not here")
 def test_nmnist_ablation_tiny_run(tmp_path):
     """The ablation script end to end: 2 variants x 1 seed on 3 recordings per digit, 1 epoch."""
-    _run(sys.executable, str(BENCH / "nmnist_ablation.py"), "--seeds", "0", "--variants", "recipe", "lec_paper",
+    _run(sys.executable, str(STUDIES / "nmnist_ablation.py"), "--seeds", "0", "--variants", "recipe", "lec_paper",
          "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
          "--data.init_args.limit_per_class=3", "--trainer.max_epochs=1", "--data.init_args.num_workers=0",
          timeout=600)
@@ -783,7 +786,7 @@ def test_ablation_only_folds_are_checked_and_named(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", sorted(_load("nmnist_ablation").VARIANTS))
 def test_nmnist_ablation_variants_compose_with_the_recipe(variant: str) -> None:
-    """Every change of benchmarks/nmnist_ablation.py is a valid override of configs/nmnist.yaml (from the repository's root,
+    """Every change of studies/nmnist_ablation.py is a valid override of configs/nmnist.yaml (from the repository's root,
     where the benchmark runs its fits)."""
     overrides = _load("nmnist_ablation").VARIANTS[variant]
     proc = subprocess.run([sys.executable, "-m", "eventtransact", "fit", "--config", "configs/nmnist.yaml", *overrides,

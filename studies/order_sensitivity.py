@@ -8,7 +8,7 @@ of a frame's token beside the mean norm of a row of the position table (the only
 Clockwise and counter-clockwise circles, two of the seven classes, visit the same positions in opposite
 orders: a model blind to order cannot tell them apart.
 
-Usage: ``python benchmarks/order_sensitivity.py --runs accuracy_latency accuracy_latency_fn [--models ...]``;
+Usage: ``python studies/order_sensitivity.py --runs accuracy_latency accuracy_latency_fn [--models ...]``;
 writes ``benchmarks/results/order_sensitivity.json`` (and ``.md``). Seconds per checkpoint, no training.
 """
 
@@ -20,6 +20,8 @@ import statistics
 import time
 from pathlib import Path
 
+import _paths  # noqa: F401  (benchmarks/ on sys.path)
+
 from _support import machine_info, write_json
 
 REPO = Path(__file__).resolve().parents[1]
@@ -30,7 +32,6 @@ def test_clips(root: Path):
     """The synthetic test set of ``configs/accuracy_latency/synthetic.yaml``: every test clip ``(N, 8, 2, 32, 32)``
     and its label."""
     import torch
-
     from vit_memorise import synthetic_split
 
     ds = synthetic_split(root, "test")
@@ -97,7 +98,7 @@ def main() -> None:
                **{k: statistics.mean(v[k] for v in r) for k in ("reversal_l1", "acc", "acc_reversed", "token_norm",
                                                                    "pos_norm")}, "per_run": r}
               for m, r in found.items()]
-    payload = {"command": "python benchmarks/order_sensitivity.py --runs " + " ".join(args.runs),
+    payload = {"command": "python studies/order_sensitivity.py --runs " + " ".join(args.runs),
                "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "clips": len(y), "models": models}
     write_json(args.out, payload)
     args.out.with_suffix(".md").write_text(markdown(payload) + "\n")

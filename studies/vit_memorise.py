@@ -15,7 +15,7 @@ over the batch's frames before the temporal encoder), ``event_cnn_s`` and ``resn
 initialisation, how much of the frame embeddings depends on the frame (``input_share_at_init``: the variance
 over the clips' frames as a share of the embeddings' second moment). Random weights only (nothing is downloaded).
 
-Usage: ``python benchmarks/vit_memorise.py [--steps 80] [--clips 8]``; writes
+Usage: ``python studies/vit_memorise.py [--steps 80] [--clips 8]``; writes
 ``benchmarks/results/vit_memorise.json``. Minutes on one CPU thread.
 """
 
@@ -27,6 +27,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import _paths  # noqa: F401  (benchmarks/ on sys.path)
 import torch
 
 from _support import machine_info, write_json

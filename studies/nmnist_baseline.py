@@ -8,7 +8,7 @@ N-MNIST training ids 1-800 of ``../shared/data/nmnist_small`` and tested on ids 
 (the 639 recordings left after its validation hold-out) and reports both the validation and the
 held-out accuracy, to show whether the validation/test gap is the model's or the data's.
 
-Usage: ``python benchmarks/nmnist_baseline.py [--seeds 0 1 2] [--epochs 40] [--split]``; writes
+Usage: ``python studies/nmnist_baseline.py [--seeds 0 1 2] [--epochs 40] [--split]``; writes
 ``benchmarks/results/nmnist_baseline.json``.
 """
 
@@ -19,6 +19,7 @@ import statistics
 import time
 from pathlib import Path
 
+import _paths  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 import torch
 import torch.nn as nn

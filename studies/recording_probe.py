@@ -13,7 +13,7 @@ If an edit that keeps the scene (denoising, dropping) changes the class, the mod
 density); if turning the scene upside down changes nothing, it does not read where things are. Writes
 ``benchmarks/results/<name>.json`` and ``.md``:
 
-    python benchmarks/recording_probe.py --ckpt RUN/checkpoints/last.ckpt --name dvs128_probe_f7
+    python studies/recording_probe.py --ckpt RUN/checkpoints/last.ckpt --name dvs128_probe_f7
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+import _paths  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 import torch
 
@@ -86,7 +87,7 @@ def main() -> None:
     ckpt = args.ckpt.resolve()
     payload = {"benchmark": "window predictions of one model on edited recordings", "machine": machine_info(),
                "checkpoint": str(ckpt.relative_to(REPO) if ckpt.is_relative_to(REPO) else ckpt), "classes": list(trained.classes), "data": args.data.name,
-               "command": f"python benchmarks/recording_probe.py --ckpt CKPT --name {args.name}",
+               "command": f"python studies/recording_probe.py --ckpt CKPT --name {args.name}",
                "rows": rows, "measured_at": time.strftime("%Y-%m-%d %H:%M:%S")}
     write_json(RESULTS / f"{args.name}.json", payload)
     (RESULTS / f"{args.name}.md").write_text(markdown(payload))

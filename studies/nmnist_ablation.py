@@ -58,7 +58,7 @@ A learning curve: ``--train-ids 200 400`` adds a variant ``train<N>`` per size, 
 only (its 10 % validation split included) and tested on the same ids 801-1000; run it with ``recipe`` (ids 1-800)
 to pair them by seed. It says whether the recipe is limited by the 800 training recordings.
 
-Usage: ``python benchmarks/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
+Usage: ``python studies/nmnist_ablation.py [--seeds 0 1 2 3 4] [--variants recipe lec_paper ...]``
 (``--make-tree DIR`` only lays out the tree). Writes ``benchmarks/results/nmnist_ablation.md/.json``.
 """
 
@@ -69,6 +69,10 @@ import importlib
 import shlex
 import sys
 from pathlib import Path
+
+import _paths  # noqa: F401  (benchmarks/ on sys.path)
+
+from _support import write_json
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "nmnist_small"
@@ -192,7 +196,7 @@ def selection_gap(rows: list[dict]) -> dict:
 
 
 def _ablation():
-    """``benchmarks/ablation.py`` (this folder is on ``sys.path``, as for ``_support``)."""
+    """``benchmarks/ablation.py`` (``_paths`` put its folder on ``sys.path``)."""
     return importlib.import_module("ablation")
 
 
@@ -263,7 +267,7 @@ def main() -> None:
     for n in args.train_ids:
         tree = make_tree(args.workdir / f"N-MNIST-train{n}", (range(1, n + 1), TEST_IDS[1]))
         variants[f"train{n}"] = [f"--data.init_args.root={tree}"]  # after the common root: this one wins
-    command = "python benchmarks/nmnist_ablation.py " + " ".join(
+    command = "python studies/nmnist_ablation.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:] if a != "--resume")
     args.results.mkdir(parents=True, exist_ok=True)
     ab = _ablation()
@@ -280,7 +284,7 @@ def add_gap(path: Path) -> None:
 
     payload = json.loads(path.read_text())
     payload["selection_gap"] = selection_gap(payload["rows"])
-    path.write_text(json.dumps(payload, indent=2) + "\n")
+    write_json(path, payload)
 
 
 if __name__ == "__main__":
