@@ -141,7 +141,7 @@ def _file_shapes(path: Path) -> dict[str, tuple[int, ...]]:
 
 def weights_report(model: nn.Module, path: Path, classifier: tuple[str, ...]) -> dict[str, Any]:
     """Compare ``model`` (loaded by timm, strictly) with the weight file it came from: the fields of
-    :class:`~eventtransact.models.vtn.LoadReport` (``adapted``: same name, another shape, i.e. the
+    :class:`~eventtransact.models.pretrained.LoadReport` (``adapted``: same name, another shape, i.e. the
     first convolution or the position embedding that timm adapted)."""
     file = _file_shapes(path)
     own = {k: tuple(v.shape) for k, v in model.state_dict().items()}
