@@ -24,6 +24,7 @@ _EXPORTS = {
     "VoxelClipDataset": "nepic_kitchens",
     "NMNISTDataModule": "nmnist",
     "SyntheticGesturesDataModule": "synthetic",
+    "TonicDataModule": "tonic",
     "EventAugment": "transforms",
     "EventCutMix": "transforms",
     "FrameSpec": "transforms",
