@@ -49,9 +49,9 @@ ablation: install
 	$(PY) studies/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
 	$(PY) studies/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small lec_a0.3
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_loro \
-		-- --data.init_args.root=$(DVS128_ROOT)
+		-- --data.init_args.root=$(DVS128_ROOT) --data.init_args.class_from=filename '--data.init_args.classes=[walking,standing_up,clamp]'
 	$(PY) benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --name dvs128_lec \
-		--variant 'paper=--model.alpha=1 --model.grad_norm_every=10' -- --data.init_args.root=$(DVS128_ROOT)
+		--variant 'paper=--model.alpha=1 --model.grad_norm_every=10' -- --data.init_args.root=$(DVS128_ROOT) --data.init_args.class_from=filename '--data.init_args.classes=[walking,standing_up,clamp]'
 	$(PY) benchmarks/summarize.py
 
 bench-gpu: install

@@ -533,6 +533,7 @@ def test_ablation_script_crossval_tiny(tmp_path):
          "--variant", "a=", "--variant", "b=--model.alpha=0", "--seeds", "0", "--folds", "2", "--checkpoint", "last",
          "--name", "tiny", "--workdir", str(tmp_path / "work"), "--results", str(tmp_path / "results"), "--",
          f"--data.init_args.root={root}", f"--data.init_args.cache_dir={tmp_path / 'cache'}",
+         "--data.init_args.class_from=filename", "--data.init_args.classes=[walking,standing_up,clamp]",
          "--trainer.max_epochs=1", "--trainer.limit_train_batches=2", "--data.init_args.num_workers=0",
          "--data.init_args.frames.img_size=32", timeout=900)
     payload = json.loads((tmp_path / "results" / "tiny.json").read_text())

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import sys
 
+from eventtransact.commands.configs import resolve_config_args
 from eventtransact.commands.errors import EXIT_USAGE, run_command
 
 #: name -> ("module:function" taking argv and returning an exit status, one line of usage, what it does)
@@ -35,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
               "decode a data set's recordings into the on-disk cache ahead of training"),
     "download": ("eventtransact.commands.download:main", "download dvs-gesture --root PATH",
                  "fetch DVS128 Gesture (tonic's archives, md5-checked) into PATH"),
+    "configs": ("eventtransact.commands.configs:main", "configs [NAME]",
+                "the configs shipped with the package (--config NAME uses one)"),
     "fit": ("eventtransact.commands.lightning:main", "fit --config CFG", "train with a YAML config (Lightning CLI)"),
     "validate": ("eventtransact.commands.lightning:main", "validate --config CFG --ckpt_path CKPT",
                  "validate a checkpoint"),
@@ -71,7 +74,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"eventtransact: unknown command {command!r}\n\n{usage()}", file=sys.stderr)
         return EXIT_USAGE
     module, func = COMMANDS[command][0].split(":")
-    entry = getattr(importlib.import_module(module), func)
-    if module.endswith(".lightning"):
-        return run_command(lambda a: entry([command, *a]), rest, f"eventtransact {command}")
-    return run_command(entry, rest, f"eventtransact {command}")
+    lightning = module.endswith(".lightning")
+
+    def run(args: list[str]) -> int | None:
+        args = resolve_config_args(args)  # a config name, or a missing file, before the command's imports
+        entry = getattr(importlib.import_module(module), func)
+        return entry([command, *args]) if lightning else entry(args)
+
+    return run_command(run, rest, f"eventtransact {command}")

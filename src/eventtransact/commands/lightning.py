@@ -35,7 +35,9 @@ from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
+from eventtransact.commands.configs import resolve_config_args
 from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, EXIT_USAGE
+from eventtransact.commands.trust import check_ckpt_path, use_safe_checkpoint_io
 from eventtransact.data.base import EventDataModule
 from eventtransact.deploy.predictions import Prediction, PredictionWriter
 from eventtransact.training.callbacks import RunCheckpoint, RunFolder, TestReport
@@ -92,13 +94,16 @@ class EventTransActCLI(LightningCLI):
         sub = self.config.get("subcommand") if hasattr(self.config, "get") else None
         model = self.config[sub].get("model") if sub else None
         kept = {k: model.get(k) for k in TEST_TIME_OPTIONS} if hasattr(model, "get") else {}
-        super()._parse_ckpt_path()
+        check_ckpt_path(self.config)  # the project's loader first: a refused file is one line (docs/trust.md)
+        with torch.serialization.safe_globals(list(CHECKPOINT_TYPES)):
+            super()._parse_ckpt_path()
         model = self.config[sub].get("model") if sub else None
         for key, value in kept.items():
             model[key] = value
 
     def after_instantiate_classes(self) -> None:
         super().after_instantiate_classes()
+        use_safe_checkpoint_io(self.trainer)  # every ckpt_path the Trainer reads goes through the project's loader
         if self.subcommand == "predict":
             self.trainer.callbacks.append(PredictionsCSV())
 
@@ -265,19 +270,20 @@ def _quiet_lightning() -> None:
 
 def run_lightning_cli(args: list[str]) -> EventTransActCLI:
     """Run the CLI on ``args`` (e.g. ``["fit", "--config", "configs/synthetic.yaml"]``)."""
-    args = list(args)
+    args = resolve_config_args(list(args))
     _quiet_lightning()
     with warnings.catch_warnings():
         # Lightning's batch transfer still uses torch's deprecated LeafSpec (lightning/pytorch/utilities/_pytree.py)
         warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
                                 category=FutureWarning)
+        # the console script passes its (config-resolved) sys.argv as args
+        warnings.filterwarnings("ignore", message=r"LightningCLI's args parameter is intended")
         return EventTransActCLI(
             EventTransAct,
             EventDataModule,
             subclass_mode_data=True,
             parser_kwargs={"parser_mode": "omegaconf", "exit_on_error": False, "prog": "eventtransact"},
-            # the console script's own arguments are read from sys.argv: Lightning warns when both are given
-            args=None if args == sys.argv[1:] else args,
+            args=args,
             args_list=args,
             save_config_kwargs={"overwrite": True},
         )
@@ -285,8 +291,9 @@ def run_lightning_cli(args: list[str]) -> EventTransActCLI:
 
 FIT_USAGE = """usage: eventtransact {command} --config CFG [--config OVERRIDE.yaml] [--SECTION.KEY=VALUE ...]{ckpt}
 
-  eventtransact {command} --config configs/synthetic.yaml{example}
+  eventtransact {command} --config synthetic{example}
 
+CFG is a YAML file or the name of a packaged config (`eventtransact configs` lists them).
 `eventtransact {command} --help` lists every option of the trainer, the model and the data module."""
 
 

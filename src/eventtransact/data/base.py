@@ -137,6 +137,9 @@ class EventDataModule(L.LightningDataModule):
     # -- Lightning hooks -----------------------------------------------------------------------
     def setup(self, stage: str | None = None) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
+        trainer = getattr(self, "_trainer", None)
+        if stage == "fit" and trainer is not None and trainer.limit_val_batches == 0:
+            wanted["fit"] = ("train",)  # validation is off: no validation split is built (nor warned about)
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
             if split not in self.datasets:
                 self.datasets[split] = self.make_dataset(split)
@@ -145,7 +148,9 @@ class EventDataModule(L.LightningDataModule):
         """Build the clip dataset of ``split``; an empty split is an error naming the module and folder."""
         recs = self.recordings(split)
         if not recs:
-            raise ValueError(f"{type(self).__name__}: the {split} split is empty (root={self.root})")
+            hint = ("; pass --data.test_all=true to test every recording under root, or give the split "
+                    "(test_fraction, test_list)") if split == "test" and hasattr(self, "test_all") else ""
+            raise ValueError(f"{type(self).__name__}: the {split} split is empty (root={self.root}){hint}")
         if split != "train" and self.classes:
             check_class_coverage(type(self).__name__, split, recs, self.classes)
         train = split == "train"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,9 +128,11 @@ class EventFolderDataModule(EventDataModule):
         super().__init__(root="." if root is None else root, **kwargs)
         self.root_given = root is not None
         if class_from not in CLASS_FROM:
-            raise ValueError(f"class_from must be one of {CLASS_FROM}, got {class_from!r}")
+            raise ValueError(f"class_from must be one of {CLASS_FROM} (--data.class_from), got {class_from!r}")
         if class_from == "filename" and not classes and not class_patterns:
-            raise ValueError("class_from: filename needs classes or class_patterns (class -> file-name pattern)")
+            raise ValueError("class_from: filename needs classes or class_patterns (class -> file-name pattern), "
+                             "e.g. --data.classes=[walking,standing_up]; for root/<class_name>/<recording> use "
+                             "--data.class_from=folder")
         for name, v in (("val_fraction", val_fraction), ("test_fraction", test_fraction)):
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {v}")
@@ -245,7 +248,9 @@ class EventFolderDataModule(EventDataModule):
             if loose:
                 raise ValueError(
                     f"{root}: recordings directly in root ({', '.join(loose[:5])}) have no class folder; "
-                    "move them into root/<class_name>/ or use class_from: filename with class_patterns"
+                    "move them into root/<class_name>/, or take the classes from the file names: "
+                    "--data.class_from=filename --data.classes=[NAME,...] (each name searched in the file names; "
+                    "--data.class_patterns for other patterns)"
                 )
             dirs = sorted(self._class_dirs(root))
             unknown = [d for d in dirs if d not in classes]
@@ -269,9 +274,14 @@ class EventFolderDataModule(EventDataModule):
                     continue
                 items.append(_Item(prefix + p.relative_to(root).as_posix(), str(p), hits[0]))
             if unmatched:
+                nested = sorted({p.relative_to(root).parts[0] for p in self._files(root, root)
+                                 if len(p.relative_to(root).parts) > 1})
+                hint = (f"; they lie in folders {nested[:5]}: for root/<class_name>/<recording> pass "
+                        "--data.class_from=folder (and no classes/class_patterns unless they name the folders)"
+                        if nested else "; fix --data.class_patterns or rename the files")
                 raise ValueError(
                     f"{root}: {len(unmatched)} recording(s) match no class pattern, e.g. {unmatched[:5]}; "
-                    f"patterns: {self.class_patterns}"
+                    f"patterns: {self.class_patterns}{hint}"
                 )
         if not items:
             raise ValueError(f"{root}: no recordings found (suffixes {', '.join(EVENT_SUFFIXES)})")
@@ -284,7 +294,8 @@ class EventFolderDataModule(EventDataModule):
         empty = [c for c in classes if c not in found]
         if empty and not self.test_all:
             raise ValueError(f"{self.root}: class(es) {empty} have no recordings (suffixes {', '.join(EVENT_SUFFIXES)}); "
-                             "add recordings or remove the class")
+                             "add recordings or remove the class (to test a trained model on a folder without "
+                             "some classes pass --data.test_all=true)")
         return items
 
     def _make_splits(self, items: list[_Item]) -> dict[str, list[_Item]]:
@@ -379,9 +390,21 @@ class EventFolderDataModule(EventDataModule):
             self._extra_items = extra
         return self._extra_items
 
+    def _no_test_split(self) -> bool:
+        """No test split is configured (no ``test_fraction``, ``test_list``, folds or ``test_all``)."""
+        return not self.test_all and self.folds is None and self.test_fraction == 0 and self.lists["test"] is None
+
     def _split(self, split: str) -> list[_Item]:
-        """The recordings of ``split``: the folder's, and for training the extra ones."""
+        """The recordings of ``split``: the folder's, and for training the extra ones. With no test split
+        configured, the test split is every recording under ``root`` (a trained model tested on a folder)."""
         items = self._index()[split]
+        if split == "test" and not items and self._no_test_split():
+            items = list(self._items or [])
+            if not getattr(self, "_told_test_all", False):
+                print(f"{type(self).__name__}: no test split configured (test_fraction: 0): testing all "
+                      f"{len(items)} recording(s) under {self.root} (the training recordings too, if the model "
+                      "was trained on this folder)", file=sys.stderr)
+                self._told_test_all = True
         return items + self._extra() if split == "train" else items
 
     def _index(self) -> dict[str, list[_Item]]:

@@ -1,18 +1,19 @@
-# Your own recordings: one folder per class (root/<class_name>/<recording>) or classes by file name, in any
-# format read_events reads. The root is required:
-#   eventtransact fit --config configs/folder.yaml --data.root PATH
-#   eventtransact test --config configs/folder.yaml --ckpt_path RUN/checkpoints/last.ckpt \
-#       --data.root NEW_FOLDER --data.test_all=true           # a trained model on new recordings
+# Your own recordings, one folder per class: root/<class_name>/<recording>, in any format read_events reads
+# (the class names are the folder names, in sorted order). The root is required:
+#   eventtransact fit --config folder --data.root PATH
+#   eventtransact test --config folder --ckpt_path RUN/checkpoints/last.ckpt --data.root NEW_FOLDER
+#                                                            # a trained model on new recordings (all of them)
 #   python benchmarks/ablation.py --config configs/folder.yaml --folds K --checkpoint last \
 #       -- --data.init_args.root=PATH                          # k-fold cross-validation by recording
-# The defaults suit a handful of DVS128 recordings of people walking, standing up and a "right clamp" motion
-# whose class is in the file name (class_patterns below); for root/<class_name>/ folders set
-# class_from: folder and drop classes and class_patterns.
+# Classes in the file names instead (e.g. the 8 DVS128 recordings named ..._walking_..., ..._standing_up_...,
+# ..._right_clamp_...): --data.class_from=filename --data.classes=[walking,standing_up,clamp] (each class
+# name is searched in the file names; class_patterns: {class: regex} for other names).
 #
 # With a few recordings per class no validation split can hold every class and leave enough to train on:
 # this config trains on every recording for a fixed number of epochs, skips validation and keeps the final
 # epoch (last.ckpt; best.ckpt is the same epoch). Choose the epochs and judge the recipe by cross-validation
-# (every recording tested once by a model that never saw it), not on a validation split.
+# (every recording tested once by a model that never saw it), not on a validation split. With no test split
+# either, `test` on this config tests every recording under --data.root.
 seed_everything: 0
 trainer:
   max_epochs: 20
@@ -49,13 +50,11 @@ model:
 data:
   class_path: eventtransact.data.EventFolderDataModule
   init_args:
-    class_from: filename
-    # label order; a trained model's test folder is mapped to these names
-    classes: [walking, standing_up, clamp]
-    class_patterns:
-      walking: walking
-      standing_up: standing_up
-      clamp: clamp
+    # root/<class_name>/<recording>; `filename`: classes searched in the file names (see above)
+    class_from: folder
+    # label order (default: the sorted class folder names); a trained model's test folder is mapped to the
+    # checkpoint's names
+    classes: null
     # train on every recording (see above); fractions > 0 split by recording, stratified by class
     val_fraction: 0.0
     test_fraction: 0.0

@@ -1,0 +1,74 @@
+"""A new user's first hour, as the user meets it: the packaged configs by name from any folder, the class-folder
+layout of configs/folder.yaml, `test` after `fit` on a folder, errors that name the option, no debris left by a
+failed command, warnings for recordings of another sensor, quiet commands, and the "your own recordings" walk
+(folder layout -> fit -> test -> predict -> stream -> export) from an empty folder outside the checkout."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+REPO = Path(__file__).resolve().parents[1]
+HUMAN = "dvs128_human_actions"
+#: the 8 DVS128 recordings, two per class folder (walking, standing_up, clamp): class = folder, names say nothing
+LAYOUT = {
+    "walking": ["alex_walking_again.aedat", "alex_walking_for_10secs.aedat"],
+    "standing_up": ["cam255_alex_standing_up.aedat", "cam300_fix_lense_alex_standing_up.aedat"],
+    "clamp": ["cam255_right_clamp_test1.aedat", "cam289_right_clamp_test1.aedat"],
+}
+#: a fit of seconds: 2 steps of a small model at 32x32
+TINY_FIT = ["--trainer.max_epochs=1", "--trainer.limit_train_batches=2", "--data.frames.img_size=32",
+            "--data.num_workers=0", "--data.batch_size=4", "--trainer.enable_progress_bar=false"]
+
+
+def _run(*args: str, cwd: Path, timeout: int = 300) -> subprocess.CompletedProcess:
+    """``eventtransact ARGS`` as a user types it, in ``cwd``."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "default"}
+    return subprocess.run([sys.executable, "-m", "eventtransact", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+
+
+@pytest.fixture
+def recordings(shared_data, tmp_path) -> Path:
+    """``tmp_path/recordings/<class>/recN.aedat``: the README's layout, links to the real DVS128 recordings."""
+    root = tmp_path / "recordings"
+    for cls, names in LAYOUT.items():
+        (root / cls).mkdir(parents=True)
+        for i, name in enumerate(names, 1):
+            (root / cls / f"rec{i}.aedat").symlink_to(shared_data / HUMAN / name)
+    return root
+
+
+# -- 3: the configs ship with the package --------------------------------------------------------------------
+def test_configs_lists_the_packaged_configs_and_a_name_resolves_from_any_folder(tmp_path):
+    proc = _run("configs", cwd=tmp_path, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    names = [ln.split()[0] for ln in proc.stdout.splitlines()[1:]]
+    assert {"synthetic", "folder", "nmnist", "accuracy_latency/nmnist"} <= set(names), proc.stdout
+    assert "Your own recordings" in proc.stdout
+    proc = _run("configs", "folder", cwd=tmp_path, timeout=60)
+    assert proc.returncode == 0 and "class_from: folder" in proc.stdout
+    # a name, the examples' configs/NAME.yaml outside a checkout, and a path all work; a typo gets close names
+    for value in ("synthetic", "synthetic.yaml", "configs/synthetic.yaml", str(REPO / "configs" / "synthetic.yaml")):
+        proc = _run("fit", "--config", value, "--print_config", cwd=tmp_path, timeout=120)
+        assert proc.returncode == 0 and "SyntheticGesturesDataModule" in proc.stdout, (value, proc.stderr[-1500:])
+    proc = _run("fit", "--config", "synthtic", cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2 and "did you mean synthetic" in proc.stderr and "eventtransact configs" in proc.stderr
+    assert _files(tmp_path) == []
+
+
+def test_the_checkouts_configs_folder_is_the_packaged_one():
+    from eventtransact.commands.configs import configs_dir, packaged_configs
+
+    assert (REPO / "configs").resolve() == configs_dir()
+    assert (REPO / "configs" / "folder.yaml").is_file() and "synthetic" in packaged_configs()
