@@ -223,12 +223,58 @@ def iter_aedat3(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
 # AEDAT 4.0 (DV) — PyPI `aedat` (Rust), after checking the header and the packet framing here
 
 
-def _aedat4_io_header(path: Path, f: BinaryIO) -> tuple[int, int]:
-    """Check the AEDAT 4.0 IOHeader; return (first packet's offset, data table position or -1).
+#: Deepest element nesting of the stream description handed to the decoder (real files nest 5 levels; the
+#: decoder's XML parser recurses per level and overflows the stack at some thousands).
+AEDAT4_MAX_XML_DEPTH = 64
+#: Most bytes one packet may decompress to (4 Mi events of 16 bytes): the decoder decompresses each packet
+#: whole into memory before anything is checked, so this is bounded here first.
+AEDAT4_MAX_PACKET_BYTES = 64 << 20
+#: IOHeader ``compression`` values the decoder knows.
+AEDAT4_COMPRESSIONS = {0: "none", 1: "LZ4", 2: "LZ4 (high)", 3: "zstd", 4: "zstd (high)"}
+
+
+class _TooDeep(Exception):
+    pass
+
+
+def _check_description(path: Path, xml: str) -> None:
+    """Refuse a stream description that is not well-formed XML or nests deeper than AEDAT4_MAX_XML_DEPTH
+    (expat, which does not recurse, parses it first)."""
+    from xml.parsers import expat
+
+    parser = expat.ParserCreate()
+    depth = 0
+
+    def start(_name, _attrs) -> None:
+        nonlocal depth
+        depth += 1
+        if depth > AEDAT4_MAX_XML_DEPTH:
+            raise _TooDeep
+
+    def end(_name) -> None:
+        nonlocal depth
+        depth -= 1
+
+    parser.StartElementHandler, parser.EndElementHandler = start, end
+    try:
+        parser.Parse(xml, True)
+    except _TooDeep:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 stream description nests XML elements more than {AEDAT4_MAX_XML_DEPTH} deep "
+            f"(line {parser.CurrentLineNumber}; real descriptions nest 5): not handed to the decoder, whose "
+            "parser recurses on every level"
+        ) from None
+    except expat.ExpatError as e:
+        raise EventFormatError(f"{path}: AEDAT 4.0 stream description is not well-formed XML ({e})") from None
+
+
+def _aedat4_io_header(path: Path, f: BinaryIO) -> tuple[int, int, int]:
+    """Check the AEDAT 4.0 IOHeader; return (first packet's offset, data table position or -1, compression).
 
     The header is a size-prefixed flatbuffer (file identifier 'IOHE'; fields compression,
-    dataTablePosition, infoNode). The ``aedat`` decoder aborts the interpreter on a stream description that
-    is not UTF-8, so that is checked here first.
+    dataTablePosition, infoNode), which the decoder reads unchecked; so its offsets, the compression, the
+    stream description's encoding (the decoder aborts on one that is not UTF-8) and its XML nesting are
+    checked here first.
     """
     magic = f.read(14)
     if not magic.startswith(b"#!AER-DAT4.0"):
@@ -254,6 +300,13 @@ def _aedat4_io_header(path: Path, f: BinaryIO) -> tuple[int, int]:
     root = get(0)
     vtable = root - get(root, "<i")
     vsize = get(vtable, "<H")
+    comp_field = get(vtable + 4, "<H") if vsize >= 6 else 0  # field 0: compression (int32)
+    compression = get(root + comp_field, "<i") if comp_field else 0
+    if compression not in AEDAT4_COMPRESSIONS:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 header states compression {compression}, expected one of "
+            f"{', '.join(f'{k} ({v})' for k, v in AEDAT4_COMPRESSIONS.items())}"
+        )
     table_field = get(vtable + 6, "<H") if vsize >= 8 else 0  # field 1: dataTablePosition (int64)
     table = get(root + table_field, "<q") if table_field else -1
     info_field = get(vtable + 8, "<H") if vsize >= 10 else 0  # field 2: infoNode
@@ -264,24 +317,41 @@ def _aedat4_io_header(path: Path, f: BinaryIO) -> tuple[int, int]:
     if string + 4 + length > size:
         raise EventFormatError(f"{path}: AEDAT 4.0 header's stream description runs past the header")
     try:
-        buf[string + 4:string + 4 + length].decode("utf-8")
+        xml = buf[string + 4:string + 4 + length].decode("utf-8")
     except UnicodeDecodeError as e:
         raise EventFormatError(
             f"{path}: AEDAT 4.0 stream description is not valid UTF-8 (byte {offset + 4 + string + 4 + e.start}); "
             "not handed to the decoder, which would abort on it"
         ) from e
-    return offset + 4 + size, table
+    _check_description(path, xml)
+    return offset + 4 + size, table, compression
 
 
-def _aedat4_check_packets(path: Path) -> None:
+def _aedat4_data_end(path: Path, first_packet: int, table: int, file_size: int) -> int:
+    """Where the packets end: the data table, or the end of the file when there is none (-1) or when the
+    table lies past it (a cut file: the packets are then walked to the end, and the cut is reported). The
+    decoder stops only on landing exactly on the table, so a table before the first packet is refused."""
+    if table < 0 or table > file_size:
+        return file_size
+    if table < first_packet:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 header's dataTablePosition = {table} lies before the first packet (byte "
+            f"{first_packet}); the decoder would miss it and read on"
+        )
+    return table
+
+
+def _aedat4_check_packets(path: Path) -> tuple[int, int, int]:
     """Walk the packet framing (int32 stream id, uint32 size, then ``size`` bytes) up to the data table or
-    the end of the file. A packet that declares more bytes than remain is refused here: the ``aedat``
-    decoder would allocate the declared size first and abort the interpreter when that fails."""
+    the end of the file; return (first packet's offset, where the packets end, compression). A packet that
+    declares more bytes than remain, or that runs past the data table (the decoder would then miss the
+    table and read on), is refused here: the decoder allocates the declared size first and aborts the
+    interpreter when that fails."""
     with open(path, "rb") as f:
-        pos, table = _aedat4_io_header(path, f)
-        end = os.fstat(f.fileno()).st_size
-        if 0 < table <= end:
-            end = table
+        start, table, compression = _aedat4_io_header(path, f)
+        end = _aedat4_data_end(path, start, table, os.fstat(f.fileno()).st_size)
+        where = "the data table" if end == table else "the end of the file"
+        pos = start
         k = 0
         while pos < end:
             f.seek(pos)
@@ -289,14 +359,188 @@ def _aedat4_check_packets(path: Path) -> None:
             if len(head) < 8 or pos + 8 > end:
                 raise EventFormatError(
                     f"{path}: AEDAT 4.0 packet {k} header at byte {pos} is cut ({end - pos} byte(s) before "
-                    f"{'the data table' if end == table else 'the end of the file'}; file truncated?)"
+                    f"{where}; file truncated?)"
                 )
             stream_id, size = struct.unpack("<iI", head)
             if pos + 8 + size > end:
                 raise EventFormatError(
                     f"{path}: AEDAT 4.0 packet {k} at byte {pos} (stream {stream_id}) declares {size:,} bytes, "
-                    f"only {end - pos - 8:,} remain (file truncated or corrupt)"
+                    f"only {end - pos - 8:,} remain before {where} (file truncated or corrupt)"
                 )
+            pos += 8 + size
+            k += 1
+    if table > end:
+        raise EventFormatError(
+            f"{path}: AEDAT 4.0 header places the data table at byte {table:,}, past the end of the file "
+            f"({end:,} bytes): file truncated"
+        )
+    return start, end, compression
+
+
+def _u32(b: bytes, i: int) -> int:
+    return int.from_bytes(b[i : i + 4], "little")
+
+
+class _Bad(Exception):
+    pass
+
+
+def _lz4_bound(b: bytes, limit: int) -> int:
+    """An upper bound of what LZ4 frames ``b`` decompress to (stops once past ``limit``)."""
+    i = total = 0
+    n = len(b)
+    while i < n:
+        if i + 4 > n:
+            raise _Bad(f"LZ4 frame header cut at byte {i}")
+        magic = _u32(b, i)
+        if 0x184D2A50 <= magic <= 0x184D2A5F:  # skippable frame
+            i += 8 + _u32(b, i + 4)
+            continue
+        if magic != 0x184D2204 or i + 7 > n:
+            raise _Bad(f"no LZ4 frame at byte {i} (magic 0x{magic:08X})")
+        flg, bd = b[i + 4], b[i + 5]
+        block_max = {4: 64 << 10, 5: 256 << 10, 6: 1 << 20, 7: 4 << 20}.get((bd >> 4) & 7)
+        if flg >> 6 != 1 or block_max is None:
+            raise _Bad(f"LZ4 frame at byte {i} has an invalid descriptor (FLG 0x{flg:02X}, BD 0x{bd:02X})")
+        i += 7 + (8 if flg & 0x08 else 0) + (4 if flg & 0x01 else 0)
+        check = 4 if flg & 0x10 else 0
+        while True:
+            if i + 4 > n:
+                raise _Bad(f"LZ4 block header cut at byte {i}")
+            size = _u32(b, i)
+            i += 4
+            if size == 0:
+                break
+            raw, size = size >> 31, size & 0x7FFFFFFF
+            if size > block_max or i + size + check > n:
+                raise _Bad(f"LZ4 block at byte {i - 4} declares {size:,} bytes (block maximum {block_max:,}, "
+                           f"{n - i:,} left)")
+            # an LZ4 sequence turns each byte of a match length into at most 255 output bytes
+            total += size if raw else min(block_max, 255 * size + 64)
+            i += size + check
+            if total > limit:
+                return total
+        i += 4 if flg & 0x04 else 0
+    return total
+
+
+def _zstd_bound(b: bytes, limit: int) -> int:
+    """An upper bound of what zstd frames ``b`` decompress to (stops once past ``limit``): raw and RLE
+    blocks state their size, a compressed block gives at most the block maximum (<= 128 KiB)."""
+    i = total = 0
+    n = len(b)
+    while i < n:
+        if i + 5 > n:
+            raise _Bad(f"zstd frame header cut at byte {i}")
+        magic = _u32(b, i)
+        if 0x184D2A50 <= magic <= 0x184D2A5F:  # skippable frame
+            i += 8 + _u32(b, i + 4)
+            continue
+        if magic != 0xFD2FB528:
+            raise _Bad(f"no zstd frame at byte {i} (magic 0x{magic:08X})")
+        fhd = b[i + 4]
+        i += 5
+        single, fcs_flag = (fhd >> 5) & 1, fhd >> 6
+        if fhd & 0x08:
+            raise _Bad(f"zstd frame header at byte {i - 5} sets its reserved bit")
+        window = 0
+        if not single:
+            if i >= n:
+                raise _Bad("zstd window descriptor cut")
+            exp, mantissa = b[i] >> 3, b[i] & 7
+            base = 1 << (10 + exp)
+            window = base + (base >> 3) * mantissa
+            i += 1
+        i += (0, 1, 2, 4)[fhd & 3]
+        fcs_size = (single, 2, 4, 8)[fcs_flag]
+        if i + fcs_size > n:
+            raise _Bad("zstd frame header cut")
+        fcs = int.from_bytes(b[i : i + fcs_size], "little") + (256 if fcs_size == 2 else 0)
+        i += fcs_size
+        block_max = min(fcs if single else window, 128 << 10)
+        while True:
+            if i + 3 > n:
+                raise _Bad(f"zstd block header cut at byte {i}")
+            head = int.from_bytes(b[i : i + 3], "little")
+            i += 3
+            kind, size = (head >> 1) & 3, head >> 3
+            body = 1 if kind == 1 else size
+            if kind == 3 or size > max(block_max, 1) or i + body > n:
+                raise _Bad(f"zstd block at byte {i - 3} (type {kind}) declares {size:,} bytes (block maximum "
+                           f"{block_max:,}, {n - i:,} left)")
+            total += block_max if kind == 2 else size
+            i += body
+            if total > limit:
+                return total
+            if head & 1:
+                break
+        i += 4 if fhd & 0x04 else 0
+    return total
+
+
+def _declared_events(data: bytes) -> int | None:
+    """The element count an uncompressed, size-prefixed EventPacket flatbuffer declares (None: unreadable)."""
+    try:
+        root = 4 + _u32(data, 4)
+        vtable = root - struct.unpack_from("<i", data, root)[0]
+        vsize = struct.unpack_from("<H", data, vtable)[0]
+        field = struct.unpack_from("<H", data, vtable + 4)[0] if vsize >= 6 else 0
+        if not field:
+            return None
+        vec = root + field + _u32(data, root + field)
+        return struct.unpack_from("<I", data, vec)[0]
+    except struct.error:
+        return None
+
+
+def _aedat4_packet_checks(path: Path, start: int, end: int, compression: int, event_streams: set[int]
+                          ) -> Iterator[int]:
+    """Check each packet, in file order, before the decoder reads it: what it decompresses to is bounded
+    (by its frame and block headers, without decompressing) by :data:`AEDAT4_MAX_PACKET_BYTES`, and an
+    uncompressed events packet may not declare more events than its bytes hold. Yields each packet's index
+    once checked."""
+    limit = AEDAT4_MAX_PACKET_BYTES
+    name = AEDAT4_COMPRESSIONS[compression]
+    with open(path, "rb") as f:
+        f.seek(start)
+        pos = start
+        k = 0
+        while pos < end:
+            head = f.read(8)
+            if len(head) < 8:
+                raise EventFormatError(f"{path}: AEDAT 4.0 packet {k} header at byte {pos} is cut (the file "
+                                       "shrank while being read?)")
+            stream_id, size = struct.unpack("<iI", head)
+            data = f.read(size) if pos + 8 + size <= end else b""
+            if len(data) != size:
+                raise EventFormatError(f"{path}: AEDAT 4.0 packet {k} at byte {pos} declares {size:,} bytes, "
+                                       f"{len(data):,} were read (the file shrank while being read?)")
+            try:
+                if compression == 0:
+                    bound = size
+                elif compression in (1, 2):
+                    bound = _lz4_bound(data, limit)
+                else:
+                    bound = _zstd_bound(data, limit)
+            except _Bad as e:
+                raise EventFormatError(
+                    f"{path}: AEDAT 4.0 packet {k} at byte {pos} (stream {stream_id}) is not valid {name} data: {e}"
+                ) from None
+            if bound > limit:
+                raise EventFormatError(
+                    f"{path}: AEDAT 4.0 packet {k} at byte {pos} (stream {stream_id}, {size:,} bytes of {name} "
+                    f"data) decompresses to more than {limit:,} bytes, the most one packet may hold (a "
+                    "decompression bomb or a corrupt packet): not handed to the decoder, which decompresses "
+                    "a whole packet into memory"
+                )
+            if compression == 0 and stream_id in event_streams:
+                declared = _declared_events(data)
+                if declared is not None and 16 * declared > size:
+                    raise EventFormatError(
+                        f"{path}: AEDAT 4.0 events packet {k} at byte {pos} declares {declared:,} events, but its "
+                        f"{size:,} bytes hold at most {size // 16:,} (16 bytes each): corrupt packet"
+                    )
+            yield k
             pos += 8 + size
             k += 1
 
@@ -306,8 +550,9 @@ def _aedat4_decoder(path: Path, *, packets: bool):
     of every packet, which must precede iterating the decoder)."""
     import aedat
 
+    layout = None
     if packets:
-        _aedat4_check_packets(path)
+        layout = _aedat4_check_packets(path)
     else:
         with open(path, "rb") as f:
             _aedat4_io_header(path, f)
@@ -320,12 +565,12 @@ def _aedat4_decoder(path: Path, *, packets: bool):
         raise EventFormatError(
             f"{path}: the aedat decoder cannot read this file at all ({type(e).__name__}: {e})"
         ) from e
-    return decoder, streams
+    return decoder, streams, layout
 
 
 def aedat4_header(path: Path) -> Header:
     """An AEDAT 4.0 file: its events stream with the lowest id (width/height give the sensor size)."""
-    _decoder, streams = _aedat4_decoder(path, packets=False)
+    _decoder, streams, _layout = _aedat4_decoder(path, packets=False)
     ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
     others = sorted({str(s.get("type")) for s in streams.values()} - {"events"})
     stated = None
@@ -364,7 +609,7 @@ def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     """Events of an AEDAT 4.0 recording's first events stream, a few packets (about ``chunk_events``
     events) at a time; frames, IMU samples and triggers are skipped. Decoder failures, including Rust
     panics, become :class:`EventFormatError`."""
-    decoder, streams = _aedat4_decoder(path, packets=True)
+    decoder, streams, (start, end, compression) = _aedat4_decoder(path, packets=True)
     ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
     stats.setdefault("packets", 0)
     if not ids:
@@ -374,7 +619,9 @@ def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     pending = done = 0
     k = -1
     it = iter(decoder)
+    checks = _aedat4_packet_checks(path, start, end, compression, set(ids))
     while True:
+        next(checks, None)  # the packet the decoder reads next, checked first
         try:
             packet = next(it, None)
         except PASS_THROUGH:
