@@ -2,7 +2,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo bench bench-results ablation bench-gpu reproduce-dvs-gesture reproduce-nepic lint clean
+.PHONY: install test test-slow demo bench bench-results ablation study bench-gpu reproduce-dvs-gesture reproduce-nepic lint docs clean
 
 install: $(STAMP)
 
@@ -54,6 +54,13 @@ ablation: install
 		--variant 'paper=--model.alpha=1 --model.grad_norm_every=10' -- --data.init_args.root=$(DVS128_ROOT) --data.init_args.class_from=filename '--data.init_args.classes=[walking,standing_up,clamp]'
 	$(PY) benchmarks/summarize.py
 
+# study: rerun one study of studies/manifest.yaml (NAME=...; `python studies/run.py --list` names them; DVS128
+# studies need DVS128_ROOT=PATH), then rewrite the results pages.
+study: install
+	@test -n "$(NAME)" || { echo "usage: make study NAME=<study> (python studies/run.py --list names them)"; exit 2; }
+	$(PY) studies/run.py "$(NAME)"
+	$(PY) benchmarks/summarize.py
+
 bench-gpu: install
 	bash benchmarks/gpu.sh
 
@@ -69,6 +76,10 @@ reproduce-nepic: install
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks
+
+# the documentation site (MkDocs), built into site/; `$(VENV)/bin/mkdocs serve` serves it while you edit
+docs: install
+	$(VENV)/bin/mkdocs build --strict --site-dir site
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info
