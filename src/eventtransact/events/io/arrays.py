@@ -4,7 +4,7 @@ Layouts: a structured array with fields x, y, t (us), p; tonic's DVSGesture samp
 of x, y, p, t in milliseconds; separate arrays x, y, t, p (``.npz`` keys, HDF5 datasets at the root or in
 an ``events`` group) or an HDF5 compound dataset ``events``. Every foreign column is checked (numeric,
 integral, in range) before it is cast into :data:`EVENT_DTYPE`. What a container declares is bounded
-before anything is read: no unallocated HDF5 datasets, no external storage, at most
+before anything is read: no unallocated HDF5 datasets, no external storage, no soft or external links, at most
 :func:`~eventtransact.events.io.common.max_events` events and at most ``MAX_EXPANSION`` times the file's
 size in bytes.
 """
@@ -23,6 +23,7 @@ import numpy as np
 from eventtransact.events.io.common import (
     INT16_MAX,
     INT64_MAX,
+    MAX_EVENTS_ENV,
     Header,
     SensorSize,
     check_declared,
@@ -134,6 +135,13 @@ def _layout(shape: tuple, dtype: np.dtype, path: Path) -> tuple[str, int]:
     """(layout name, event count) of an array's shape and dtype, or EventFormatError."""
     if dtype.hasobject:
         raise EventFormatError(f"{path}: the array holds Python objects (pickles), which are not loaded")
+    limit = max_events()
+    if any(d > limit for d in shape):
+        # e.g. (2**62, 0): no bytes, but 2**62 rows to walk through
+        raise EventFormatError(
+            f"{path}: the array's shape {shape} has a dimension of {max(shape):,}, more than the event limit "
+            f"{limit:,} (a corrupt or hostile header; set ${MAX_EVENTS_ENV} for a larger recording)"
+        )
     if dtype.names is not None:
         _check_structured(dtype, path)
         return _STRUCTURED, int(np.prod(shape, dtype=np.int64))
@@ -161,8 +169,11 @@ def _npy_header(f: BinaryIO, path: Path, what: str) -> tuple[tuple, bool, np.dty
 
 
 def _npy_rows(f: BinaryIO, shape: tuple, fortran: bool, dtype: np.dtype, chunk: int) -> Iterator[np.ndarray]:
-    """Successive row blocks of the array whose data starts at the position of ``f``."""
+    """Successive row blocks of the array whose data starts at the position of ``f`` (none when it holds no
+    elements, whatever its shape)."""
     count = int(np.prod(shape, dtype=np.int64))
+    if count == 0:
+        return
     if fortran and len(shape) > 1:  # columns are contiguous: read whole (already bounded by the caller)
         data = np.frombuffer(_read_exact(f, count * dtype.itemsize), dtype=dtype)
         arr = data.reshape(shape, order="F")
@@ -319,22 +330,48 @@ def iter_npz(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]
 # HDF5
 
 
+def _hdf5_member(group, name: str, path: Path):
+    """``group[name]`` when a hard link names it (None when there is no such link). Soft, external and
+    user-defined links are refused without being followed: an external link can name any file (a FIFO
+    hangs the open; another recording would be read in this one's place), a soft link any object."""
+    import h5py
+
+    key = name.encode()
+    where = f"{group.name.rstrip('/')}/{name}"
+    if not group.id.links.exists(key):  # H5Lexists: the link itself, not what it points to
+        return None
+    kind = group.id.links.get_info(key).type
+    if kind == h5py.h5l.TYPE_HARD:
+        return group[name]
+    if kind == h5py.h5l.TYPE_SOFT:
+        target = group.id.links.get_val(key).decode("utf-8", "replace")
+        raise EventFormatError(f"{path}: {where!r} is a soft link (to {target!r}), which is not followed: the "
+                               "events must be datasets of the file itself (hard links)")
+    if kind == h5py.h5l.TYPE_EXTERNAL:
+        filename, obj = (v.decode("utf-8", "replace") for v in group.id.links.get_val(key))
+        raise EventFormatError(f"{path}: {where!r} is an external link (to {obj!r} in {filename!r}), which is not "
+                               "followed: the events must be datasets of the file itself")
+    raise EventFormatError(f"{path}: {where!r} is a user-defined link (type {kind}), which is not followed")
+
+
 def _hdf5_datasets(h, path: Path):
     """(compound dataset or None, {x, y, t, p datasets} or None, the group holding them, layout)."""
     import h5py
 
-    node = h["events"] if "events" in h else h
+    node = _hdf5_member(h, "events", path)
+    node = h if node is None else node
     if isinstance(node, h5py.Dataset):
         if node.dtype.names is None:
             raise EventFormatError(f"{path}: dataset 'events' is not a compound (x, y, t, p) dataset")
         _check_structured(node.dtype, path)
         return node, None, h, "compound dataset 'events'"
-    missing = [k for k in ("x", "y", "t", "p") if not isinstance(node.get(k), h5py.Dataset)]
+    columns = {k: _hdf5_member(node, k, path) for k in ("x", "y", "t", "p")}
+    missing = [k for k, d in columns.items() if not isinstance(d, h5py.Dataset)]
     if missing:
         where = "group 'events'" if node is not h else "the root"
         raise EventFormatError(f"{path}: {where} lacks dataset(s) {missing}; has {sorted(node.keys())}")
     layout = "group 'events'" if node is not h else "root datasets x, y, t, p"
-    return None, {k: node[k] for k in ("x", "y", "t", "p")}, node, layout
+    return None, columns, node, layout
 
 
 def _check_dataset(d, path: Path) -> tuple[int, int]:
