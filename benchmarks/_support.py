@@ -14,6 +14,7 @@ import json
 import os
 import platform
 import re
+import shlex
 import statistics
 import subprocess
 import sys
@@ -126,10 +127,38 @@ def split_model_name(name: str) -> tuple[str, int | None]:
     return base, int(size) if sep else None
 
 
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _git(*args: str) -> str | None:
+    """``git ARGS`` in the repository (its stdout stripped), or ``None`` without git or outside a checkout."""
+    try:
+        proc = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() if proc.returncode == 0 else None
+
+
+def provenance(machine: dict | None = None) -> dict:
+    """What made a results file: the commit (and whether the tree had uncommitted changes), the exact command,
+    the machine and its load (the 1, 5 and 15 minute load averages) when the file was written."""
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).is_absolute() and Path(argv[0]).is_relative_to(REPO):
+        argv[0] = str(Path(argv[0]).relative_to(REPO))
+    return {"commit": _git("rev-parse", "HEAD"), "dirty": None if status is None else bool(status),
+            "command": " ".join(["python", *(shlex.quote(a) for a in argv)]),
+            "machine": machine or machine_info(), "load_average": list(os.getloadavg()),
+            "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+
 def write_json(path: str | Path, payload: dict) -> Path:
-    """Write ``payload`` as indented JSON, creating the folder."""
+    """Write ``payload`` as indented JSON, creating the folder. A payload without ``provenance`` gets this run's
+    (:func:`provenance`); one read back from a results file keeps the provenance it has."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if "provenance" not in payload:
+        payload = {**payload, "provenance": provenance(payload.get("machine"))}
     path.write_text(json.dumps(payload, indent=2) + "\n")
     return path
 

@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from _support import provenance, write_json
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -81,7 +83,7 @@ def train(args: argparse.Namespace) -> int:
               "clips_per_s": clips_per_s, "estimated_clips_per_s": estimate, "speed_vs_estimate": ratio,
               "as_estimated": None if ratio is None else bool(ratio >= args.tolerance), "tolerance": args.tolerance,
               **loss_falls(losses), "losses": losses[:: max(1, len(losses) // 50)]}
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_json(args.out, result)
     print(json.dumps({k: v for k, v in result.items() if k != "losses"}, indent=2))
     ok = result["loss_falls"] and result["as_estimated"] is not False
     if not result["loss_falls"]:
@@ -112,6 +114,7 @@ def summary(args: argparse.Namespace) -> int:
     # complete: every required step ran and exited 0 (an optional step, "optional-...", may be skipped or fail)
     payload["complete"] = bool(payload["steps"]) and all(
         s["status"] == "ok" or s["status"].startswith("optional-") for s in payload["steps"])
+    payload["provenance"] = provenance()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(payload, indent=2, default=str) + "\n")
     print(f"summary: {args.out}")

@@ -1,13 +1,16 @@
-"""Write the measured figures into the README from the results files (no figure is typed by hand).
+"""Write the results pages from the results files (no figure is typed by hand).
 
-Each block lies between ``<!-- NAME-RESULT -->`` and ``<!-- /NAME-RESULT -->`` in README.md and is
-rewritten from ``benchmarks/results/*.json``. Usage: ``python benchmarks/summarize.py``.
+``studies/manifest.yaml`` lists the studies and tools' results: for each, its question, command, data, results
+files, page and the block function of this module that renders its table. Every page of ``docs/results/`` is
+written here, whole; README.md's ``<!-- GLANCE-RESULT -->`` and ``<!-- DEMO-RESULT -->`` blocks (when their markers
+are there) are filled from the same entries. Usage: ``python benchmarks/summarize.py``.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import shutil
 import statistics
 from pathlib import Path
 
@@ -18,8 +21,28 @@ RESULTS = REPO / "benchmarks" / "results"
 SHARED_DVS128 = "../shared/data/dvs128_human_actions"
 
 
+#: The results files the blocks rendered so far have looked at (present or not), by name.
+READ: set[str] = set()
+
+
+def _path(name: str) -> Path:
+    """``benchmarks/results/<name>``, noted in :data:`READ`."""
+    READ.add(name)
+    return RESULTS / name
+
+
+#: The pictures the blocks rendered so far show (results file names): copied beside the results pages.
+IMAGES: set[str] = set()
+
+
+def _image(name: str, alt: str) -> str:
+    """A picture of ``benchmarks/results/`` in a results page (summarize copies it beside the pages)."""
+    IMAGES.add(name)
+    return f"![{alt}]({name})"
+
+
 def _load(name: str) -> dict | None:
-    path = RESULTS / name
+    path = _path(name)
     return json.loads(path.read_text()) if path.is_file() else None
 
 
@@ -44,7 +67,7 @@ def demo() -> str | None:
     d = _load("demo.json")
     if not d:
         return None
-    cm_path = RESULTS / "demo_confusion_matrix.csv"
+    cm_path = _path("demo_confusion_matrix.csv")
     per_class = ""
     if cm_path.is_file():
         names, counts = read_confusion(cm_path)
@@ -61,7 +84,7 @@ def demo() -> str | None:
 def ablation(name: str, runs: bool = False) -> str | None:
     """The tables of a ``benchmarks/ablation.py`` results file (the per-run rows too with ``runs``)."""
     d = _load(f"{name}.json")
-    md = RESULTS / f"{name}.md"
+    md = _path(f"{name}.md")
     if not d or "summary" not in d or not md.is_file():
         return None
     table = md.read_text().split("\n\n", 2)[-1]
@@ -216,15 +239,15 @@ def bench() -> str | None:
         lines += ["", "Steps are full training steps (both views, `L_C + L_EC`, backward, optimiser) at the "
                   "config's batch size; the ViT-Ti VTN cuts each frame into a grid of 8x8 patches (the token count and cost of ViT-Ti/16 at 128x128)."]
         parts.append("\n".join(lines))
-    lat_md = RESULTS / "latency-cpu.md"
+    lat_md = _path("latency-cpu.md")
     if lat_md.is_file():
         settings = (_load("latency-cpu.json") or {}).get("settings", {})
         flag = " --compile" if "compile" in settings.get("backends", []) else ""
         parts.append(f"Latency, the paper's protocol (`python benchmarks/latency.py --device cpu{flag}`; random weights):\n\n"
                      + lat_md.read_text().strip())
-    png = RESULTS / "accuracy_latency-cpu.png"
-    if png.is_file() and not (RESULTS / "accuracy_latency.json").is_file():
-        parts.append("![accuracy vs latency](benchmarks/results/accuracy_latency-cpu.png)\n\nAccuracies in this "
+    png = _path("accuracy_latency-cpu.png")
+    if png.is_file() and not (_path("accuracy_latency.json")).is_file():
+        parts.append(_image("accuracy_latency-cpu.png", "accuracy vs latency") + "\n\nAccuracies in this "
                      "plot are the paper's reported figures unless marked measured; latencies are this machine's.")
     return "\n\n".join(parts) if parts else None
 
@@ -654,17 +677,17 @@ def nmnist_curve() -> str | None:
 
 def markdown_file(name: str) -> str | None:
     """A results file's Markdown as it is (a script that writes its own table)."""
-    md = RESULTS / f"{name}.md"
+    md = _path(f"{name}.md")
     return md.read_text().strip().replace(SHARED_DVS128, "DVS128_ROOT") if md.is_file() else None
 
 
 def accuracy_latency() -> str | None:
-    md = RESULTS / "accuracy_latency.md"
+    md = _path("accuracy_latency.md")
     if not md.is_file():
         return None
-    png = RESULTS / "accuracy_latency_measured-cpu.png"
+    png = _path("accuracy_latency_measured-cpu.png")
     return md.read_text().split("\n", 2)[-1].strip() + (
-        "\n\n![accuracy vs latency, measured](benchmarks/results/accuracy_latency_measured-cpu.png)" if png.is_file() else "")
+        "\n\n" + _image(png.name, "accuracy vs latency, measured") if png.is_file() else "")
 
 
 #: The accuracy rows of the overview: (label, protocol, results file, variant, goal as a fraction or None, fit
@@ -706,9 +729,10 @@ def _runs(d: dict, variant: str) -> dict[tuple, float]:
     return {(r["seed"], r.get("fold")): r["test_acc"] for r in d["rows"] if r["variant"] == variant}
 
 
-def at_a_glance() -> str | None:
+def at_a_glance(only: list[str] | None = None) -> str | None:
     """One table of where the recipes stand against the goals set for them, and one of what Eq. 2 does, each
-    figure from its results file (the blocks below give the details)."""
+    figure from its results file (the blocks below give the details). ``only``: the rows of those results names
+    of :data:`GLANCE_ROWS` (the demo's and the baseline's rows stay)."""
     lines = ["| model | tested on | runs | accuracy % (mean ± sd over seeds) | goal | fit s per model (mean, slowest) | "
              "goal met | results |", "|---|---|---|---|---|---|---|---|"]
     demo_d = _load("demo.json")
@@ -717,6 +741,8 @@ def at_a_glance() -> str | None:
                      f"{demo_d['test_recordings']} unseen recordings | 1 (`make demo`) | {100 * demo_d['test_acc']:.1f} "
                      f"| - | {demo_d['fit_seconds']:.0f} | - | `demo.json` |")
     for label, protocol, name, variant, goal, budget in GLANCE_ROWS:
+        if only is not None and name not in only:
+            continue
         if "+" in name:  # seeds of one configuration in several results files: those present, pooled
             parts = {n: [r for r in (_load(f"{n}.json") or {}).get("rows", []) if r["variant"] == variant]
                      for n in name.split("+")}
@@ -778,98 +804,131 @@ def at_a_glance() -> str | None:
     return text
 
 
-def main() -> None:
-    readme = REPO / "README.md"
-    text = readme.read_text()
-    blocks = (("DEMO", demo), ("GLANCE", at_a_glance), ("NMNIST", lambda: ablation("nmnist_ablation")), ("NMNIST-BASELINE", nmnist_baseline),
-              ("NMNIST-GAP", nmnist_gap), ("NMNIST-FINAL", nmnist_final), ("NMNIST-FINAL-M", lambda: nmnist_held_variant("nmnist_final_m")),
-              ("NMNIST-FINAL-TTA", lambda: nmnist_rerun("nmnist_final_tta")), ("NMNIST-DEV", lambda: ablation("nmnist_dev")),
-              ("NMNIST-COORDS", lambda: nmnist_dev_variant("nmnist_dev_coords", "coords")),
-              ("NMNIST-FN", lambda: nmnist_dev_variant("nmnist_dev_fn", "frame_norm")),
-              ("NMNIST-ALL", lambda: nmnist_dev_variant("nmnist_dev_all", "all_train")),
-              ("NMNIST-LEC", lambda: ablation("nmnist_lec_dev")),
-              ("NMNIST-LEC5", nmnist_lec5), ("SYNTHETIC-LEC", lambda: lec_study("synthetic_lec")),
-              ("DVS128-LEC", lambda: dvs128_variant("dvs128_lec", "paper")),
-              ("NMNIST-CUTMIX", lambda: nmnist_dev_variant("nmnist_dev_cutmix", "cutmix")),
-              ("NMNIST-E100", lambda: nmnist_dev_variant("nmnist_dev_epochs100", "epochs100")),
-              ("NMNIST-F8", lambda: nmnist_dev_variant("nmnist_dev_frames8", "frames8")),
-              ("NMNIST-R3D-DEV", lambda: nmnist_dev_variant("nmnist_dev_r3d", "r3d")),
-              ("NMNIST-R3D-HELD", lambda: nmnist_held_variant("nmnist_held_r3d")),
-              ("NMNIST-R3D-ALONE", lambda: fit_alone("nmnist_held_r3d_alone", "nmnist_r3d", "nmnist_held_r3d", "r3d")),
-              ("NMNIST-R3D-FUSED", lambda: fit_alone("nmnist_held_r3d_fused", "nmnist_r3d", "nmnist_held_r3d_alone",
-                                                     "nmnist_r3d")),
-              ("NMNIST-R3D-HELD5", lambda: held_more_seeds("nmnist_held_r3d_fused_s34", "nmnist_r3d",
-                                                           first="nmnist_held_r3d_fused")),
-              ("NMNIST-R3D-DEV5", lambda: nmnist_dev_more_seeds("nmnist_dev_r3d_fused", "nmnist_r3d", first="nmnist_dev_r3d",
-                                                                first_variant="r3d",
-                                                                recipe_also=("nmnist_dev_resnet_s34",))),
-              ("NMNIST-EVENTDROP", lambda: nmnist_dev_variant("nmnist_dev_eventdrop", "eventdrop")),
-              ("NMNIST-POOL4", lambda: nmnist_dev_variant("nmnist_dev_pool4", "pool4")),
-              ("NMNIST-RHO", lambda: nmnist_dev_variant("nmnist_dev_rho", "rho_aug", "bs16", base="nmnist_dev_tta")),
-              ("NMNIST-TTA", lambda: ablation("nmnist_dev_tta")),
-              ("NMNIST-TBINS", lambda: nmnist_dev_variant("nmnist_dev_tbins", "tbins4", base="nmnist_dev_tta")),
-              ("NMNIST-RESNET", lambda: nmnist_dev_variant("nmnist_dev_resnet", "bf16", "resnet_bf16",
-                                                           base="nmnist_dev_tta")),
-              ("NMNIST-RESNET5", lambda: nmnist_dev_more_seeds("nmnist_dev_resnet_s34", "resnet_bf16",
-                                                               first="nmnist_dev_resnet")),
-              ("NMNIST-TSM", lambda: nmnist_dev_variant("nmnist_dev_tsm", "tsm", base="nmnist_dev_tta")),
-              ("NMNIST-TSM5", lambda: nmnist_dev_more_seeds("nmnist_dev_tsm_s34", "tsm", first="nmnist_dev_tsm",
-                                                            recipe_also=("nmnist_dev_resnet_s34",))),
-              ("NMNIST-IMG48", lambda: nmnist_dev_variant("nmnist_dev_img48", "img48", base="nmnist_dev_tta")),
-              ("NMNIST-DISTILL", lambda: _joined(nmnist_dev_variant("nmnist_dev_distill", "distill", base="nmnist_dev_tta"),
-                                                 nmnist_dev_variant("nmnist_dev_distill_mix", "distill_mix",
-                                                                    base="nmnist_dev_tta"))),
-              ("NMNIST-DISTILL5", lambda: nmnist_dev_more_seeds_of(
-                  "nmnist_dev_distill_s34", {"distill": "nmnist_dev_distill", "distill_mix": "nmnist_dev_distill_mix"},
-                  recipe_also=("nmnist_dev_resnet_s34",))),
-              ("NMNIST-LONG-ALL", lambda: nmnist_dev_variant("nmnist_dev_long_all", "long_all", base="nmnist_dev_tta",
-                                                             recipe_also=("nmnist_dev_resnet_s34",))),
-              ("NMNIST-LONG-ALL-HELD", lambda: nmnist_held_variant("nmnist_held_long_all")),
-              ("NMNIST-LONG-ALL-ALONE", lambda: fit_alone("nmnist_held_long_all_alone", "long_all", "nmnist_held_long_all",
-                                                          "long_all")),
-              ("ACCURACY-LATENCY", accuracy_latency), ("NMNIST-3D", nmnist_3d),
-              ("VIT-MEMORISE", vit_memorise), ("ORDER", lambda: markdown_file("order_sensitivity")),
-              ("DVS128", lambda: ablation("dvs128_loro")),
-              ("DVS128-DENSITY", lambda: dvs128_variant("dvs128_loro_density", "density")),
-              ("DVS128-BINARY", lambda: dvs128_variant("dvs128_loro_binary", "binary")),
-              ("DVS128-FN", lambda: dvs128_variant("dvs128_loro_fn", "frame_norm")),
-              ("DVS128-POOL4", lambda: dvs128_variant("dvs128_loro_pool4", "pool4")),
-              ("DVS128-TBINS", lambda: dvs128_variant("dvs128_loro_tbins", "tbins4")),
-              ("DVS128-WALKING", lambda: ablation("dvs128_walking", runs=True)),
-              ("DVS128-R3D", lambda: dvs128_variant("dvs128_loro_r3d", "r3d_32")),
-              ("DVS128-TSM", lambda: dvs128_variant("dvs128_loro_tsm", "tsm")),
-              ("DVS128-INIT", lambda: dvs128_variant("dvs128_loro_init", "synthetic_init")),
-              ("DVS128-WALKING-INIT", lambda: dvs128_variant("dvs128_walking_r3d_init", "r3d_32_init",
-                                                             against="dvs128_loro_r3d", base_label="r3d_32")),
-              ("DVS128-WALKING-SIM", lambda: _joined(dvs128_variant("dvs128_walking_sim", "sim_walking"),
-                                                     dvs128_variant("dvs128_walking_sim_close", "sim_walking_close"))),
-              ("DVS128-WALKING-R3D-SIM", lambda: dvs128_variant("dvs128_walking_r3d_sim", "r3d_32_sim",
-                                                                against="dvs128_loro_r3d", base_label="r3d_32")),
-              ("DVS128-R3D-SIM", lambda: dvs128_variant("dvs128_loro_r3d_sim", "r3d_32_sim",
-                                                        against="dvs128_loro_r3d", base_label="r3d_32")),
-              ("DVS128-R3D-SIMRATE", lambda: dvs128_variant("dvs128_r3d_simrate_screen", "r3d_32_simrate",
-                                                            against="dvs128_loro_r3d_sim", base_label="r3d_32_sim")),
-              ("DVS128-R3D-CAP", lambda: dvs128_variant("dvs128_r3d_cap_screen", "r3d_32_simrate_cap300",
-                                                        against="dvs128_r3d_simrate_screen",
-                                                        base_label="r3d_32_simrate")),
-              ("DVS128-R3D-CAP-ALL", lambda: dvs128_variant("dvs128_loro_r3d_cap", "r3d_32_simrate_cap300",
-                                                            against="dvs128_loro_r3d_sim", base_label="r3d_32_sim")),
-              ("DVS128-R3D-DENOISE", lambda: dvs128_variant("dvs128_r3d_denoise_screen", "r3d_32_simrate_cap300_denoise",
-                                                            against="dvs128_r3d_cap_screen",
-                                                            base_label="r3d_32_simrate_cap300")),
-              ("DVS128-PROBE", lambda: markdown_file("dvs128_probe_f7")),
-              ("NMNIST-CURVE", nmnist_curve), ("BINNING", binning), ("STREAMING", streaming),
-              ("OPTIMIZER", lambda: markdown_file("optimizer_step-cpu")),
-              ("BENCH", bench))
-    for name, make in blocks:
-        block = make()
-        if block is None:
+def protocols() -> str | None:
+    """The paper's protocols (``benchmarks/reproduce.py``), each with the figure the paper reports and what of it
+    is measured here (``reproduce-<protocol>.json``, written by ``make reproduce-<protocol>``)."""
+    from reproduce import PROTOCOLS
+
+    lines = ["| protocol | config | top-1 % reported by the paper | measured here | results |", "|---|---|---|---|---|"]
+    for protocol, rows in PROTOCOLS.items():
+        d = _load(f"reproduce-{protocol}.json") or {}
+        measured = {r["protocol"]: r for r in d.get("rows", [])}
+        for name, config, reported in rows:
+            r = measured.get(name)
+            got = (f"{r['measured_top1']:.2f} (balanced {r['measured_macro']:.2f})" if r
+                   else f"failed: {d['failed'][name].splitlines()[0][:80]}" if name in d.get("failed", {})
+                   else "not measured (the data set is not on this machine)")
+            where = f"`reproduce-{protocol}.json`" if r else f"`make reproduce-{protocol} ROOT=PATH`"
+            lines.append(f"| {name} | `{config}` | {reported:.2f} (reported) | {got} | {where} |")
+    return "\n".join(lines)
+
+
+MANIFEST = REPO / "studies" / "manifest.yaml"
+PAGES = REPO / "docs" / "results"
+HEADER = ("<!-- Generated by `python benchmarks/summarize.py` from studies/manifest.yaml and benchmarks/results/: "
+          "do not edit by hand. -->")
+#: The README's blocks that summarize fills (the rest of the results live in the results pages).
+README_MARKERS = ("GLANCE", "DEMO")
+
+
+def read_manifest(path: Path = MANIFEST) -> dict:
+    """``studies/manifest.yaml``: the results pages and one entry per study (see the file's head)."""
+    import yaml
+
+    manifest = yaml.safe_load(path.read_text())
+    for entry in manifest["studies"]:
+        missing = {"name", "title", "page", "question", "command", "data", "results", "render", "answer"} - set(entry)
+        if missing:
+            raise SystemExit(f"{path}: study {entry.get('name')!r} lacks {', '.join(sorted(missing))}")
+        if entry["page"] not in manifest["pages"]:
+            raise SystemExit(f"{path}: study {entry['name']!r}: no page {entry['page']!r} in pages")
+    return manifest
+
+
+def render(spec: dict | list) -> str | None:
+    """The block a manifest entry's ``render`` names: ``{function, args, kwargs}`` of this module, or a list of
+    them joined."""
+    if isinstance(spec, list):
+        return _joined(*(render(s) for s in spec))
+    return globals()[spec["function"]](*spec.get("args", []), **spec.get("kwargs", {}))
+
+
+def commits(files: list[str]) -> str:
+    """Which commit made the JSON results files ``files``: what each file records (``provenance``)."""
+    seen: dict[str, str] = {}
+    for name in files:
+        if not name.endswith(".json"):
             continue
-        pattern = re.compile(rf"<!-- {name}-RESULT -->.*?(<!-- /{name}-RESULT -->|$)", re.S) \
-            if f"<!-- /{name}-RESULT -->" in text else re.compile(rf"<!-- {name}-RESULT -->")
-        text = pattern.sub(lambda _m, b=block, n=name: f"<!-- {n}-RESULT -->\n{b}\n<!-- /{n}-RESULT -->", text, count=1)
-    readme.write_text(text)
-    print(f"updated {readme}")
+        p = (_load(name) or {}).get("provenance") or {}
+        if p.get("commit"):
+            seen.setdefault(p["commit"][:7], "written by the run" + (", uncommitted changes" if p.get("dirty") else ""))
+        elif p.get("committed_in"):
+            seen.setdefault(p["committed_in"][:7], "the commit that added the file; recorded after the fact")
+    return "; ".join(f"`{c}` ({how})" for c, how in seen.items()) or "not recorded"
+
+
+def _demote(block: str) -> str:
+    """A block's own headings below the page's study headings."""
+    return re.sub(r"^#{1,3} ", "#### ", block, flags=re.M)
+
+
+def page(key: str, info: dict, studies: list[dict]) -> str:
+    """One results page: its title, then per study the question, the command, the table and the answer."""
+    parts = [HEADER, f"# {info['title']}", "",
+             "*Written by `python benchmarks/summarize.py` from the results files; do not edit this page by hand.*"]
+    if info.get("intro"):
+        parts += ["", info["intro"].strip()]
+    for s in studies:
+        block = render(s["render"])
+        commands = s["command"] if isinstance(s["command"], list) else [s["command"]]
+        parts += ["", f"## {s['title'].strip()}", "", f"**Question.** {s['question'].strip()}", "",
+                  f"**Command** (data: {s['data'].strip()}):", "", "```bash", *commands, "```", "",
+                  ("**Results** (in `benchmarks/results/`): " + ", ".join(f"`{f}`" for f in s["results"])
+                   + f"; commit {commits(s['results'])}." if s["results"] else "**Results:** none yet."),
+                  "", _demote(block) if block else "*No results file yet: run the command.*", "",
+                  f"**Answer.** {s['answer'].strip()}"]
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def fill_readme(text: str, name: str, block: str) -> str:
+    """``text`` with the block between ``<!-- NAME-RESULT -->`` and ``<!-- /NAME-RESULT -->`` replaced (unchanged
+    without both markers)."""
+    start, end = f"<!-- {name}-RESULT -->", f"<!-- /{name}-RESULT -->"
+    if start not in text or end not in text:
+        return text
+    pattern = re.compile(rf"{re.escape(start)}.*?{re.escape(end)}", re.S)
+    return pattern.sub(lambda _m: f"{start}\n{block}\n{end}", text, count=1)
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--pages-only", action="store_true", help="write docs/results/ and leave README.md as it is")
+    args = parser.parse_args(argv)
+    manifest = read_manifest()
+    PAGES.mkdir(parents=True, exist_ok=True)
+    IMAGES.clear()
+    for key, info in manifest["pages"].items():
+        studies = [s for s in manifest["studies"] if s["page"] == key]
+        out = PAGES / f"{key}.md"
+        out.write_text(page(key, info, studies))
+        print(f"wrote {out.relative_to(REPO)} ({len(studies)} studies)")
+    for name in sorted(IMAGES):
+        if (RESULTS / name).is_file():
+            shutil.copyfile(RESULTS / name, PAGES / name)
+    readme = REPO / "README.md"
+    if readme.is_file() and not args.pages_only:
+        text = old = readme.read_text()
+        for s in manifest["studies"]:
+            marker = s.get("readme")
+            if marker and marker["marker"] in README_MARKERS:
+                block = render({**s["render"], "kwargs": {**s["render"].get("kwargs", {}), **marker.get("kwargs", {})}})
+                if block:
+                    text = fill_readme(text, marker["marker"], block)
+        if text != old:
+            readme.write_text(text)
+            print(f"updated {readme.relative_to(REPO)}")
 
 
 if __name__ == "__main__":
