@@ -12,7 +12,7 @@ import fnmatch
 import pathlib
 import pickle
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -93,24 +93,205 @@ def _entry(mapping: dict, key: str, where: str, path: Path) -> Any:
     return mapping[key]
 
 
-def check_finite(state: dict[str, torch.Tensor], path: str | Path) -> None:
-    """Raise :class:`CheckpointError` naming the first tensor of ``state`` holding NaN or Inf."""
+#: Elements checked at a time for NaN/Inf (the check never allocates more than this many flags at once).
+CHECK_CHUNK = 1 << 22
+
+
+def _stored_values(value: torch.Tensor) -> torch.Tensor:
+    """The values a tensor shows, as a 1-D tensor no larger than its storage: an expanded or overlapping view
+    (stride 0: 4e9 elements over one stored value) is checked through the storage it reads, never copied."""
+    if value.is_contiguous():
+        return value.reshape(-1)
+    stored = value.untyped_storage().nbytes() // value.element_size()
+    if value.numel() <= stored:
+        return value.reshape(-1)  # a copy no larger than the storage, which the file held
+    return torch.empty(0, dtype=value.dtype, device=value.device).set_(value.untyped_storage(), 0, (stored,))
+
+
+def tensor_problem(value: torch.Tensor) -> str | None:
+    """Why ``value`` cannot be a weight (None: it can): a meta or sparse tensor, or NaN/Inf in a floating or
+    complex tensor (counted in chunks of :data:`CHECK_CHUNK`)."""
+    if value.is_meta:
+        return "is a meta tensor (it holds no values)"
+    if value.layout != torch.strided or value.is_quantized:
+        return f"has layout {value.layout}{' (quantized)' if value.is_quantized else ''}; a checkpoint of this " \
+               "project holds dense tensors"
+    if not (value.is_floating_point() or value.is_complex()) or value.numel() == 0:
+        return None
+    bad = 0
+    for chunk in _stored_values(value).split(CHECK_CHUNK):
+        if chunk.is_complex():
+            chunk = torch.view_as_real(chunk)
+        bad += int((~torch.isfinite(chunk)).sum())
+    return f"holds {bad} non-finite value(s) (NaN/Inf)" if bad else None
+
+
+def check_finite(state: dict[str, Any], path: str | Path) -> None:
+    """Raise :class:`CheckpointError` naming the first tensor of ``state`` holding NaN or Inf (floating and
+    complex tensors; an expanded view is checked through its storage) or that is a meta or sparse tensor."""
     for name, value in state.items():
-        if torch.is_tensor(value) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
-            bad = int((~torch.isfinite(value)).sum())
-            raise CheckpointError(f"{path}: tensor {name!r} holds {bad} non-finite value(s) (NaN/Inf); refusing it")
+        if torch.is_tensor(value):
+            problem = tensor_problem(value)
+            if problem:
+                raise CheckpointError(f"{path}: tensor {name!r} {problem}; refusing it")
+
+
+def _tensors(obj: Any, prefix: str, depth: int = 0) -> Iterator[tuple[str, torch.Tensor]]:
+    """(dotted name, tensor) of every tensor in nested dicts, lists and tuples (an optimizer's state)."""
+    if torch.is_tensor(obj):
+        yield prefix, obj
+    elif depth < 16 and isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _tensors(v, f"{prefix}.{k}" if prefix else str(k), depth + 1)
+    elif depth < 16 and isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            yield from _tensors(v, f"{prefix}[{i}]", depth + 1)
+
+
+def verify_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:
+    """The checkpoint at ``path`` read with the safe loader (:func:`read_checkpoint`), refused (a
+    :class:`CheckpointError` naming the file and the tensor) when its ``state_dict`` or optimizer state holds
+    NaN/Inf or a meta or sparse tensor: what every command that resumes, tests or predicts from a checkpoint
+    loads through (:class:`eventtransact.commands.trust.SafeCheckpointIO`)."""
+    ckpt = read_checkpoint(path, map_location)
+    for key in ("state_dict", "optimizer_states"):
+        if key in ckpt:
+            check_finite(dict(_tensors(ckpt[key], key)), path)
+    return ckpt
+
+
+#: Bounds on the clip a checkpoint (or a config) may ask for, so a stated fact cannot make ``predict`` or ``stream``
+#: allocate without bound: frames per clip, pixels per side, and values per clip (frames x channels x pixels).
+MAX_N_FRAMES = 1024
+MAX_IMG_SIZE = 2048
+MAX_CLIP_VALUES = 1 << 28  # 1 GiB of float32
+#: Classes a checkpoint may name.
+MAX_CLASSES = 100_000
+#: ``backbone_kwargs`` keys that would make timm read a file or fetch weights while a trained model is rebuilt.
+FETCHING_KWARGS = ("pretrained", "pretrained_cfg", "pretrained_cfg_overlay", "checkpoint_path", "cache_dir")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def check_clip_size(n_frames: Any, channels: Any, img_size: Any, where: str) -> None:
+    """Raise ``ValueError`` (naming ``where``) unless a clip of ``n_frames`` frames of ``channels`` x
+    ``img_size`` x ``img_size`` values is within :data:`MAX_N_FRAMES`, :data:`MAX_IMG_SIZE`, :data:`MAX_CLIP_VALUES`."""
+    for name, value, high in (("n_frames", n_frames, MAX_N_FRAMES), ("img_size", img_size, MAX_IMG_SIZE),
+                              ("channels", channels, 64)):
+        if not _is_int(value) or not 1 <= value <= high:
+            raise ValueError(f"{where}: {name} must be an integer from 1 to {high}, got {value!r}")
+    values = n_frames * channels * img_size * img_size
+    if values > MAX_CLIP_VALUES:
+        raise ValueError(f"{where}: a clip of {n_frames} frames x {channels} channels x {img_size}x{img_size} pixels "
+                         f"holds {values:,} values, more than the limit {MAX_CLIP_VALUES:,} (1 GiB of float32)")
 
 
 def _frames(value: Any, path: Path) -> FrameSpec:
-    if isinstance(value, FrameSpec):
-        return value
-    if isinstance(value, dict):
-        try:
-            return FrameSpec(**value)
-        except (TypeError, ValueError) as err:
-            raise CheckpointError(f"{path}: bad datamodule_hyper_parameters['frames'] {value!r}: {err}") from None
-    raise CheckpointError(f"{path}: datamodule_hyper_parameters['frames'] is a {type(value).__name__}, "
-                          "expected a FrameSpec or its fields")
+    where = f"{path}: datamodule_hyper_parameters['frames']"
+    if isinstance(value, FrameSpec):  # unpickled without __post_init__: checked again below
+        value = asdict(value)
+    if not isinstance(value, dict):
+        raise CheckpointError(f"{where} is a {type(value).__name__}, expected a FrameSpec or its fields")
+    try:
+        frames = FrameSpec(**value)
+        check_clip_size(frames.n_frames, frames.channels, frames.img_size, where)
+        for name in ("spacing_us", "rho_us", "clip_max"):
+            v = getattr(frames, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v < float("inf"):
+                raise ValueError(f"{where}: {name} must be a finite number, got {v!r}")
+    except CheckpointError:
+        raise
+    except (TypeError, ValueError) as err:
+        message = str(err) if str(err).startswith(where) else f"{where} {_short(value)}: {err}"
+        raise CheckpointError(message) from None
+    return frames
+
+
+def _short(value: Any, n: int = 200) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[:n] + "..."
+
+
+def check_sensor_size(value: Any, where: str) -> tuple[int, int]:
+    """A checkpoint's ``sensor_size``: two integers >= 1 within the recordings' limit
+    (:func:`eventtransact.events.io.max_sensor_size`), else :class:`CheckpointError` naming ``where``."""
+    from eventtransact.events.io import max_sensor_size
+
+    limit = max_sensor_size()
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(_is_int(v) for v in value):
+        raise CheckpointError(f"{where} is {_short(value)}, expected [width, height] (two integers)")
+    w, h = int(value[0]), int(value[1])
+    if not (1 <= w <= limit[0] and 1 <= h <= limit[1]):
+        raise CheckpointError(f"{where} is {w}x{h}, outside 1x1 to {limit[0]}x{limit[1]}, the limit of recordings "
+                              "($EVENTTRANSACT_MAX_SENSOR_SIZE=WxH raises it)")
+    return w, h
+
+
+def _model_config(ckpt: dict, path: Path) -> tuple[type, dict[str, Any]]:
+    """The model class and its constructor arguments, checked so that rebuilding reads no file, contacts no
+    network and makes no clip beyond :func:`check_clip_size`."""
+    if "vtn_config" in ckpt:
+        key, build = "vtn_config", VTN
+    elif "model_config" in ckpt:
+        key, build = "model_config", None
+    else:
+        raise CheckpointError(f"{path}: not an EventTransAct checkpoint (it has no vtn_config or model_config entry)")
+    where = f"{path}: checkpoint[{key!r}]"
+    raw = ckpt[key]
+    if not isinstance(raw, dict) or not all(isinstance(k, str) for k in raw):
+        raise CheckpointError(f"{where} is a {type(raw).__name__}, expected a mapping of constructor arguments")
+    config = dict(raw)
+    if build is None:
+        name = config.pop("class", None)
+        if not isinstance(name, str) or name not in MODEL_CLASSES:
+            raise CheckpointError(f"{where} names the model class {_short(name)}; expected one of {sorted(MODEL_CLASSES)}")
+        build = MODEL_CLASSES[name]
+    else:
+        backbone = config.get("backbone")
+        if not isinstance(backbone, str) or not re.fullmatch(r"[A-Za-z0-9_.\-]{1,100}", backbone):
+            raise CheckpointError(f"{where}['backbone'] is {_short(backbone)}: a trained model is rebuilt from a timm "
+                                  "architecture name (e.g. vit_base_patch16_224), never from a hub or folder reference")
+        kwargs = config.get("backbone_kwargs")
+        if kwargs is not None and not isinstance(kwargs, dict):
+            raise CheckpointError(f"{where}['backbone_kwargs'] is a {type(kwargs).__name__}, expected a mapping")
+        fetching = sorted(k for k in (kwargs or {}) if k in FETCHING_KWARGS)
+        if fetching:
+            raise CheckpointError(f"{where}['backbone_kwargs'] sets {fetching}, which would read or fetch weights; "
+                                  "a trained model's weights come from its state_dict")
+        config["pretrained_path"] = None  # the weights come from the checkpoint
+        config["pretrained"] = False  # nothing is fetched from a model hub either
+    try:
+        check_clip_size(config.get("num_frames", 16), config.get("in_chans", 2), config.get("img_size", 224), where)
+    except ValueError as err:
+        raise CheckpointError(str(err)) from None
+    n = config.get("num_classes", 11)
+    if not _is_int(n) or not 1 <= n <= MAX_CLASSES:
+        raise CheckpointError(f"{where}: num_classes must be an integer from 1 to {MAX_CLASSES}, got {_short(n)}")
+    return build, config
+
+
+def _check_state(own: dict[str, torch.Tensor], state: dict[str, Any], path: Path, name: str) -> None:
+    """The file's ``model.*`` tensors against the model's: the same keys and shapes, real values (no meta tensor,
+    no expanded view), else :class:`CheckpointError` naming the first few that differ."""
+    missing = [k for k in own if k not in state]
+    extra = [k for k in state if k not in own]
+    not_tensor = [k for k in state if k in own and not torch.is_tensor(state[k])]
+    shapes = [f"{k}: file {tuple(state[k].shape)} vs model {tuple(v.shape)}" for k, v in own.items()
+              if k in state and torch.is_tensor(state[k]) and state[k].shape != v.shape]
+    for what, keys in (("missing from the file", missing), ("not in the model", extra),
+                       ("not tensors", not_tensor), ("of another shape", shapes)):
+        if keys:
+            more = f", ... ({len(keys)})" if len(keys) > 3 else ""
+            raise CheckpointError(f"{path}: the state_dict does not fit the {name} its config builds: tensor(s) "
+                                  f"{what}: {', '.join(keys[:3])}{more}")
+    for k, v in state.items():
+        if not v.is_meta and v.layout == torch.strided and v.numel() > 1:
+            stored = v.untyped_storage().nbytes() // v.element_size()
+            if v.numel() > stored:
+                raise CheckpointError(f"{path}: tensor 'model.{k}' shows {v.numel():,} values of {stored:,} stored "
+                                      "(an expanded view); a trained weight stores each of its values")
 
 
 def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> TrainedModel:
@@ -118,58 +299,59 @@ def load_trained(path: str | Path, map_location: str | torch.device = "cpu") -> 
 
     Every fact comes from the checkpoint, none is defaulted: ``vtn_config``, ``state_dict``, the data
     module's ``frames`` (``datamodule_hyper_parameters``) and its ``classes`` and ``sensor_size`` (the
-    entry named after its class, ``datamodule_hparams_name`` aside). A missing entry or a non-finite
-    weight raises :class:`CheckpointError` naming it.
+    entry named after its class, ``datamodule_hparams_name`` aside). A missing entry, a fact out of bounds
+    (:func:`check_clip_size`, :func:`check_sensor_size`), a weight of another shape or holding NaN/Inf raises
+    :class:`CheckpointError` naming it. Rebuilding reads no other file and contacts no network: ``pretrained``
+    and ``pretrained_path`` are switched off and a hub or folder backbone is refused.
     """
     path = Path(path)
     ckpt = read_checkpoint(path, map_location)
-    if "vtn_config" in ckpt:
-        config = dict(ckpt["vtn_config"])
-        config["pretrained_path"] = None  # the weights come from the checkpoint
-        config["pretrained"] = False  # nothing is fetched from a model hub either
-        build = VTN
-    elif "model_config" in ckpt:
-        config = dict(ckpt["model_config"])
-        name = config.pop("class", None)
-        if name not in MODEL_CLASSES:
-            raise CheckpointError(f"{path}: checkpoint['model_config'] names the model class {name!r}; "
-                                  f"expected one of {sorted(MODEL_CLASSES)}")
-        build = MODEL_CLASSES[name]
-    else:
-        raise CheckpointError(f"{path}: not an EventTransAct checkpoint (it has no vtn_config or model_config entry)")
+    build, config = _model_config(ckpt, path)
     full_state = _entry(ckpt, "state_dict", "checkpoint", path)
-    state = {k.removeprefix("model."): v for k, v in full_state.items() if k.startswith("model.")}
+    if not isinstance(full_state, dict):
+        raise CheckpointError(f"{path}: checkpoint['state_dict'] is a {type(full_state).__name__}, expected a mapping")
+    state = {k.removeprefix("model."): v for k, v in full_state.items() if isinstance(k, str) and k.startswith("model.")}
     if not state:
         raise CheckpointError(f"{path}: checkpoint['state_dict'] holds no 'model.*' weights")
+    try:
+        with torch.device("meta"):  # the shapes first, allocating nothing
+            skeleton = build(**config)
+    except (TypeError, ValueError, RuntimeError, AttributeError, KeyError) as err:
+        raise CheckpointError(f"{path}: the stored model configuration does not build a {build.__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+    _check_state(skeleton.state_dict(), state, path, build.__name__)
+    del skeleton
     check_finite(state, path)
     try:
         model = build(**config)
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"{path}: the stored model configuration does not build a {build.__name__}: {err}") from None
-    model.load_state_dict(state)
+        model.load_state_dict(state)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise CheckpointError(f"{path}: the stored model configuration does not build a {build.__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
     model.eval()
     dm_hp = _entry(ckpt, "datamodule_hyper_parameters", "checkpoint", path)
     frames = _frames(_entry(dm_hp, "frames", "checkpoint['datamodule_hyper_parameters']", path), path)
     dm_name = _datamodule_state_key(ckpt, path)
     dm_state = ckpt[dm_name]
     where = f"checkpoint[{dm_name!r}]"
-    classes = tuple(str(c) for c in _entry(dm_state, "classes", where, path))
-    sensor = tuple(_entry(dm_state, "sensor_size", where, path))
+    raw_classes = _entry(dm_state, "classes", where, path)
+    if not isinstance(raw_classes, (list, tuple)) or not all(isinstance(c, (str, int)) for c in raw_classes):
+        raise CheckpointError(f"{path}: {where}['classes'] is {_short(raw_classes)}, expected a list of class names")
+    classes = tuple(str(c) for c in raw_classes)
+    sensor = check_sensor_size(_entry(dm_state, "sensor_size", where, path), f"{path}: {where}['sensor_size']")
     if len(classes) != model.num_classes:
         raise CheckpointError(f"{path}: {where}['classes'] names {len(classes)} classes, the model has "
                               f"{model.num_classes} outputs")
-    if len(sensor) != 2:
-        raise CheckpointError(f"{path}: {where}['sensor_size'] is {list(sensor)}, expected [width, height]")
-    denoise = dm_hp.get("denoise_us")
+    denoise = dm_hp.get("denoise_us") if isinstance(dm_hp, dict) else None
     if denoise is not None:
         from eventtransact.events.filters import check_filter_us
 
         try:
             check_filter_us(denoise, "denoise_us")
-        except ValueError:
+        except (TypeError, ValueError):
             raise CheckpointError(f"{path}: datamodule_hyper_parameters['denoise_us'] is {denoise!r}, expected a "
                                   "number of microseconds >= 1 or null") from None
-    return TrainedModel(model=model, classes=classes, frames=frames, sensor_size=(int(sensor[0]), int(sensor[1])),
+    return TrainedModel(model=model, classes=classes, frames=frames, sensor_size=sensor,
                         path=str(path), denoise_us=None if denoise is None else float(denoise))
 
 
