@@ -489,7 +489,7 @@ def test_cache_hit_invalidation_and_pickling(shared_data: Path, tmp_path: Path, 
     again = ensure_cached(src, folder)
     assert not again.decoded and again.events_path == first.events_path
     stream = load_source(str(src), str(folder))
-    assert isinstance(stream.events, np.memmap) and stream.sensor_size == (34, 34)
+    assert not stream.events.flags.writeable and stream.sensor_size == (34, 34)  # read, checked, read-only
     np.testing.assert_array_equal(stream.events, read_events(src).events)
     # a new modification time, then a new size: new entries, the stale one removed
     st = src.stat()

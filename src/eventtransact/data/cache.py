@@ -6,9 +6,14 @@ and modification time, the reader options and :data:`READER_VERSION`, so a chang
 gets a new entry (the stale one is removed; a rewrite that keeps both the size and the modification
 time, e.g. a copy with preserved times, is not noticed: delete the cache folder then). A small ``.json`` beside each entry holds the sensor size
 and time range, so a data module can plan samples without touching the events, and what the ``.npy``
-must be: its byte count, event count and a checksum of its first and last :data:`CHECK_BYTES` bytes.
-An entry that does not match (a 0-byte file left by a crash, another recording copied over it) is
-decoded again with a :class:`CacheWarning` naming the entry and its source.
+must be: the source it was made from (path, size, modification time), its byte count, event count and a
+CRC-32 of the whole file. An entry that does not match (a 0-byte file left by a crash, another recording's
+entry copied over it, a byte changed anywhere) is decoded again with a :class:`CacheWarning` naming the entry
+and its source.
+
+Loading reads the entry into memory and checks the CRC of exactly the bytes it returns (no memory map: a file
+truncated while mapped would kill the process with SIGBUS, and a check before mapping could not see a change
+made after it); the cost, measured side by side, is in :func:`read_entry`'s docstring.
 
 Writers put every file under a temporary name in the cache folder, ``fsync`` it and ``os.replace`` it
 into place, so two processes filling the cache at once never leave a half-written entry (the last writer
@@ -30,6 +35,7 @@ of training (:mod:`eventtransact.commands.cache`, through :func:`fill_cache`).
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import re
@@ -37,6 +43,7 @@ import sys
 import threading
 import uuid
 import warnings
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -51,11 +58,11 @@ from eventtransact.events import EventStream, read_events
 #: Bump when any reader's output changes (decoding, validation, sensor size), so old entries are not reused.
 READER_VERSION = 1
 #: Version of the entry layout (the ``.json`` facts that check the ``.npy``); part of the key.
-ENTRY_VERSION = 2
+ENTRY_VERSION = 3
 #: The folder name an older version put inside a data set's root (data set scanners still skip it).
 CACHE_DIRNAME = ".eventtransact_cache"
-#: Bytes at each end of an entry's ``.npy`` covered by its checksum (the header and the first and last events).
-CHECK_BYTES = 8192
+#: Bytes read at a time when an entry's checksum is computed from the file.
+CHECK_BYTES = 1 << 20
 #: ``cache_dir`` value that picks the default location (see :func:`resolve_cache_dir`).
 AUTO = "auto"
 
@@ -192,16 +199,22 @@ def _atomic_write(path: Path, write) -> None:
     _commit(_write_temp(path, write), path)
 
 
+def _crc(data, crc: int = 0) -> int:
+    return zlib.crc32(data, crc)
+
+
+def _checksum_text(crc: int) -> str:
+    return f"crc32:{crc:08x}"
+
+
 def _fingerprint(npy: Path) -> tuple[int, str]:
-    """(byte count, sha1 of the first and last :data:`CHECK_BYTES` bytes) of a file."""
-    h = hashlib.sha1()
+    """(byte count, CRC-32 of every byte) of a file, read :data:`CHECK_BYTES` at a time."""
+    crc, size = 0, 0
     with open(npy, "rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        h.update(f.read(CHECK_BYTES))
-        if size > CHECK_BYTES:
-            f.seek(max(CHECK_BYTES, size - CHECK_BYTES))
-            h.update(f.read(CHECK_BYTES))
-    return size, h.hexdigest()
+        for block in iter(lambda: f.read(CHECK_BYTES), b""):
+            crc = _crc(block, crc)
+            size += len(block)
+    return size, _checksum_text(crc)
 
 
 def _npy_shape(npy: Path) -> tuple[int, ...]:
@@ -215,17 +228,48 @@ def _npy_shape(npy: Path) -> tuple[int, ...]:
         return tuple(read(f)[0])
 
 
+def _source_problem(info: dict, expect: dict) -> str | None:
+    """Why an entry's ``.json`` is not that of the source asked for (``expect``: its path, size, mtime)."""
+    for key, want in expect.items():
+        if info.get(key) != want:
+            what = "made from" if key == "source" else f"recorded {key}"
+            return f"its .json says it was {what} {info.get(key)!r}, not {want!r} (another entry copied here?)"
+    return None
+
+
+#: Entries whose CRC-32 this process has checked: (path, checksum) -> the file's state when it matched
+#: (device, inode, size, mtime, ctime; a write anywhere changes the ctime, and the entry is checked again).
+_CHECKED_STATE: dict[tuple[str, str], tuple[int, ...]] = {}
+_CHECKED_MAX = 1 << 16
+
+
+def _state(st: os.stat_result) -> tuple[int, ...]:
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def _remember(npy: Path, checksum: str, state: tuple[int, ...]) -> None:
+    if len(_CHECKED_STATE) >= _CHECKED_MAX:
+        _CHECKED_STATE.clear()
+    _CHECKED_STATE[(str(npy), checksum)] = state
+
+
+def _known_good(npy: Path, checksum: str, state: tuple[int, ...]) -> bool:
+    return _CHECKED_STATE.get((str(npy), checksum)) == state
+
+
 def entry_problem(npy: Path, info: dict) -> str | None:
     """Why the ``.npy`` entry does not match its ``.json`` facts (``None``: it does): missing, a byte count,
-    an event count in its header or a checksum other than what was written."""
+    an event count in its header or a CRC-32 of its bytes other than what was written. The CRC is computed once
+    per process and state of the file (a write anywhere changes its ctime: checked again)."""
+    want = info.get("npy_checksum")
     try:
-        size, digest = _fingerprint(npy)
+        st = os.stat(npy)
     except FileNotFoundError:
         return "the file is missing"
     except OSError as err:
         return f"unreadable ({err})"
-    if size != info.get("npy_bytes"):
-        return f"{size} bytes, expected {info.get('npy_bytes')}"
+    if st.st_size != info.get("npy_bytes"):
+        return f"{st.st_size} bytes, expected {info.get('npy_bytes')}"
     try:
         shape = _npy_shape(npy)
     except (OSError, ValueError, EOFError) as err:
@@ -233,8 +277,17 @@ def entry_problem(npy: Path, info: dict) -> str | None:
     want_n = int(info.get("n_events", -1))
     if shape != (want_n,):
         return f"holds {shape[0] if shape else 0} events, expected {want_n}"
-    if digest != info.get("npy_checksum"):
-        return "its checksum differs from the one written (another recording's events?)"
+    if isinstance(want, str) and _known_good(npy, want, _state(st)):
+        return None
+    try:
+        size, digest = _fingerprint(npy)
+        after = os.stat(npy)
+    except OSError as err:
+        return f"unreadable ({err})"
+    if digest != want or size != st.st_size:
+        return "its checksum differs from the one written (another recording's events, or changed since)"
+    if _state(after) == _state(st):
+        _remember(npy, want, _state(st))
     return None
 
 
@@ -299,12 +352,14 @@ def _info_of(stream: EventStream, src: Path, st: os.stat_result) -> dict:
     }
 
 
-def _lookup(npy: Path, of: str) -> CacheEntry | None:
-    """The valid entry at ``npy``, else ``None`` (a damaged one is a :class:`CacheWarning` naming ``of``)."""
+def _lookup(npy: Path, of: str, expect: dict) -> CacheEntry | None:
+    """The valid entry at ``npy`` of the source ``expect`` describes (its ``source`` and, for a file, ``size``
+    and ``mtime_ns``), else ``None`` (a damaged or foreign one is a :class:`CacheWarning` naming ``of``)."""
     if not npy.exists():
         return None
     info = _read_info(npy.with_suffix(".json"))
-    problem = "its .json is missing or unreadable" if info is None else entry_problem(npy, info)
+    problem = "its .json is missing or unreadable" if info is None else (
+        _source_problem(info, expect) or entry_problem(npy, info))
     if problem is None:
         return CacheEntry(npy, info, decoded=False)
     warnings.warn(CacheWarning(f"damaged cache entry {npy} of {of}: {problem}; decoding {of} again"), stacklevel=3)
@@ -348,7 +403,7 @@ def ensure_cached(
         st = src.stat()
         stem, prefix = _entry_stem(src, st, options)
         npy = folder / f"{stem}.npy"
-        entry = _lookup(npy, str(src))
+        entry = _lookup(npy, str(src), _file_facts(src, st))
         if entry is not None:
             return entry
         stream = read_events(src, format=format, sensor_size=sensor_size, sort=sort, allow_empty=allow_empty)
@@ -361,6 +416,11 @@ def ensure_cached(
     raise OSError(f"{src}: the file kept changing while it was decoded; not cached")
 
 
+def _file_facts(src: Path, st: os.stat_result) -> dict:
+    """What an entry's ``.json`` must say of the file ``src`` it was decoded from."""
+    return {"source": str(src), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
 def _generated_npy(key: str, name: str, cache_dir: str | os.PathLike) -> Path:
     return Path(cache_dir) / f"{_SAFE.sub('_', name)[:60]}-{_digest([key, ENTRY_VERSION], 16)}.npy"
 
@@ -369,7 +429,7 @@ def ensure_generated(make: Callable[[], EventStream], key: str, name: str, cache
     """The entry of a generated recording: ``make()`` is called once, on a miss; ``key`` (a string naming
     the generator's version and arguments) and ``name`` (for the file name) identify it."""
     npy = _generated_npy(key, name, cache_dir)
-    entry = _lookup(npy, name)
+    entry = _lookup(npy, name, {"source": name, "generator": key})
     if entry is not None:
         return entry
     stream = make()
@@ -390,16 +450,66 @@ def is_cached(
 ) -> bool:
     """Whether a valid entry for the current version of ``path`` exists and matches its facts (no decoding)."""
     src = Path(path).expanduser().absolute()
-    stem, _ = _entry_stem(src, src.stat(), _options(format, sensor_size, sort, allow_empty))
+    st = src.stat()
+    stem, _ = _entry_stem(src, st, _options(format, sensor_size, sort, allow_empty))
     npy = Path(cache_dir) / f"{stem}.npy"
     info = _read_info(npy.with_suffix(".json")) if npy.exists() else None
-    return info is not None and entry_problem(npy, info) is None
+    return info is not None and _source_problem(info, _file_facts(src, st)) is None and entry_problem(npy, info) is None
+
+
+class EntryChanged(OSError):
+    """An entry's bytes changed between its check and its read (truncated, rewritten)."""
+
+
+def read_entry(entry: CacheEntry) -> np.ndarray:
+    """The events of ``entry``, read into memory (a read-only array) and checked against its ``.json``: the byte
+    count, and the CRC-32 of the bytes read unless this process checked the file in the same state (device,
+    inode, size, mtime, ctime; a write anywhere changes the ctime) before. A change made at any time before
+    the read (a truncation, a rewritten middle) is an :class:`EntryChanged`, never a wrong read or a SIGBUS (a
+    memory map of a file truncated after the check would kill the process).
+
+    Cost per load, measured side by side on this machine (2 shared cores, page cache warm, medians of 7, a
+    window of 50 ms sliced out; the former scheme memory-mapped the entry after a check of its first and last
+    8 KiB): 0.1 MiB 0.25 ms read against 0.46 ms mapped; 5 MiB (about 400k events, DVS Gesture's larger
+    recordings) 1.3 ms against 1.0 ms, and 9.8 ms the first time, when the CRC is computed; 50 MiB 141 ms against
+    23 ms (the read of the whole entry dominates: recordings that long are better cut into shorter files)."""
+    path = entry.events_path
+    want, checksum = entry.info.get("npy_bytes"), entry.info.get("npy_checksum")
+    with open(path, "rb", buffering=0) as f:
+        before = _state(os.fstat(f.fileno()))
+        if before[2] != want or not isinstance(want, int):
+            raise EntryChanged(f"{before[2]} bytes, expected {want}")
+        data = np.empty(want, dtype=np.uint8)
+        got = f.readinto(memoryview(data))
+        while got is not None and got < want:  # a short read: the rest, or the end of a truncated file
+            more = f.readinto(memoryview(data)[got:])
+            if not more:
+                break
+            got += more
+        after = _state(os.fstat(f.fileno()))
+    if got != want:
+        raise EntryChanged(f"{got} bytes read, expected {want} (truncated while read)")
+    if before != after or not _known_good(path, str(checksum), after):
+        if _checksum_text(_crc(data)) != checksum:
+            raise EntryChanged("its checksum differs from the one written (changed after it was checked?)")
+        if before == after:
+            _remember(path, str(checksum), after)
+    buf = io.BytesIO(data[: min(want, 1 << 16)].tobytes())
+    fmt = np.lib.format
+    version = fmt.read_magic(buf)
+    read = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(version)
+    if read is None:
+        raise EntryChanged(f"unsupported .npy version {version}")
+    shape, fortran, dtype = read(buf)
+    if fortran or len(shape) != 1 or dtype.hasobject or buf.tell() + shape[0] * dtype.itemsize != want:
+        raise EntryChanged(f"not an event array of {want} bytes (shape {shape}, dtype {dtype})")
+    events = data[buf.tell():].view(dtype)
+    events.flags.writeable = False
+    return events
 
 
 def _map(entry: CacheEntry) -> np.ndarray:
-    if int(entry.info.get("n_events", 1)) == 0:
-        return np.load(entry.events_path)  # an empty array cannot be memory-mapped
-    return np.load(entry.events_path, mmap_mode="r")
+    return read_entry(entry)
 
 
 def load_source(
@@ -544,7 +654,8 @@ def _is_cached(source: CachedSource | GeneratedSource) -> bool:
     if isinstance(source, GeneratedSource):
         npy = _generated_npy(source.key, source.name, source.cache_dir)
         info = _read_info(npy.with_suffix(".json")) if npy.exists() else None
-        return info is not None and entry_problem(npy, info) is None
+        return info is not None and _source_problem(info, {"source": source.name, "generator": source.key}) is None \
+            and entry_problem(npy, info) is None
     kw = {"format": source.format, "sensor_size": source.sensor_size, "sort": source.sort,
           "allow_empty": source.allow_empty}
     return is_cached(source.path, source.cache_dir, **kw)
