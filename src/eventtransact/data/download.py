@@ -12,6 +12,10 @@ What comes from tonic and what is replaced:
   empty answer as the archive. The same files are served by the API endpoint
   ``api.figshare.com/v2/file/download/<id>`` (:func:`api_url`); :func:`fetch` resumes a partial file with an
   HTTP Range request, shows a progress bar, refuses an HTML or challenge answer, and checks the md5.
+  It never writes more than the archive's expected size (:attr:`Archive.max_bytes`, or the length the server
+  announces when smaller: a mirror that streams without end is cut there), gives up at an overall deadline
+  (``deadline_s``: a mirror that sends a byte every few seconds never trips a per-read timeout) and checks the
+  free disk space before it starts.
 * replaced: the extraction. tonic's ``extract_archive`` unpacks in place with no member filter; here each
   archive is unpacked with ``tarfile``'s ``data`` filter (no absolute paths, links or ``..``) into a
   temporary folder that is renamed into place only when complete (:func:`unpack`).
@@ -39,6 +43,14 @@ FOLDER = "DVSGesture"  # tonic's folder under root (its location_on_system)
 IBM_PAGE = "https://research.ibm.com/interactive/dvsgesture/"
 USER_AGENT = "eventtransact-download"
 CHUNK = 1 << 20
+#: An archive's size cap when it states none (bytes).
+DEFAULT_MAX_BYTES = 4 << 30
+#: tonic's archives are about 2.4 GB (train) and 0.7 GB (test); the caps leave room for a repacked copy.
+TRAIN_MAX_BYTES, TEST_MAX_BYTES = 3_200_000_000, 1_000_000_000
+#: The overall time a download may take, retries included (seconds): 3.1 GB at about 250 kB/s.
+DEFAULT_DEADLINE_S = 4 * 3600.0
+#: Free space kept on the disk beyond the download (bytes).
+DISK_MARGIN = 256 << 20
 
 
 class DownloadError(RuntimeError):
@@ -47,12 +59,14 @@ class DownloadError(RuntimeError):
 
 @dataclass(frozen=True)
 class Archive:
-    """One published archive: its file name, URL, md5 checksum and the folder it unpacks to."""
+    """One published archive: its file name, URL, md5 checksum, the folder it unpacks to and the most bytes
+    a download of it may write."""
 
     filename: str
     url: str
     md5: str
     folder: str
+    max_bytes: int = DEFAULT_MAX_BYTES
 
 
 def api_url(url: str) -> str:
@@ -76,8 +90,8 @@ def dvs_gesture_archives(mirror: str | None = None) -> tuple[Archive, Archive]:
         return f"{mirror.rstrip('/')}/{filename}" if mirror else api_url(original)
 
     return (
-        Archive(T.train_filename, url(T.train_url, T.train_filename), T.train_md5, "ibmGestureTrain"),
-        Archive(T.test_filename, url(T.test_url, T.test_filename), T.test_md5, "ibmGestureTest"),
+        Archive(T.train_filename, url(T.train_url, T.train_filename), T.train_md5, "ibmGestureTrain", TRAIN_MAX_BYTES),
+        Archive(T.test_filename, url(T.test_url, T.test_filename), T.test_md5, "ibmGestureTest", TEST_MAX_BYTES),
     )
 
 
@@ -120,13 +134,43 @@ def _total(response, offset: int) -> int | None:
     return offset + int(length) if length and length.isdigit() else None
 
 
-def _transfer(url: str, part: Path, *, timeout: float, progress: bool) -> None:
-    """Append the rest of ``url`` to ``part`` (resumed with a Range request when ``part`` has bytes)."""
+def _left(deadline: float, url: str, part: Path) -> float:
+    """Seconds left before ``deadline`` (``time.monotonic``); a :class:`DownloadError` when none are."""
+    left = deadline - time.monotonic()
+    if left <= 0:
+        got = part.stat().st_size if part.exists() else 0
+        raise DownloadError(f"{url}: the download did not finish within its deadline; {part} keeps the {got} bytes "
+                            "received, run the command again to resume (or give a faster --mirror)")
+    return left
+
+
+def check_free_space(folder: Path, need: int) -> None:
+    """Raise :class:`DownloadError` unless ``folder``'s disk has ``need`` bytes free (and :data:`DISK_MARGIN`)."""
+    free = shutil.disk_usage(folder).free
+    if free < need + DISK_MARGIN:
+        raise DownloadError(f"{folder}: {free / 1e9:.2f} GB free, the download needs {need / 1e9:.2f} GB "
+                            f"(and {DISK_MARGIN >> 20} MiB to spare); free some space or choose another --root")
+
+
+def _read(response, n: int, url: str, part: Path, deadline: float) -> bytes:
+    """Up to ``n`` bytes of ``response``, as they arrive (``read1``), checking the deadline between reads."""
+    _left(deadline, url, part)
+    return response.read1(n)
+
+
+def _transfer(url: str, part: Path, *, timeout: float, progress: bool, max_bytes: int = DEFAULT_MAX_BYTES,
+              deadline: float | None = None) -> None:
+    """Append the rest of ``url`` to ``part`` (resumed with a Range request when ``part`` has bytes): never more
+    than ``max_bytes`` in all (or the length the server announces), never past ``deadline`` (``time.monotonic``)."""
     from tqdm.auto import tqdm
 
+    deadline = time.monotonic() + DEFAULT_DEADLINE_S if deadline is None else deadline
     offset = part.stat().st_size if part.exists() else 0
+    if offset > max_bytes:
+        part.unlink()
+        raise DownloadError(f"{part}: {offset} bytes, more than the {max_bytes} expected; removed it, run again")
     try:
-        response = _open(url, offset, timeout)
+        response = _open(url, offset, min(timeout, _left(deadline, url, part)))
     except urllib.error.HTTPError as err:
         if err.code == 416 and offset:  # the partial file already holds everything
             return
@@ -134,7 +178,7 @@ def _transfer(url: str, part: Path, *, timeout: float, progress: bool) -> None:
         raise DownloadError(f"{url}: HTTP {err.code} {err.reason}") from None
     with response:
         status = response.status
-        first = response.read(min(CHUNK, 4096))
+        first = _read(response, 4096, url, part, deadline)
         _refuse_page(url, status, response.headers, first)
         if status == 200 and offset:
             print(f"{url}: the server does not resume (no HTTP Range); starting {part.name} again", flush=True)
@@ -142,22 +186,39 @@ def _transfer(url: str, part: Path, *, timeout: float, progress: bool) -> None:
         elif status not in (200, 206):
             raise DownloadError(f"{url}: unexpected HTTP {status}")
         total = _total(response, offset)
+        if total is not None and total > max_bytes:
+            raise DownloadError(f"{url}: the server announces {total} bytes, more than the {max_bytes} expected of "
+                                f"{part.name.removesuffix('.part')}; not downloaded (another file?)")
+        limit = max_bytes if total is None else total
+        check_free_space(part.parent, limit - offset)
+        written = offset
         with open(part, "ab" if offset else "wb") as fh, tqdm(
             total=total, initial=offset, unit="B", unit_scale=True, unit_divisor=1024, desc=part.name.removesuffix(".part"),
             disable=not progress,
         ) as bar:
             chunk = first
             while chunk:
+                if written + len(chunk) > limit:
+                    fh.close()
+                    part.unlink(missing_ok=True)
+                    raise DownloadError(f"{url}: the server sent more than the {limit} bytes "
+                                        f"{'it announced' if total is not None else 'expected'} of "
+                                        f"{part.name.removesuffix('.part')}; stopped there and removed the partial file")
                 fh.write(chunk)
+                written += len(chunk)
                 bar.update(len(chunk))
-                chunk = response.read(CHUNK)
+                chunk = _read(response, CHUNK, url, part, deadline)
     if total is not None and part.stat().st_size < total:
         raise ConnectionError(f"the connection closed after {part.stat().st_size} of {total} bytes")
 
 
-def fetch(url: str, dest: Path, md5: str, *, retries: int = 3, timeout: float = 60.0, progress: bool = True) -> Path:
+def fetch(url: str, dest: Path, md5: str, *, retries: int = 3, timeout: float = 60.0, progress: bool = True,
+          max_bytes: int = DEFAULT_MAX_BYTES, deadline_s: float = DEFAULT_DEADLINE_S) -> Path:
     """Download ``url`` to ``dest`` and check its md5; a partial ``dest.part`` is resumed (HTTP Range),
-    an interrupted transfer retried ``retries`` times. A file already at ``dest`` with the right md5 is kept."""
+    an interrupted transfer retried ``retries`` times. A file already at ``dest`` with the right md5 is kept.
+    At most ``max_bytes`` are written, within ``deadline_s`` seconds in all (retries included), and only when
+    the disk has room for them (:func:`check_free_space`)."""
+    deadline = time.monotonic() + deadline_s
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     if dest.is_file():
@@ -171,7 +232,7 @@ def fetch(url: str, dest: Path, md5: str, *, retries: int = 3, timeout: float = 
         print(f"{part}: resuming after {part.stat().st_size} bytes", flush=True)
     for attempt in range(retries + 1):
         try:
-            _transfer(url, part, timeout=timeout, progress=progress)
+            _transfer(url, part, timeout=timeout, progress=progress, max_bytes=max_bytes, deadline=deadline)
             break
         except (ConnectionError, TimeoutError, urllib.error.URLError, http.client.IncompleteRead) as err:
             if attempt == retries:
@@ -180,7 +241,9 @@ def fetch(url: str, dest: Path, md5: str, *, retries: int = 3, timeout: float = 
                     "run the command again to resume"
                 ) from None
             print(f"{url}: {err}; resuming (attempt {attempt + 2} of {retries + 1})", flush=True)
-            time.sleep(min(2.0**attempt, 10.0))
+            time.sleep(min(2.0**attempt, 10.0, max(0.0, deadline - time.monotonic())))
+        except OSError as err:  # the disk: full, read-only
+            raise DownloadError(f"{part}: cannot be written ({err.strerror or err})") from None
     got = md5sum(part)
     if got != md5:
         part.unlink()
@@ -218,9 +281,10 @@ def _unpacked(target: Path) -> bool:
 
 
 def download_dvs_gesture(root: str | Path, *, mirror: str | None = None, keep_archives: bool = True,
-                         progress: bool = True, retries: int = 3) -> Path:
+                         progress: bool = True, retries: int = 3, deadline_s: float = DEFAULT_DEADLINE_S) -> Path:
     """Fetch, verify and unpack tonic's DVSGesture archives under ``root/DVSGesture``; returns that folder.
-    Folders already unpacked are kept as they are."""
+    Folders already unpacked are kept as they are. ``deadline_s``: the whole download's time limit."""
+    deadline = time.monotonic() + deadline_s
     base = Path(root).expanduser() / FOLDER
     for archive in dvs_gesture_archives(mirror):
         target = base / archive.folder
@@ -231,7 +295,8 @@ def download_dvs_gesture(root: str | Path, *, mirror: str | None = None, keep_ar
             raise DownloadError(f"{target} exists but holds no userNN_<lighting>/<label>.npy files; remove it and run again")
         path = base / archive.filename
         try:
-            fetch(archive.url, path, archive.md5, retries=retries, progress=progress)
+            fetch(archive.url, path, archive.md5, retries=retries, progress=progress, max_bytes=archive.max_bytes,
+                  deadline_s=max(0.0, deadline - time.monotonic()))
         except DownloadError as err:
             raise DownloadError(f"{err}\n{by_hand(root, archive)}") from None
         unpack(path, base, archive.folder)
