@@ -23,6 +23,7 @@ theme:
       toggle: {icon: material/weather-sunny, name: light mode}
 
 hooks:
+  - docs/hooks/api_pages.py
   - docs/hooks/repo_files.py
   - docs/hooks/cli_reference.py
 
@@ -85,6 +86,7 @@ nav:
       - Accuracy vs latency: results/accuracy-latency.md
       - Speed: results/speed.md
       - The paper's protocols: results/protocols.md
+      - Reader fuzzing: results/fuzzing.md
   - API reference:
       - eventtransact.events: api/events.md
       - eventtransact.events.io: api/io.md
