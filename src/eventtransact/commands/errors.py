@@ -9,6 +9,7 @@ the full traceback of an error instead of its one line.
 from __future__ import annotations
 
 import difflib
+import errno
 import os
 import re
 import sys
@@ -53,6 +54,8 @@ def _user_types() -> tuple[type[BaseException], ...]:
 
 
 _UNKNOWN_MODEL = re.compile(r"Unknown model \(([^)]*)\)")
+#: OS errors about the path a user gave (not about the machine): a name too long, a loop of symbolic links.
+_PATH_ERRNOS = (errno.ENAMETOOLONG, errno.ELOOP)
 
 
 def unknown_model_message(name: str) -> str:
@@ -83,6 +86,8 @@ def describe_error(err: BaseException) -> str | None:
         if isinstance(e, user):
             text = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.strerror}: {e.filename}"
             return text.strip().splitlines()[0] if len(text.splitlines()) > 3 else text.strip()
+        if isinstance(e, OSError) and e.errno in _PATH_ERRNOS:
+            return f"{e.strerror}: {e.filename}" if e.filename else str(e)
     for e in reversed(chain):  # the innermost ValueError is the one our code raised with the value in it
         if isinstance(e, ValueError) and not _jsonargparse_error(e):
             text = str(e).strip()
@@ -94,9 +99,11 @@ def describe_error(err: BaseException) -> str | None:
 
 
 def _failure_types() -> tuple[type[BaseException], ...]:
-    """Known failures that are not the user's mistake (exit 1, but one line): a download or export check."""
+    """Known failures that are not the user's mistake (exit 1, but one line): a download or export check, a
+    reader running out of memory."""
     found = []
-    for module, name in (("eventtransact.data.download", "DownloadError"), ("eventtransact.deploy.export", "ExportVerificationError")):
+    for module, name in (("eventtransact.data.download", "DownloadError"), ("eventtransact.deploy.export", "ExportVerificationError"),
+                         ("eventtransact.events.types", "EventResourceError")):
         if module in sys.modules:
             found.append(getattr(sys.modules[module], name))
     return tuple(found)

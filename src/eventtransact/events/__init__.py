@@ -14,7 +14,9 @@ from eventtransact.events.io import READERS, SUFFIXES, detect_format, iter_chunk
 from eventtransact.events.simulate import SimulatorConfig, log_frames_to_events, video_to_events
 from eventtransact.events.types import (
     EVENT_DTYPE,
+    MAX_TIME_US,
     EventFormatError,
+    EventResourceError,
     EventStream,
     empty_events,
     make_events,
@@ -38,6 +40,8 @@ __all__ = [
     "uniform_centers",
     "window_edges",
     "EVENT_DTYPE",
+    "MAX_TIME_US",
+    "EventResourceError",
     "EventFormatError",
     "EventStream",
     "empty_events",

@@ -12,8 +12,18 @@ import numpy as np
 EVENT_DTYPE = np.dtype([("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<i1")])
 
 
+#: Timestamps must lie below 2**53 us (285 years): the streaming clock is float64, which holds every integer
+#: microsecond only up to there. Readers and the streaming recogniser refuse later times alike.
+MAX_TIME_US = 1 << 53
+
+
 class EventFormatError(ValueError):
     """A recording or event array is unreadable or invalid. The message names the source and the fault."""
+
+
+class EventResourceError(MemoryError):
+    """Reading a recording ran out of a resource of this process or machine (memory): not a fault of the
+    file. The message names the file, what was being done and what to change."""
 
 
 def empty_events(n: int = 0) -> np.ndarray:

@@ -7,7 +7,7 @@ import numpy as np
 
 from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
 
-__all__ = ["as_events", "scan_packet"]
+__all__ = ["as_events", "cap_window", "scan_packet"]
 
 
 def as_events(events: np.ndarray) -> np.ndarray:
@@ -50,3 +50,30 @@ def scan_packet(x, y, t, p, width, height, prev_t, floor, max_gap):  # pragma: n
         prev_t = ti
         floor = ti
     return bad_x, bad_y, bad_p, breaks[:nb], backward[:nb]
+
+
+@numba.njit(cache=True, nogil=True)
+def cap_window(old_t, new_t, span, cap):  # pragma: no cover - compiled
+    """Which events of ``new_t`` (sorted, after the kept events ``old_t``, sorted) to keep so that no interval
+    ``[t - span, t]`` holds more than ``cap`` kept events: an event is kept while fewer than ``cap`` kept
+    ones lie within ``span`` before it, so every frame window of length ``span`` holds at most ``cap``."""
+    n_old = old_t.shape[0]
+    n = new_t.shape[0]
+    keep = np.empty(n, dtype=np.bool_)
+    kept = np.empty(n, dtype=np.int64)
+    lo_old = 0
+    lo_new = 0
+    m = 0
+    for i in range(n):
+        a = np.float64(new_t[i]) - span
+        while lo_old < n_old and np.float64(old_t[lo_old]) < a:
+            lo_old += 1
+        while lo_new < m and np.float64(kept[lo_new]) < a:
+            lo_new += 1
+        if (n_old - lo_old) + (m - lo_new) < cap:
+            keep[i] = True
+            kept[m] = new_t[i]
+            m += 1
+        else:
+            keep[i] = False
+    return keep

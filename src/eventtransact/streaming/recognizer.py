@@ -51,10 +51,11 @@ import torch
 from eventtransact.data.transforms import bin_frames, frames_to_input, window_counts
 from eventtransact.events.binning import window_start
 from eventtransact.events.filters import BackgroundActivityFilter
-from eventtransact.events.types import EVENT_DTYPE, EventFormatError, make_events
+from eventtransact.events.types import EVENT_DTYPE, MAX_TIME_US, EventFormatError, make_events
 from eventtransact.streaming.backends import Backend, make_backend, why_no_embedding_cache
-from eventtransact.streaming.checks import as_events, scan_packet
+from eventtransact.streaming.checks import as_events, cap_window, scan_packet
 from eventtransact.streaming.types import (
+    DEFAULT_MAX_WINDOW_EVENTS,
     GAP_POLICIES,
     LATENCY_WINDOW,
     Decision,
@@ -87,6 +88,9 @@ class StreamingRecognizer:
             has bfloat16 units, else ``torch``; ``eventtransact stream``'s default); see
             :mod:`eventtransact.streaming.backends` (or a backend built for this model, to share one).
         compile: compile a torch backend with ``torch.compile`` (seconds at :meth:`warm_up`, faster decisions).
+        max_window_events: most events kept in any frame window (a span of ``rho_us``); a denser burst keeps
+            its first ones and counts the rest in ``RunSummary.events_dropped`` (None: no bound; memory then
+            grows with the densest window).
     """
 
     def __init__(
@@ -102,8 +106,14 @@ class StreamingRecognizer:
         device: str | torch.device | None = None,
         backend: str | Backend = "torch",
         compile: bool = False,
+        max_window_events: int | None = DEFAULT_MAX_WINDOW_EVENTS,
     ) -> None:
         spec = trained.frames
+        if max_window_events is not None and (isinstance(max_window_events, bool) or not isinstance(
+                max_window_events, numbers.Integral) or max_window_events < 1):
+            raise ValueError(f"max_window_events must be a positive number of events or None, got {max_window_events!r}")
+        self.max_window_events = None if max_window_events is None else int(max_window_events)
+        self._dropped = 0
         self.trained = trained
         self.model = trained.model.eval()
         self.spec = spec
@@ -315,6 +325,14 @@ class StreamingRecognizer:
                 np.nan if self._last_t is None else float(self._last_t), float(self._floor),
                 -1.0 if self.max_gap_us is None else float(self.max_gap_us))
             self._check_coordinates(events, bad_x, bad_y, bad_p)
+            late = int(t.max())
+            if late >= MAX_TIME_US:
+                i = int(np.argmax(t >= MAX_TIME_US))
+                raise EventFormatError(
+                    f"packet event {i} has t={int(t[i])} us, at or beyond 2**53 us (285 years), past which the "
+                    "stream clock (float64) cannot tell neighbouring microseconds apart (the readers refuse such "
+                    "times too)"
+                )
         if t_end is not None:
             t_end = float(t_end)
             if not math.isfinite(t_end):
@@ -376,6 +394,7 @@ class StreamingRecognizer:
                 self._watermark = self._origin
             kept = events if self._denoise is None else self._denoise(events)
             self._filtered += n_ev - kept.shape[0]
+            kept = self._cap(kept)
             self._append(kept)
             self._last_t = int(events["t"][-1])
             self._floor = max(self._floor, float(self._last_t))
@@ -400,6 +419,16 @@ class StreamingRecognizer:
         self._drop_old()
 
     # -- buffer ------------------------------------------------------------------------------------
+    def _cap(self, events: np.ndarray) -> np.ndarray:
+        """``events`` without those beyond ``max_window_events`` in a frame window (counted as dropped)."""
+        cap = self.max_window_events
+        if cap is None or self._tail - self._head + events.shape[0] <= cap:
+            return events  # no window can hold more than the buffer and the piece together
+        keep = cap_window(self._view()["t"], events["t"], self.rho, cap)
+        n_keep = int(np.count_nonzero(keep))
+        self._dropped += events.shape[0] - n_keep
+        return events if n_keep == events.shape[0] else events[keep]
+
     def _append(self, events: np.ndarray) -> None:
         m = events.shape[0]
         live = self._tail - self._head
@@ -444,7 +473,11 @@ class StreamingRecognizer:
         frames = bin_frames(view, self.sensor_size, centers, self.rho, self.spec.time_bins,  # (m, 2 * bins, H, W)
                             self.spec.max_events)
         counts = window_counts(view, centers, self.rho).tolist()  # every buffered event is on the sensor
-        return frames_to_input(frames, self.spec).to(self.device), counts
+        x = frames_to_input(frames, self.spec).to(self.device)
+        hook = getattr(self, "frame_hook", None)  # set by the live view: sees every frame the model is given
+        if hook is not None:
+            hook(ks, x)
+        return x, counts
 
     def _embed(self, x: torch.Tensor) -> torch.Tensor:
         """The spatial encoder on ``m`` new frames, one batch. A compiled backend knows the two shapes
@@ -548,5 +581,7 @@ class StreamingRecognizer:
             backend=self.backend,
             events_filtered=self._filtered,
             model_s=self._model_s,
+            events_dropped=self._dropped,
+            max_window_events=self.max_window_events,
         )
 

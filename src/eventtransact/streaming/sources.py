@@ -61,14 +61,17 @@ def open_recording(
 
 
 def iter_packets(
-    chunks: Iterable[np.ndarray], packet_us: float = 10_000.0, *, max_fill_us: float = 1_000_000.0
+    chunks: Iterable[np.ndarray], packet_us: float = 10_000.0, *, max_fill_us: float = 1_000_000.0,
+    max_packet_events: int = DEFAULT_CHUNK_EVENTS,
 ) -> Iterator[EventPacket]:
     """Cut a stream of event chunks into packets of the time grid ``[j * packet_us, (j + 1) * packet_us)``,
     each declaring its end (``t_end_us``), as a camera driver delivers them.
 
     Silences up to ``max_fill_us`` are filled with empty packets (the clock keeps moving); a longer one is
     not, so the recogniser sees it as a gap. Unsorted data is passed on as it is, in one packet without a
-    declared end, for the recogniser to reject or reset on.
+    declared end, for the recogniser to reject or reset on. A packet still open with ``max_packet_events``
+    events (a burst within one ``packet_us``) is passed on as it stands, without a declared end, so that
+    memory stays bounded (nothing is dropped: the recogniser bounds each frame window itself).
     """
     if not (math.isfinite(packet_us) and packet_us > 0):
         raise ValueError(f"packet_us must be a positive number of microseconds, got {packet_us!r}")
@@ -90,6 +93,10 @@ def iter_packets(
         if n_done:
             last_j = yield from _emit(ev[:n_done], j[:n_done], packet_us, max_fill_us, last_j)
         pending = ev[n_done:].copy()
+        if pending.shape[0] >= max_packet_events:  # a burst in one packet: pass it on before it grows
+            yield EventPacket(pending, None)
+            last_j = int(j[-1])
+            pending = np.empty(0, dtype=EVENT_DTYPE)
     if pending.shape[0]:  # the last packet ends with the recording: one microsecond past its last event
         j = np.floor_divide(pending["t"], packet_us).astype(np.int64)
         yield from _emit(pending, j, packet_us, max_fill_us, last_j, final_end=float(pending["t"][-1]) + 1)

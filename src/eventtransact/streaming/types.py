@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DEFAULT_HOP_US", "GAP_POLICIES", "LATENCY_WINDOW", "Decision", "EventPacket", "RunSummary", "default_hop_us",
+__all__ = ["DEFAULT_HOP_US", "DEFAULT_MAX_WINDOW_EVENTS", "GAP_POLICIES", "LATENCY_WINDOW", "Decision", "EventPacket", "RunSummary", "default_hop_us",
            "percentile"]
 
 GAP_POLICIES = ("error", "reset")
@@ -16,6 +16,9 @@ GAP_POLICIES = ("error", "reset")
 LATENCY_WINDOW = 100_000
 #: The time between decisions aimed at when none is given: the multiple of the frame spacing nearest to it.
 DEFAULT_HOP_US = 100_000.0
+#: Most events the recogniser keeps in one frame window (16 Mi, 256 MiB): a denser burst is cut to this many
+#: and the rest counted in ``RunSummary.events_dropped``, so memory stays bounded whatever the source sends.
+DEFAULT_MAX_WINDOW_EVENTS = 1 << 24
 
 
 def default_hop_us(spacing_us: float, target_us: float = DEFAULT_HOP_US) -> float:
@@ -117,6 +120,8 @@ class RunSummary:
     backend: str = "torch"
     events_filtered: int = 0  # removed by the background-activity filter of training (denoise_us)
     model_s: float = 0.0
+    events_dropped: int = 0  # beyond max_window_events in one frame window: not kept (memory bound)
+    max_window_events: int | None = None
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (a value that is not a number, e.g. the latency of no decision, is None)."""
@@ -126,6 +131,9 @@ class RunSummary:
         skipped = f", {self.skipped} skipped to keep up" if self.skipped else ""
         if self.events_filtered:
             skipped += f", {self.events_filtered:,} events removed by the background-activity filter"
+        if self.events_dropped:
+            skipped += (f", {self.events_dropped:,} events dropped: more than max_window_events="
+                        f"{self.max_window_events:,} in one frame window")
         if not self.decisions:
             return (f"no decision over {self.stream_s:.2f} s of stream ({self.events:,} events, "
                     f"{self.segments} segment(s)){skipped}")

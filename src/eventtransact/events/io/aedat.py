@@ -24,6 +24,7 @@ from eventtransact.events.io.common import (
     events_from,
     first,
     header_lines,
+    read_block,
     size_from_values,
     text,
 )
@@ -103,9 +104,7 @@ def iter_aedat2(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
         f.seek(start)
         record = 0
         while record < records:
-            raw = np.fromfile(f, dtype=">u4", count=2 * min(chunk_events, records - record))
-            if raw.shape[0] == 0:
-                return
+            raw = read_block(f, path, ">u4", 2 * min(chunk_events, records - record), f"AEDAT 2.0 record {record}")
             ev, n_ext = decode_aedat2(raw, path, start, record)
             stats["external_events_dropped"] += n_ext
             record += raw.shape[0] // 2
@@ -203,7 +202,7 @@ def iter_aedat3(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
                         f"{path}: AEDAT 3.1 polarity packet at byte {start + off} has eventSize={esize}, "
                         f"eventTSOffset={ets_off} (expected 8 and 4)"
                     )
-                parts.append(np.fromfile(f, dtype=np.uint8, count=nbytes))
+                parts.append(read_block(f, path, np.uint8, nbytes, f"AEDAT 3.1 packet at byte {start + off}: its events"))
                 overflows.append(ovf)
                 counts.append(enum)
                 pending += enum

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eventtransact.events.io.common import Header, cut_message, events_from
+from eventtransact.events.io.common import Header, cut_message, events_from, read_block
 from eventtransact.events.types import EventFormatError
 
 
@@ -42,9 +42,7 @@ def iter_nmnist(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     done = 0
     with open(path, "rb") as f:
         while done < size:
-            raw = np.fromfile(f, dtype=np.uint8, count=min(5 * chunk_events, size - done))
-            if raw.shape[0] == 0:
-                return
+            raw = read_block(f, path, np.uint8, min(5 * chunk_events, size - done), f"N-MNIST record {done // 5}")
             done += raw.shape[0]
             if leading_zeros:
                 if raw.any():

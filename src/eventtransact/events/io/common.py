@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 from pathlib import Path
 from typing import BinaryIO, NamedTuple
 
@@ -41,13 +43,89 @@ class Header(NamedTuple):
 
 
 def resolve(path: PathLike) -> Path:
-    """``path`` as a :class:`Path`; FileNotFoundError if it does not exist, EventFormatError if not a file."""
+    """``path`` as a :class:`Path`; FileNotFoundError if it does not exist, EventFormatError if it is not a
+    regular file or cannot be looked up (a name too long, a loop of links, no permission on a folder)."""
     p = Path(os.fspath(path))
-    if not p.exists():
-        raise FileNotFoundError(2, "event recording not found", str(p))
-    if not p.is_file():
+    try:
+        st = os.stat(p)
+    except (FileNotFoundError, NotADirectoryError):
+        raise FileNotFoundError(2, "event recording not found", str(p)) from None
+    except OSError as e:
+        hint = ""
+        if e.errno == errno.ENAMETOOLONG:
+            longest = max((len(os.fsencode(part)) for part in p.parts), default=0)
+            hint = (f" (a part of the path is {longest} bytes long; file systems allow at most "
+                    f"{_name_max(p)} per name and {_path_max()} in all)")
+        raise EventFormatError(f"{p}: cannot look up the recording: {e.strerror or e}{hint}") from None
+    if not stat.S_ISREG(st.st_mode):
         raise EventFormatError(f"{p}: not a regular file")
     return p
+
+
+def _name_max(p: Path) -> int:
+    for folder in (p.parent, Path.cwd()):
+        try:
+            return os.pathconf(folder, "PC_NAME_MAX")
+        except (OSError, ValueError):
+            continue
+    return 255
+
+
+def _path_max() -> int:
+    try:
+        return os.pathconf("/", "PC_PATH_MAX")
+    except (OSError, ValueError):
+        return 4096
+
+
+class Snapshot(NamedTuple):
+    """What identifies a file's content cheaply: device, inode, size, modification time (ns)."""
+
+    dev: int
+    ino: int
+    size: int
+    mtime_ns: int
+
+    @classmethod
+    def of(cls, path: Path) -> Snapshot:
+        st = os.stat(path)
+        return cls(st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def check_unchanged(path: Path, before: Snapshot, found: str = "") -> None:
+    """Raise if the file at ``path`` is no longer the one ``before`` describes (it changed during a read);
+    ``found``: what the decoder had reported on the changed file, added to the message."""
+    try:
+        now = Snapshot.of(path)
+    except OSError as e:
+        raise EventFormatError(f"{path}: the file disappeared while it was read ({e.strerror}): the events read "
+                               "may be partial") from None
+    if now == before:
+        return
+    if (now.dev, now.ino) != (before.dev, before.ino):
+        what = "was replaced by another file"
+    elif now.size != before.size:
+        what = f"changed size from {before.size:,} to {now.size:,} bytes"
+    else:
+        what = "was modified (same size, new modification time)"
+    found = f" (the decoder then found: {found})" if found else ""
+    raise EventFormatError(
+        f"{path}: the file {what} while it was read: the events read may be partial or mixed (a recording "
+        f"still being written, or truncated by another process); read it again once it is complete{found}"
+    )
+
+
+def read_block(f: BinaryIO, path: Path, dtype, count: int, what: str) -> np.ndarray:
+    """``count`` items of ``dtype`` from ``f``; a short read (the file shrank after its size was taken) raises."""
+    pos = f.tell()
+    block = np.fromfile(f, dtype=dtype, count=count)
+    if block.shape[0] != count:
+        size = np.dtype(dtype).itemsize
+        raise EventFormatError(
+            f"{path}: {what} at byte {pos:,}: {count * size:,} bytes expected, only {block.shape[0] * size:,} "
+            "could be read: the file shrank while it was read (truncated by another process?)"
+        )
+    return block
 
 
 def check_size_arg(sensor_size: SensorSize | None, name: str = "sensor_size") -> SensorSize | None:

@@ -20,6 +20,7 @@ from eventtransact.events.io.common import (
     cut_message,
     first,
     header_lines,
+    read_block,
     size_from_values,
     text,
     unwrap,
@@ -45,6 +46,8 @@ _EVT2_TYPES = np.array([0x0, 0x1, 0x8, 0xA, 0xE, 0xF], dtype=np.uint32)
 _EVT3_TYPES = np.array([0x0, 0x2, 0x3, 0x4, 0x5, 0x6, 0x7, 0x8, 0xA, 0xE, 0xF], dtype=np.uint16)
 #: Words per step when decoding a RAW body (bounds the temporary memory).
 RAW_CHUNK = 1 << 21
+#: Largest x an EVT 3.0 address (11 bits) can state.
+_EVT3_MAX_X = 0x7FF
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -159,9 +162,7 @@ def _raw_words(path: Path, want: str, start: int, chunk_words: int) -> Iterator[
         total = (os.fstat(f.fileno()).st_size - start) // word_bytes
         f.seek(start)
         while done < total:
-            words = np.fromfile(f, dtype=dtype, count=min(chunk_words, total - done))
-            if words.shape[0] == 0:
-                return
+            words = read_block(f, path, dtype, min(chunk_words, total - done), f"{label} word {done}")
             kinds = words >> shift
             bad = ~valid[kinds]
             if bad.any():
@@ -174,8 +175,10 @@ def _raw_words(path: Path, want: str, start: int, chunk_words: int) -> Iterator[
             done += words.shape[0]
 
 
-def _chunk_words(chunk_events: int) -> int:
-    return max(1, min(RAW_CHUNK, chunk_events))
+def _chunk_words(chunk_events: int, events_per_word: int = 1) -> int:
+    """Words per step so that a step gives at most ``chunk_events`` events (an EVT 3.0 VECT_12 word gives up
+    to 12: 1e8 events at one time fit in 17 MB of them)."""
+    return max(1, min(RAW_CHUNK, chunk_events // events_per_word))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -294,9 +297,19 @@ def _decode_evt3(words: np.ndarray, state: dict, path: Path, labels=None) -> tup
     vok = has_base | (state["base"] is not None)
     bits = ((masks[:, None] >> np.arange(12)) & 1).astype(bool)
     rows, cols = np.nonzero(bits)
+    vx = base[rows] + cols
+    over = (vx > _EVT3_MAX_X) & vok[rows]
+    if over.any():  # VECT words advance the base by 12 / 8 each: a run of them can push x past any address
+        j = first(over)
+        where = labels(vec[rows])[j] if labels is not None else f"word {int(vec[rows][j])} of the chunk"
+        raise EventFormatError(
+            f"{path}: EVT 3.0 vector {where} puts an event at x={int(vx[j])}, past the 11-bit address range "
+            f"(0..{_EVT3_MAX_X}): the vector words since the last VECT_BASE_X advanced the base beyond the "
+            "sensor (corrupt data)"
+        )
     # every event: word position, x, polarity
     pos = np.concatenate((sx, vec[rows]))
-    x = np.concatenate(((words[sx] & 0x7FF).astype(np.int64), base[rows] + cols))
+    x = np.concatenate(((words[sx] & 0x7FF).astype(np.int64), vx))
     pol = np.concatenate(((words[sx] >> 11) & 1, vpol[rows]))
     ok = np.concatenate((np.ones(sx.shape[0], dtype=bool), vok[rows]))
     kh, kl, ky = _last_before(hi_pos, pos), _last_before(lo_pos, pos), _last_before(y_pos, pos)
@@ -339,7 +352,7 @@ def iter_evt3(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray
     start, _header = _raw_layout(path, "evt3")
     state = _evt3_state()
     stats["events_before_time_base_dropped"] = 0
-    for done, words in _raw_words(path, "evt3", start, _chunk_words(chunk_events)):
+    for done, words in _raw_words(path, "evt3", start, _chunk_words(chunk_events, 12)):
         ev, dropped = _decode_evt3(words, state, path, lambda pos, d=done: _byte_labels(pos, d, start, 2))
         stats["events_before_time_base_dropped"] += dropped
         if ev.shape[0]:
@@ -395,9 +408,7 @@ def iter_dat(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarray]
         f.seek(start)
         done = 0
         while done < total:
-            rec = np.fromfile(f, dtype="<u4", count=2 * min(chunk_events, total - done)).reshape(-1, 2)
-            if rec.shape[0] == 0:
-                return
+            rec = read_block(f, path, "<u4", 2 * min(chunk_events, total - done), f"DAT record {done}").reshape(-1, 2)
             t = rec[:, 0].astype(np.int64)
             w = unwrap(t, prev, 1 << 32, path, "DAT timestamp",
                        where=_RecordLabels(done, start)) + wraps

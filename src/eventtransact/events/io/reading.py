@@ -20,9 +20,11 @@ from eventtransact.events.io.common import (
     Header,
     PathLike,
     SensorSize,
+    Snapshot,
     check_chunk_events,
     check_sensor_size,
     check_size_arg,
+    check_unchanged,
     max_events,
     resolve,
 )
@@ -30,7 +32,14 @@ from eventtransact.events.io.common import (
     max_sensor_size as _sensor_limit,
 )
 from eventtransact.events.io.registry import REGISTRY, Format, detect_format, get_format
-from eventtransact.events.types import EVENT_DTYPE, EventFormatError, EventStream, validate_events
+from eventtransact.events.types import (
+    EVENT_DTYPE,
+    MAX_TIME_US,
+    EventFormatError,
+    EventResourceError,
+    EventStream,
+    validate_events,
+)
 
 
 def _format(path: Path, format: str | None) -> Format:
@@ -38,13 +47,21 @@ def _format(path: Path, format: str | None) -> Format:
 
 
 def _wrapped(path: Path, fmt: Format, what: str, call: Callable):
-    """``call()``, with any unexpected exception turned into an EventFormatError naming the file."""
+    """``call()``, with any unexpected exception turned into an EventFormatError naming the file, and
+    running out of memory into an :class:`EventResourceError` (a limit of the process, not of the file)."""
     try:
         return call()
-    except EventFormatError:
+    except (EventFormatError, EventResourceError):
         raise
     except PASS_THROUGH:
         raise
+    except MemoryError as e:
+        detail = f" ({e})" if str(e) else ""
+        raise EventResourceError(
+            f"{path}: ran out of memory while reading it as {fmt.description}{detail}: a memory limit of this "
+            "process or machine, not a fault found in the file; read it in smaller chunks (iter_chunks "
+            "chunk_events=, the stream command's source) or allow the process more memory"
+        ) from e
     except BaseException as e:  # includes pyo3's PanicException (a BaseException) from `aedat`
         raise EventFormatError(f"{path}: cannot {what} it as {fmt.description}: {type(e).__name__}: {e}") from e
 
@@ -77,15 +94,22 @@ def _leading_zeros(ev: np.ndarray) -> int:
     return k
 
 
-def _checked(path: Path, fmt: Format, chunks: Iterator[np.ndarray], allow_empty: bool) -> Iterator[np.ndarray]:
+def _checked(path: Path, fmt: Format, chunks: Iterator[np.ndarray], allow_empty: bool,
+             before: Snapshot) -> Iterator[np.ndarray]:
     """The decoder's chunks, with the checks both paths share: exceptions become EventFormatErrors naming the
     file; a recording may not start with a block of all-zero events (zero bytes where events should be: an
-    unwritten or zero-filled file), hold more than the event limit, or (unless ``allow_empty``) be empty."""
+    unwritten or zero-filled file), hold more than the event limit, hold a time at or beyond
+    :data:`~eventtransact.events.types.MAX_TIME_US`, change while it is read (``before``: the file when
+    reading began, compared once the decoder is done) or (unless ``allow_empty``) be empty."""
     limit = max_events()
     total = 0
     leading = True
     while True:
-        chunk = _wrapped(path, fmt, "read", lambda: next(chunks, None))
+        try:
+            chunk = _wrapped(path, fmt, "read", lambda: next(chunks, None))
+        except EventFormatError as e:  # a file changed under the decoder: say so, rather than "corrupt"
+            check_unchanged(path, before, str(e).removeprefix(f"{path}: "))
+            raise
         if chunk is None:
             break
         n = int(chunk.shape[0])
@@ -99,12 +123,21 @@ def _checked(path: Path, fmt: Format, chunks: Iterator[np.ndarray], allow_empty:
                     "zero bytes where events should be (an unwritten or zero-filled file), not a recording"
                 )
             leading = z == n
+        late = chunk["t"] >= MAX_TIME_US
+        if late.any():
+            j = int(np.flatnonzero(late)[0])
+            raise EventFormatError(
+                f"{path}: event {total + j:,} has t={int(chunk['t'][j]):,} us, at or beyond 2**53 us (285 years), "
+                "past which float64 (the streaming clock) cannot tell neighbouring microseconds apart: corrupt "
+                "timestamps"
+            )
         total += n
         if total > limit:
             raise EventFormatError(
                 f"{path}: the recording holds more than {limit:,} events (set $EVENTTRANSACT_MAX_EVENTS for more)"
             )
         yield chunk
+    check_unchanged(path, before)
     if total == 0 and not allow_empty:
         raise EventFormatError(f"{path}: the recording holds no events")
 
@@ -125,13 +158,14 @@ def iter_chunks(
     found while decoding (e.g. dropped external events)."""
     n = check_chunk_events(chunk_events)
     p = resolve(path)
+    before = Snapshot.of(p)
     name, _header = read_header(p, format=format, max_sensor_size=max_sensor_size)
-    return _chunks(p, REGISTRY[name], n, {} if stats is None else stats, allow_empty)
+    return _chunks(p, REGISTRY[name], n, {} if stats is None else stats, allow_empty, before)
 
 
-def _chunks(p: Path, fmt: Format, n: int, stats: dict, allow_empty: bool) -> Iterator[np.ndarray]:
+def _chunks(p: Path, fmt: Format, n: int, stats: dict, allow_empty: bool, before: Snapshot) -> Iterator[np.ndarray]:
     raw = _wrapped(p, fmt, "read", lambda: iter(fmt.iter_chunks(p, n, stats)))
-    return _checked(p, fmt, raw, allow_empty)
+    return _checked(p, fmt, raw, allow_empty, before)
 
 
 def finish(
@@ -198,12 +232,13 @@ def read_events(
     missing file and :class:`EventFormatError` for anything wrong with it.
     """
     p = resolve(path)
+    before = Snapshot.of(p)
     size = check_size_arg(sensor_size)
     limit = _sensor_limit(max_sensor_size)
     fmt = _format(p, format)
     name, header = read_header(p, format=fmt.name, max_sensor_size=limit)
     stats: dict = {}
-    parts = list(_chunks(p, fmt, READ_CHUNK_EVENTS, stats, True))
+    parts = list(_chunks(p, fmt, READ_CHUNK_EVENTS, stats, True, before))
     return finish(_concat(parts), p, fmt, header, sensor_size=size, limit=limit, sort=sort,
                   allow_empty=allow_empty, meta=stats)
 
