@@ -41,6 +41,7 @@ signed too (:func:`normalize_voxels`).
 
 from __future__ import annotations
 
+import io
 import math
 import re
 from collections.abc import Sequence
@@ -335,27 +336,194 @@ SPLIT_PICKLE_GLOBALS = frozenset({
 })
 
 
+#: Bounds on a split pickle and the table it may build (the published ones: at most 294 KB, 3,897 rows, 13 columns).
+SPLIT_PICKLE_MAX_BYTES = 64 << 20
+SPLIT_MAX_ROWS = 1_000_000
+SPLIT_MAX_COLUMNS = 256
+SPLIT_MAX_TABLE_BYTES = 512 << 20
+#: The allow-listed globals a split pickle may call (REDUCE), and those it may instantiate empty (NEWOBJ, then
+#: BUILD): the published files and pandas 3's ``to_pickle`` do nothing else. Calling a class directly
+#: (``DataFrame(0, index=range(10**9))``) or ``ndarray(shape)`` is refused before anything is built.
+_SPLIT_CALLS = frozenset({"_reconstruct", "dtype", "_new_Index", "_frombuffer", "slice", "StringDtype", "BlockManager",
+                          "__pyx_unpickle_NDArrayBacked", "_unpickle_block"})
+_SPLIT_NEW = frozenset({"DataFrame", "BlockManager"})
+_REFUSED_OPS = frozenset({"INST", "OBJ", "EXT1", "EXT2", "EXT4", "PERSID", "BINPERSID", "NEWOBJ_EX"})
+
+
+class _SplitPickleRefused(Exception):
+    """A split pickle's opcodes do something a published split file never does."""
+
+
+def _scan_split_pickle(data: bytes) -> None:
+    """Walk the opcodes of ``data`` with a symbolic stack: refuse (:class:`_SplitPickleRefused`) a call or an
+    empty instantiation of anything but :data:`_SPLIT_CALLS` / :data:`_SPLIT_NEW`, before anything is unpickled."""
+    import pickletools
+
+    stack: list = []
+    marks: list[int] = []
+    memo: dict = {}
+    strings = {"SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE", "STRING", "BINSTRING",
+               "SHORT_BINSTRING"}
+    for op, arg, pos in pickletools.genops(data):
+        name = op.name
+        if name in _REFUSED_OPS:
+            raise _SplitPickleRefused(f"the opcode {name} at byte {pos}")
+        if name == "MARK":
+            marks.append(len(stack))
+            continue
+        if name in ("MEMOIZE", "PUT", "BINPUT", "LONG_BINPUT"):
+            memo[len(memo) if name == "MEMOIZE" else arg] = stack[-1] if stack else None
+            continue
+        if name in ("GET", "BINGET", "LONG_BINGET"):
+            stack.append(memo.get(arg))
+            continue
+        if name == "GLOBAL":
+            stack.append(("global", str(arg).split(" ", 1)[-1]))
+            continue
+        if name == "STACK_GLOBAL":
+            qual = stack.pop() if stack else None
+            if stack:
+                stack.pop()
+            stack.append(("global", qual[1] if isinstance(qual, tuple) and qual[0] == "str" else None))
+            continue
+        if name in ("REDUCE", "NEWOBJ"):
+            if len(stack) < 2:
+                raise _SplitPickleRefused(f"a malformed {name} at byte {pos}")
+            stack.pop()
+            target = stack.pop()
+            allowed = _SPLIT_CALLS if name == "REDUCE" else _SPLIT_NEW
+            if not (isinstance(target, tuple) and target[0] == "global" and target[1] in allowed):
+                what = target[1] if isinstance(target, tuple) and target[0] == "global" else "a built object"
+                verb = "calls" if name == "REDUCE" else "instantiates"
+                raise _SplitPickleRefused(f"{verb} {what} at byte {pos} (a split pickle {verb} only "
+                                          f"{', '.join(sorted(allowed))})")
+            stack.append(("obj",))
+            continue
+        before = op.stack_before
+        if pickletools.markobject in before:
+            k = marks.pop() if marks else 0
+            del stack[k:]
+            extra = before.index(pickletools.markobject)
+        else:
+            extra = len(before)
+        if extra:
+            del stack[-extra:]
+        for _ in op.stack_after:
+            stack.append(("str", arg) if name in strings else ("obj",))
+
+
+def _guarded(name: str, func):
+    """``func`` (one of :data:`_SPLIT_CALLS`) with its arguments bounded: no array, range or block beyond the
+    split bounds is made."""
+    import numpy as np
+
+    def count(shape) -> int:
+        n = 1
+        for d in (shape if isinstance(shape, (tuple, list)) else (shape,)):
+            n *= int(d)
+        return n
+
+    def reconstruct(cls, shape, dtype, *rest):
+        if count(shape) > SPLIT_MAX_ROWS * SPLIT_MAX_COLUMNS:
+            raise _SplitPickleRefused(f"an array of shape {shape}")
+        return func(cls, shape, dtype, *rest)
+
+    def dtype(*args, **kwargs):
+        out = func(*args, **kwargs)
+        if out.itemsize > 1 << 16:
+            raise _SplitPickleRefused(f"a dtype of {out.itemsize} bytes per item")
+        return out
+
+    def new_index(cls, d):
+        if isinstance(d, dict) and "stop" in d:
+            r = range(int(d.get("start", 0) or 0), int(d["stop"]), int(d.get("step", 1) or 1))
+            if len(r) > SPLIT_MAX_ROWS:
+                raise _SplitPickleRefused(f"an index of {len(r):,} rows (at most {SPLIT_MAX_ROWS:,})")
+        data = d.get("data") if isinstance(d, dict) else None
+        if data is not None and len(data) > SPLIT_MAX_ROWS:
+            raise _SplitPickleRefused(f"an index of {len(data):,} rows (at most {SPLIT_MAX_ROWS:,})")
+        return func(cls, d)
+
+    def unpickle_block(values, placement, ndim):
+        n = len(range(*placement.indices(SPLIT_MAX_COLUMNS + 1))) if isinstance(placement, slice) else len(placement)
+        if n > SPLIT_MAX_COLUMNS or (isinstance(placement, slice) and (placement.stop or 0) > SPLIT_MAX_COLUMNS):
+            raise _SplitPickleRefused(f"a block placed over more than {SPLIT_MAX_COLUMNS} columns")
+        return func(values, placement, ndim)
+
+    def frombuffer(buf, dt, shape, order):
+        if count(shape) * np.dtype(dt).itemsize > len(memoryview(buf).cast("B")):
+            raise _SplitPickleRefused(f"an array of shape {shape} over {len(buf)} bytes")
+        return func(buf, dt, shape, order)
+
+    return {"_reconstruct": reconstruct, "dtype": dtype, "_new_Index": new_index,
+            "_unpickle_block": unpickle_block, "_frombuffer": frombuffer}.get(name, func)
+
+
+def _check_table(df, path: Path) -> None:
+    """The unpickled table within the split bounds, its blocks consistent with its shape."""
+    rows, cols = df.shape
+    if rows > SPLIT_MAX_ROWS or cols > SPLIT_MAX_COLUMNS:
+        raise ValueError(f"{path}: a split table of {rows:,} rows x {cols:,} columns is beyond the limit "
+                         f"{SPLIT_MAX_ROWS:,} x {SPLIT_MAX_COLUMNS}")
+    try:
+        df._mgr._verify_integrity()
+        size = int(df.memory_usage(index=True, deep=False).sum())
+    except Exception as err:  # noqa: BLE001 - any inconsistency of a hostile table
+        raise ValueError(f"{path}: the split table is inconsistent ({type(err).__name__}: "
+                         f"{str(err).splitlines()[0] if str(err) else ''})") from None
+    if size > SPLIT_MAX_TABLE_BYTES:
+        raise ValueError(f"{path}: the split table holds {size:,} bytes, beyond the limit {SPLIT_MAX_TABLE_BYTES:,}")
+
+
 def read_split_pickle(path: str | Path) -> Any:
     """Unpickle a split file admitting only :data:`SPLIT_PICKLE_GLOBALS` (``pd.read_pickle`` would run
-    whatever the file names). Raises ``ValueError`` naming the file and the refused global."""
+    whatever the file names), called only as the published files call them (:func:`_scan_split_pickle`) and with
+    bounded arguments; the result must be a pandas DataFrame within :data:`SPLIT_MAX_ROWS` x
+    :data:`SPLIT_MAX_COLUMNS` and :data:`SPLIT_MAX_TABLE_BYTES`. Every error is a ``ValueError`` naming the file
+    (and the refused global or call)."""
     import pickle
+
+    import pandas as pd
+
+    path = Path(path)
 
     class _SplitUnpickler(pickle.Unpickler):
         def find_class(self, module: str, name: str) -> Any:
             if (module, name) not in SPLIT_PICKLE_GLOBALS:
                 raise pickle.UnpicklingError(f"{module}.{name}")
-            return super().find_class(module, name)
+            return _guarded(name, super().find_class(module, name))
 
     try:
-        with open(path, "rb") as f:
-            return _SplitUnpickler(f).load()
+        size = path.stat().st_size
+        if size > SPLIT_PICKLE_MAX_BYTES:
+            raise ValueError(f"{path}: {size:,} bytes, more than a split pickle's limit {SPLIT_PICKLE_MAX_BYTES:,}")
+        data = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f"{path}: cannot be read ({err.strerror or err})") from None
+    try:
+        _scan_split_pickle(data)
+    except _SplitPickleRefused as err:
+        raise ValueError(f"{path}: refused to unpickle: it {err}") from None
+    except Exception as err:  # noqa: BLE001 - pickletools on a damaged file: any error is the file's
+        raise ValueError(f"{path}: not a readable split pickle ({type(err).__name__}: {err})") from None
+    try:
+        df = _SplitUnpickler(io.BytesIO(data)).load()
     except pickle.UnpicklingError as err:
         raise ValueError(
             f"{path}: refused to unpickle {err}: a split pickle holds only a pandas DataFrame "
             f"(allowed: {sorted('.'.join(g) for g in SPLIT_PICKLE_GLOBALS)})"
         ) from None
-    except (EOFError, AttributeError, ImportError, TypeError) as err:
-        raise ValueError(f"{path}: not a readable split pickle ({type(err).__name__}: {err})") from None
+    except _SplitPickleRefused as err:
+        raise ValueError(f"{path}: refused to unpickle: it builds {err}") from None
+    except MemoryError:
+        raise ValueError(f"{path}: the split pickle builds more than memory holds") from None
+    except Exception as err:  # noqa: BLE001 - a damaged file fails anywhere in pandas or numpy
+        text = str(err).splitlines()[0] if str(err) else ""
+        raise ValueError(f"{path}: not a readable split pickle ({type(err).__name__}: {text[:200]})") from None
+    if not isinstance(df, pd.DataFrame):
+        raise ValueError(f"{path}: expected a pandas DataFrame, found {type(df).__name__}")
+    _check_table(df, path)
+    return df
 
 
 class NEPICKitchensDataModule(EventDataModule):
