@@ -57,6 +57,14 @@ def test_readme_keeps_its_generated_blocks_and_test_command() -> None:
     assert "make test" in text  # CI runs the README's test command
 
 
+def test_readme_names_every_command() -> None:
+    from eventtransact.commands import COMMANDS
+
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    missing = [name for name in COMMANDS if f"`eventtransact {name}" not in text and f"`{name}`" not in text]
+    assert not missing, f"the README's table of commands lacks: {missing}"
+
+
 @pytest.mark.parametrize("md", markdown_files(), ids=lambda p: p.relative_to(REPO).as_posix())
 def test_relative_links_resolve(md: Path) -> None:
     missing = [t for t in relative_links(md.read_text(encoding="utf-8")) if not (md.parent / t).exists()]
