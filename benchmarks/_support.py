@@ -57,6 +57,28 @@ def machine_info() -> dict:
     return info
 
 
+def time_note(tool: str) -> str:
+    """The ``--help`` paragraph that says how long ``tool``'s quick and full modes took, from
+    ``benchmarks/results/tool_times.json`` (``python benchmarks/time_tools.py`` measures them)."""
+    path = Path(__file__).resolve().parent / "results" / "tool_times.json"
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    modes = data.get("times", {}).get(tool, {})
+    parts = []
+    for mode in ("quick", "full"):
+        r = modes.get(mode)
+        if r is None:
+            parts.append(f"{mode}: not timed")
+        elif r["exit_status"] is None:
+            parts.append(f"{mode}: over {r['seconds']:.0f} s (stopped), load average {r['load_average_before'][0]:.1f}")
+        else:
+            parts.append(f"{mode}: {r['seconds']:.0f} s, load average {r['load_average_before'][0]:.1f} at the start"
+                         + ("" if r["exit_status"] == 0 else f", exit status {r['exit_status']}"))
+    m = data.get("machine", {})
+    where = f"{m.get('cpu', 'this machine')} ({m.get('cpu_count', '?')} cores)" if m else "this machine"
+    return (f"Time taken (measured by benchmarks/time_tools.py on {where}, one tool at a time): "
+            + "; ".join(parts) + ".")
+
+
 def device_parser(description: str) -> argparse.ArgumentParser:
     """The options every model benchmark shares: ``--device``, ``--precision``, ``--threads``, ``--out``
     and ``--out-dir``; :func:`start_device` applies them."""
@@ -166,6 +188,15 @@ def write_json(path: str | Path, payload: dict) -> Path:
 def mean_sd(values: list[float]) -> tuple[float, float]:
     """Mean and sample standard deviation (0 for a single value)."""
     return statistics.mean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
+def quick_synthetic(root: str | Path) -> list[str]:
+    """Overrides that shrink ``configs/synthetic.yaml`` to a fit of seconds (the ``--quick`` modes): one tiny
+    recording per class and split at 32x32 under ``root``, four frames, one short epoch."""
+    keys = [f"root={root}", "sensor_size=[32, 32]", "train_per_class=1", "val_per_class=1", "test_per_class=1",
+            "num_workers=0", "frames.img_size=32", "frames.n_frames=4", "batch_size=4"]
+    return [*(f"--data.init_args.{k}" for k in keys), "--trainer.max_epochs=1", "--trainer.enable_progress_bar=false",
+            "--trainer.enable_model_summary=false"]
 
 
 def _cli(args: list[str], cwd: Path | None) -> str:

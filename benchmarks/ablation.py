@@ -30,7 +30,15 @@ import threading
 import time
 from pathlib import Path
 
-from _support import evaluate_checkpoint, fit_then_test, machine_info, mean_sd, write_json
+from _support import (
+    evaluate_checkpoint,
+    fit_then_test,
+    machine_info,
+    mean_sd,
+    quick_synthetic,
+    time_note,
+    write_json,
+)
 from eventtransact.training.checkpoint import read_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -447,6 +455,7 @@ def render(results: Path, name: str) -> Path:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.epilog = time_note("ablation")
     parser.add_argument("--config", type=Path, default=None, help="the config (required unless --merge)")
     parser.add_argument("--variant", type=parse_variant, action="append", default=None,
                         help="NAME=OVERRIDES (repeatable; default: the config as it is, named 'config')")
@@ -472,8 +481,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--test-variant", type=parse_variant, action="append", default=None,
                         help="NAME=TEST_OVERRIDES (repeatable): every run's tested checkpoint is also tested with "
                         "these overrides (e.g. test-time augmentation), paired by run; with --retest, added to a study")
+    parser.add_argument("--quick", action="store_true", help="a smoke run: configs/synthetic.yaml (unless --config) "
+                        "shrunk to one epoch on tiny recordings, seed 0, results <name>-quick.*")
     parser.add_argument("extra", nargs="*", help="overrides for every run (after --)")
     args = parser.parse_args(argv)
+    if args.quick and not args.merge:
+        args.config = args.config or REPO / "configs" / "synthetic.yaml"
+        args.seeds = args.seeds[:1]
+        args.name = f"{args.name or args.config.stem}-quick"
+        args.extra = [*quick_synthetic(args.workdir / "quick-data"), *args.extra] \
+            if args.config.stem == "synthetic" else [*args.extra, "--trainer.max_epochs=1",
+                                                     "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=2"]
+        if args.folds:
+            args.only_folds = args.only_folds or [0]
     test_variants = dict(args.test_variant or [])
     if args.merge:
         if not args.name:

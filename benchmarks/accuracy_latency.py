@@ -34,7 +34,16 @@ import sys
 import time
 from pathlib import Path
 
-from _support import fit_only, fit_then_test, machine_info, mean_sd, ms_stats, time_call, write_json
+from _support import (
+    fit_only,
+    fit_then_test,
+    machine_info,
+    mean_sd,
+    ms_stats,
+    time_call,
+    time_note,
+    write_json,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "accuracy_latency"
@@ -338,6 +347,7 @@ def test_recording(dataset: str, root: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.epilog = time_note("accuracy_latency")
     parser.add_argument("--datasets", nargs="+", choices=DATASETS, default=None)
     parser.add_argument("--models", nargs="+", choices=MODELS, default=None)
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="default 0 1 2 (0 with --quick)")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from _support import machine_info, time_call, write_json
+from _support import machine_info, time_call, time_note, write_json
 from eventtransact.events import make_events, to_frames, to_frames_reference, uniform_centers
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -82,6 +82,7 @@ def small_packet(tonic, size: int, repeats: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
+    parser.epilog = time_note("binning")
     parser.add_argument("--events", type=int, default=10_000_000)
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--size", type=int, default=128)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from _support import machine_info, time_call, write_json
+from _support import machine_info, time_call, time_note, write_json
 from eventtransact.commands.config import load_data_module
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,6 +63,7 @@ def step_rate(dm, model_cfg: dict, steps: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
+    parser.epilog = time_note("dataloader")
     parser.add_argument("--batches", type=int, default=20)
     parser.add_argument("--steps", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="few batches, synthetic only (a smoke run)")

@@ -31,7 +31,12 @@ while [ $# -gt 0 ]; do
     --quick) QUICK=1; shift ;;
     --out) OUT_DIR="$2"; shift 2 ;;
     --out=*) OUT_DIR="${1#*=}"; shift ;;
-    -h|--help) sed -n '2,24p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"
+      here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"; py="${PYTHON:-$here/../.venv/bin/python}"
+      [ -x "$py" ] || py=python3
+      "$py" -c "import sys; sys.path.insert(0, '$here'); from _support import time_note; print(time_note('gpu.sh'))" \
+        2>/dev/null || echo "Time taken: quick: not timed; full: not timed (the run stops itself within BUDGET_S)."
+      exit 0 ;;
     *) echo "gpu.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done

@@ -41,6 +41,7 @@ from _support import (
     start_device,
     sync,
     time_call,
+    time_note,
     write_json,
 )
 from eventtransact.models.logits import ClipLogits, written_out_attention
@@ -382,6 +383,7 @@ def default_out(device: str, quick: bool) -> Path:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = device_parser(__doc__)
+    parser.epilog = time_note("latency")
     parser.add_argument("--backends", nargs="+", choices=BACKENDS, default=None,
                         help="columns, the first is the reference (default: fp32 bf16 onnx on cpu, fp32 bf16 on cuda)")
     parser.add_argument("--compile", action="store_true", help="add a torch.compile column (compile time in first_call_ms)")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from _support import machine_info, ms_stats, time_call, write_json
+from _support import machine_info, ms_stats, time_call, time_note, write_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 IMPLEMENTATIONS = {"for-loop": {"foreach": False}, "foreach": {"foreach": True}, "fused": {"fused": True}}
@@ -109,14 +109,17 @@ def markdown(payload: dict) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--models", nargs="+", default=["r3d_18", "vtn_event_cnn_s"])
+    parser.epilog = time_note("optimizer_step")
+    parser.add_argument("--models", nargs="+", default=None, help="default r3d_18 vtn_event_cnn_s (quick: the second)")
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--quick", action="store_true", help="batch 2, 2 repeats, written to *-quick.json")
+    parser.add_argument("--quick", action="store_true", help="vtn_event_cnn_s only, batch 2, 2 repeats, written to "
+                        "*-quick.json")
     parser.add_argument("--out-dir", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     if args.quick:
         args.batch, args.repeats = 2, 2
+    args.models = args.models or (["vtn_event_cnn_s"] if args.quick else ["r3d_18", "vtn_event_cnn_s"])
     if args.batch < 1 or args.repeats < 1:
         parser.error(f"--batch and --repeats must be >= 1, got {args.batch} and {args.repeats}")
     load_start = os.getloadavg()

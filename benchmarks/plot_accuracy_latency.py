@@ -136,6 +136,9 @@ def default_paths(device: str, quick: bool) -> tuple[Path, Path]:
 
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from _support import time_note
+
+    parser.epilog = time_note("plot_accuracy_latency")
     parser.add_argument("--latency", type=Path, default=None, help="latency JSON (default results/latency-<device>.json)")
     parser.add_argument("--accuracy", type=Path, default=ACCURACY_CSV, help="CSV: model, accuracy, source[, dataset, label, note]")
     parser.add_argument("--device", default="cpu", help="picks the default latency file")

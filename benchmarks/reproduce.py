@@ -73,12 +73,21 @@ def main(argv: list[str] | None = None) -> dict:
     extra = argv[argv.index("--") + 1 :] if "--" in argv else []
     argv = argv[: argv.index("--")] if "--" in argv else argv
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _support import time_note
+
+    parser.epilog = time_note("reproduce")
     parser.add_argument("protocol", choices=sorted(PROTOCOLS))
     parser.add_argument("--root", required=True, help="the data set's folder (--data.root of the configs)")
     parser.add_argument("--ckpt", choices=["best", "last"], default="best", help="checkpoint tested (best on validation)")
     parser.add_argument("--out-dir", type=Path, default=RESULTS)
     parser.add_argument("--only", nargs="+", default=None, help="configs to run (file names), default all of the protocol")
+    parser.add_argument("--quick", action="store_true", help="a smoke run: the protocol's first config, one epoch of "
+                        "2 training and 2 validation batches, results reproduce-<protocol>-quick.*")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.only = args.only or [Path(PROTOCOLS[args.protocol][0][1]).name]
+        extra = [*extra, "--trainer.max_epochs=1", "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=2",
+                 "--trainer.limit_test_batches=2"]
 
     from _support import fit_then_test, machine_info, write_json
 
@@ -86,7 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
     machine = machine_info()
     payload = {"protocol": args.protocol, "root": root, "extra": extra, "checkpoint": args.ckpt, "machine": machine,
                "date": time.strftime("%Y-%m-%d"), "rows": [], "failed": {}}
-    stem = args.out_dir / f"reproduce-{args.protocol}"
+    stem = args.out_dir / f"reproduce-{args.protocol}{'-quick' if args.quick else ''}"
     for name, config, reported in PROTOCOLS[args.protocol]:
         if args.only and Path(config).name not in args.only and Path(config).stem not in args.only:
             continue

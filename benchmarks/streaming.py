@@ -15,9 +15,12 @@ outside them (``other_ms``: packet checks, binning, bookkeeping) and the largest
 ``torch``. ``fastest_exact_enough``
 names the fastest cached mode within ``EXACT_ENOUGH`` of torch's probabilities.
 
-Writes ``benchmarks/results/streaming.json`` (``streaming-quick.json`` with ``--quick``: the first 2.5 s of
-one recording, a smoke run of well under a minute). Usage:
-``python benchmarks/streaming.py [--quick] [--threads N] [--hop-ms 100] [--modes torch onnx ...]``.
+Full mode (the default, what ``make bench`` runs): every uncompiled mode on the first ``--seconds`` (6) of
+every recording; ``--compile`` adds the ``torch.compile`` modes (minutes of compilation each on a 2-core CPU),
+``--whole`` feeds whole recordings (2-3 times longer). ``--quick``: ``torch``, ``onnx`` and ``torch-recompute`` on
+the first 2.5 s of one recording, a smoke run. Writes ``benchmarks/results/streaming.json``
+(``streaming-quick.json`` with ``--quick``). Usage:
+``python benchmarks/streaming.py [--quick] [--compile] [--whole] [--threads N] [--hop-ms 100] [--modes torch onnx ...]``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from _support import machine_info, write_json
+from _support import machine_info, time_note, write_json
 from eventtransact.data.transforms import FrameSpec
 from eventtransact.models import VTN
 from eventtransact.streaming import StreamingRecognizer, iter_packets, open_recording
@@ -74,6 +77,8 @@ MODES = (
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
+#: The modes of ``--quick``: the reference, another runtime and the cache's counterpart.
+QUICK_MODES = ("torch", "onnx", "torch-recompute")
 #: The largest probability difference from ``torch`` that still counts as the same predictions (float32
 #: rounding of another runtime); bf16 is reported beside it and is not the default unless it stays within.
 EXACT_ENOUGH = 1e-4
@@ -128,7 +133,12 @@ def aggregate(rows: list[dict], latencies: list[list[float]], hop_ms: float) -> 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="first 2.5 s of one recording (a smoke run)")
+    parser.epilog = time_note("streaming")
+    parser.add_argument("--quick", action="store_true", help=f"{', '.join(QUICK_MODES)} on the first 2.5 s of one "
+                        "recording (a smoke run)")
+    parser.add_argument("--seconds", type=float, default=6.0, help="seconds of each recording fed in full mode")
+    parser.add_argument("--whole", action="store_true", help="whole recordings (instead of --seconds of each)")
+    parser.add_argument("--compile", action="store_true", help="the torch.compile modes too (minutes each to compile)")
     parser.add_argument("--hop-ms", type=float, default=100.0)
     parser.add_argument("--packet-ms", type=float, default=10.0)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
@@ -145,10 +155,12 @@ def main() -> None:
         raise SystemExit(f"no .aedat recordings in {args.data} (the DVS128 recordings beside the checkout)")
     if args.quick:
         files = [args.data / "alex_walking_for_10secs.aedat"] if (args.data / "alex_walking_for_10secs.aedat").is_file() else files[:1]
-    max_s = 2.5 if args.quick else None
+    max_s = 2.5 if args.quick else None if args.whole else args.seconds
     trained = build_model()
     hop_us = args.hop_ms * 1e3
-    modes = [m for m in MODES if not args.modes or m[0] in args.modes]
+    chosen = args.modes or (QUICK_MODES if args.quick else
+                            [m[0] for m in MODES if args.compile or "+compile" not in m[0]])
+    modes = [m for m in MODES if m[0] in chosen]
     recs = {}
     for name, backend, _cache, threads in modes:
         try:
@@ -218,7 +230,7 @@ def main() -> None:
             "backbone": "vit_tiny_patch16_224", "img_size": spec.img_size, "n_frames": spec.n_frames,
             "spacing_us": spec.spacing_us, "rho_us": spec.rho_us, "hop_ms": args.hop_ms,
             "packet_ms": args.packet_ms, "new_frames_per_decision": int(round(hop_us / spec.spacing_us)),
-            "weights": "random", "sensor_size": [128, 128], "quick": args.quick,
+            "weights": "random", "sensor_size": [128, 128], "quick": args.quick, "compile": args.compile,
             "max_stream_s_per_file": max_s, "exact_enough": EXACT_ENOUGH, "bf16_rounding": BF16_ROUNDING,
         },
         "modes": agg,

@@ -31,6 +31,7 @@ from _support import (
     start_device,
     sync,
     time_call,
+    time_note,
     write_json,
 )
 
@@ -146,6 +147,7 @@ def markdown(payload: dict) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = device_parser(__doc__)
+    parser.epilog = time_note("train_throughput")
     parser.add_argument("--models", nargs="+", default=None, help="backbones <timm model>@<size>")
     parser.add_argument("--frames", type=int, default=16, help="frames per clip (paper: 16)")
     parser.add_argument("--batch-size", type=int, default=None, help="clips per step (default 8 on cuda, 2 on cpu)")

@@ -1026,3 +1026,22 @@ def test_optimizer_step_times_each_adamw_against_the_training_step(tmp_path):
     assert sum(line.startswith("| vtn_event_cnn_s | 0.6 | 2 |") for line in table.splitlines()) == 3
     with pytest.raises(ValueError, match="unknown model 'nope'"):
         bench.build("nope")
+
+
+#: The measuring tools a user runs (benchmarks/README's list), each with a quick and a full mode.
+TOOLS = ("binning", "dataloader", "latency", "streaming", "train_throughput", "optimizer_step", "accuracy_latency",
+         "plot_accuracy_latency", "ablation", "reproduce", "demo", "fuzz_readers", "summarize")
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_each_tool_has_a_quick_mode_and_says_how_long_it_takes(tool):
+    """``--help`` names ``--quick`` and how long the quick and the full mode take on the machine that timed them."""
+    out = _run(sys.executable, str(BENCH / f"{tool}.py"), "--help", timeout=120).stdout
+    assert "--quick" in out, out
+    flat = " ".join(out.split())
+    assert "Time taken (measured" in flat and "quick:" in flat and "full:" in flat, out
+
+
+def test_the_gpu_check_has_a_quick_mode_and_says_how_long_it_takes():
+    out = _run("bash", str(BENCH / "gpu.sh"), "--help").stdout
+    assert "--quick" in out and "quick:" in out and "full:" in out, out

@@ -47,7 +47,9 @@ def test_every_results_file_a_doc_names_exists():
 def test_every_results_file_is_named_by_the_manifest_or_a_doc():
     named = {f for s in MANIFEST["studies"] for f in s["results"]}
     named |= {name for doc in _docs() for name in NAMED.findall(doc.read_text())}
-    unnamed = sorted(p.name for p in RESULTS.iterdir() if p.name not in named)
+    quick = re.compile(r"-quick\b")  # smoke runs' files (`--quick`): not results, not committed
+    unnamed = sorted(p.name for p in RESULTS.iterdir() if p.name not in named and not quick.search(p.name)
+                     and not p.is_dir())
     assert not unnamed, f"results files nothing names (name them in studies/manifest.yaml or git rm them): {unnamed}"
 
 
@@ -91,6 +93,8 @@ def test_the_manifest_types_no_figure():
 
 def test_every_results_json_records_its_provenance():
     for path in sorted(RESULTS.glob("*.json")):
+        if "-quick" in path.name:
+            continue
         p = json.loads(path.read_text()).get("provenance")
         assert isinstance(p, dict), f"{path.name}: no provenance"
         assert {"command", "machine", "load_average"} <= set(p), path.name
