@@ -91,3 +91,37 @@ def test_site_builds_strict(tmp_path: Path) -> None:
     assert "<!-- CLI-HELP -->" not in cli
     api = (site / "api" / "training" / "index.html").read_text(encoding="utf-8")
     assert "event_contrastive_loss" in api  # rendered from the docstrings
+
+
+def _hook(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"docs_hook_{name}", DOCS / "hooks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_links_to_repository_files_are_rewritten_for_the_site(caplog) -> None:
+    from types import SimpleNamespace
+
+    hook = _hook("repo_files")
+    config = {"docs_dir": str(DOCS)}
+    page = SimpleNamespace(file=SimpleNamespace(src_uri="results/x.md"))
+    md = ("![plot](../../benchmarks/results/demo.json) [in docs](../index.md) [web](https://x.org)\n"
+          "```\n[code](../../README.md)\n```\n[gone](../../no/such/file.png#a)\n")
+    out = hook.on_page_markdown(md, page, config, files=None)
+    assert "![plot](../benchmarks/results/demo.json)" in out  # where the site copies the file
+    assert "[in docs](../index.md)" in out and "[code](../../README.md)" in out
+    assert "[gone](../../no/such/file.png#a)" in out and "no/such/file.png" in caplog.text  # a warning: --strict fails
+
+
+def test_api_pages_cover_every_module() -> None:
+    hook = _hook("api_pages")
+    packages = hook.packages(REPO / "src")
+    pages = "\n".join(hook.page(name, mods) for name, mods in packages.items())
+    modules = {"eventtransact." + p.relative_to(PACKAGE).with_suffix("").as_posix().replace("/", ".")
+               for p in PACKAGE.rglob("*.py")
+               if p.name != "__init__.py" and p.parent != PACKAGE}
+    rendered = set(re.findall(r"^::: (\S+)$", pages, re.M))
+    assert not modules - rendered, sorted(modules - rendered)
