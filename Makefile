@@ -79,7 +79,7 @@ lint: install
 
 # the documentation site (MkDocs), built into site/; `$(VENV)/bin/mkdocs serve` serves it while you edit
 docs: install
-	$(VENV)/bin/mkdocs build --strict --site-dir site
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info

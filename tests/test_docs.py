@@ -3,6 +3,7 @@ is named in the architecture tour, and the site builds with ``mkdocs build --str
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -84,7 +85,7 @@ def test_site_builds_strict(tmp_path: Path) -> None:
     """A broken link, a missing page, a failing docstring reference or a failing ``--help`` fails the build."""
     site = tmp_path / "site"
     p = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)], cwd=REPO,
-                       capture_output=True, text=True, timeout=600, env=None)
+                       capture_output=True, text=True, timeout=600, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-6000:]
     cli = (site / "cli" / "index.html").read_text(encoding="utf-8")
     assert "--trainer.max_epochs" in cli and "--ckpt_path" in cli  # fit's and predict's own --help texts
