@@ -26,6 +26,7 @@ hooks:
   - docs/hooks/api_pages.py
   - docs/hooks/repo_files.py
   - docs/hooks/cli_reference.py
+  - docs/hooks/more_pages.py
 
 markdown_extensions:
   - admonition
