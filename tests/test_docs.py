@@ -126,3 +126,9 @@ def test_api_pages_cover_every_module() -> None:
                if p.name != "__init__.py" and p.parent != PACKAGE}
     rendered = set(re.findall(r"^::: (\S+)$", pages, re.M))
     assert not modules - rendered, sorted(modules - rendered)
+
+
+def test_sphinx_roles_of_docstrings_shown_as_code() -> None:
+    hook = _hook("api_pages")
+    html = "a :class:<code>~eventtransact.models.VTN</code> and :func:<code>.errors.run</code>; <code>x</code>"
+    assert hook.plain_roles(html) == "a <code>VTN</code> and <code>.errors.run</code>; <code>x</code>"

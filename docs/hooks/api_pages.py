@@ -7,9 +7,13 @@ page to edit; what a module says is its docstrings'.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from mkdocs.structure.files import File, Files
+
+#: a Sphinx role of a docstring as rendered (``:class:`~a.b.C``` -> ``:class:<code>~a.b.C</code>``)
+ROLE = re.compile(r":(?:class|func|meth|mod|attr|data|exc|obj):<code>(~?)([^<]+)</code>")
 
 #: subpackage -> page name (``api/<name>.md``); a package not listed gets its dotted name
 PAGES = {"events.io": "io"}
@@ -47,6 +51,15 @@ def page(package: str, modules: list[str]) -> str:
     for mod in modules:
         lines += [f"::: eventtransact.{package}.{mod}", ""]
     return "\n".join(lines)
+
+
+def plain_roles(html: str) -> str:
+    """The docstrings' Sphinx roles shown as code: ``~a.b.C`` as ``C``, any other target as written."""
+    return ROLE.sub(lambda m: f"<code>{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}</code>", html)
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    return plain_roles(html) if page.file.src_uri.startswith("api/") else html
 
 
 def on_files(files: Files, config) -> Files:
