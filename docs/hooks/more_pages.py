@@ -18,7 +18,7 @@ def on_nav(nav: Navigation, config, files) -> Navigation:
         page.parent = section
     nav.items.append(section)
     ordered = [*nav.pages, *extra]
-    for before, page, after in zip([None, *ordered[:-1]], ordered, [*ordered[1:], None]):
+    for before, page, after in zip([None, *ordered[:-1]], ordered, [*ordered[1:], None], strict=True):
         page.previous_page, page.next_page = before, after
     nav.pages[:] = ordered
     return nav
