@@ -60,7 +60,7 @@ def test_fit_without_arguments_shows_fits_usage(capsys):
 
 # -- config and input mistakes: one line, exit 2 ---------------------------------------------------
 @pytest.mark.parametrize("override, expected", [
-    ("--data.init_args.num_classes=12", "Option 'num_classes' is not accepted"),
+    ("--data.init_args.num_classes=12", "has no option 'num_classes'"),
     ("--model.model.init_args.backbone=resnet_18", "unknown timm model 'resnet_18'"),
     ("--data.init_args.frames.rho_us=0", "rho_us must be > 0 microseconds, got 0.0"),
 ])

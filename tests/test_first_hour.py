@@ -72,3 +72,56 @@ def test_the_checkouts_configs_folder_is_the_packaged_one():
 
     assert (REPO / "configs").resolve() == configs_dir()
     assert (REPO / "configs" / "folder.yaml").is_file() and "synthetic" in packaged_configs()
+
+
+# -- 1: configs/folder.yaml reads the class-folder layout; the class errors name the other option -------------
+def test_folder_config_reads_class_folders_and_the_errors_name_class_from(recordings, tmp_path):
+    cache = f"--data.cache_dir={tmp_path / 'cache'}"
+    proc = _run("cache", "--config", "folder", f"--data.root={recordings}", cache, "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    # classes from the file names on a class-folder layout: the error says --data.class_from=folder
+    proc = _run("cache", "--config", "folder", f"--data.root={recordings}", cache, "--data.class_from=filename",
+                "--data.classes=[walking,standing_up,clamp]", "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 2 and "match no class pattern" in proc.stderr and "--data.class_from=folder" in proc.stderr
+    # recordings straight in root (the DVS128 folder, classes in the names): the error says --data.class_from=filename
+    flat = recordings.parent / "flat"
+    flat.mkdir()
+    for p in sorted(recordings.rglob("*.aedat")):
+        (flat / f"{p.parent.name}_{p.name}").symlink_to(p.resolve())
+    proc = _run("cache", "--config", "folder", f"--data.root={flat}", cache, "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 2 and "--data.class_from=filename --data.classes=" in proc.stderr, proc.stderr
+    proc = _run("cache", "--config", "folder", f"--data.root={flat}", cache, "--data.class_from=filename",
+                "--data.classes=[walking,standing_up,clamp]", "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+# -- 7: a wrong value names its option, an unknown one gets the nearest valid options ------------------------
+@pytest.mark.parametrize("override, expected", [
+    ("--trainer.max_epochs=three", "--trainer.max_epochs: Expected a <class 'int'>. Got value: three"),
+    ("--trainer.max_epohcs=1", "unknown option --trainer.max_epohcs; did you mean --trainer.max_epochs"),
+    ("--model.alhpa=1", "unknown option --model.alhpa; did you mean --model.alpha?"),
+    ("--data.batch_size=x", "--data.batch_size: Expected a <class 'int'>. Got value: x"),
+    ("--data.batch_sise=4", "unknown option --data.batch_sise (SyntheticGesturesDataModule has no option "
+                            "'batch_sise'); did you mean --data.batch_size?"),
+    ("--data.frames.img_sz=3", "did you mean --data.frames.img_size"),
+    ("--model.model.init_args.backbon=x", "unknown option --model.model.backbon (VTN has no option 'backbon'); "
+                                          "did you mean --model.model.backbone?"),
+])
+def test_a_wrong_option_is_named_and_an_unknown_one_gets_the_nearest(tmp_path, capsys, override, expected,
+                                                                     synthetic_config, tiny_overrides):
+    from eventtransact.commands import main
+
+    assert main(["fit", "--config", "synthetic", *tiny_overrides(tmp_path), "--trainer.fast_dev_run=true",
+                 override]) == 2
+    err = capsys.readouterr().err
+    assert expected in err.splitlines()[0], err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_an_unknown_key_in_a_yaml_config_gets_the_nearest(tmp_path, capsys):
+    from eventtransact.commands import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trainer:\n  max_epohcs: 1\n")
+    assert main(["fit", "--config", "synthetic", "--config", str(bad), "--trainer.fast_dev_run=true"]) == 2
+    assert "unknown option --trainer.max_epohcs; did you mean --trainer.max_epochs" in capsys.readouterr().err

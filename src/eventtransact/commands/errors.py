@@ -74,6 +74,91 @@ def _jsonargparse_error(err: BaseException) -> bool:
     return type(err).__module__.startswith("jsonargparse") or type(err).__name__ == "ArgumentError"
 
 
+def close_keys(key: str, known: list[str] | tuple[str, ...] | set[str], n: int = 3) -> list[str]:
+    """The valid keys nearest to a mistyped ``key``: by the whole dotted key, then by its last part."""
+    known = sorted(set(known))
+    close = difflib.get_close_matches(key, known, n=n, cutoff=0.75)
+    if not close:
+        head, _, last = key.rpartition(".")
+        same = [k for k in known if k.rpartition(".")[0] == head]
+        close = [f"{head}.{c}" if head else c
+                 for c in difflib.get_close_matches(last, [k.rpartition(".")[2] for k in same], n=n, cutoff=0.6)]
+    return close
+
+
+def did_you_mean(close: list[str], prefix: str = "--") -> str:
+    """``; did you mean --a, --b?`` (empty without suggestions)."""
+    return f"; did you mean {', '.join(prefix + c for c in close)}?" if close else ""
+
+
+def _init_params(cls: type) -> list[str]:
+    """The keyword parameters of ``cls`` and of the classes its ``**kwargs`` pass to."""
+    import inspect
+
+    names: list[str] = []
+    for klass in getattr(cls, "__mro__", ()):
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters.values()
+        names += [p.name for p in params if p.name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            break
+    return names
+
+
+def _option_keys(cls: type) -> list[str]:
+    """``cls``'s options, with the fields of the dataclasses its options take (``frames.n_frames``)."""
+    import dataclasses
+    import typing
+
+    keys = _init_params(cls)
+    for klass in getattr(cls, "__mro__", ()):
+        try:
+            hints = typing.get_type_hints(klass.__init__)
+        except Exception:  # noqa: BLE001 - an annotation that does not resolve adds no keys
+            continue
+        for param, hint in hints.items():
+            for t in (hint, *typing.get_args(hint)):
+                if dataclasses.is_dataclass(t):
+                    keys += [f"{param}.{f.name}" for f in dataclasses.fields(t)]
+    return keys
+
+
+_UNRECOGNIZED = re.compile(r"unrecognized arguments: (\S+)")
+_NOT_ACCEPTED = re.compile(r"Option '(\w+)' is not accepted")
+_CLASS_PATH = re.compile(r"class_path '([\w.]+)'")
+_PARSER_KEY = re.compile(r'Parser key "([^"]+)"')
+
+
+def _with_option(text: str, chain: list[BaseException]) -> str:
+    """A jsonargparse message with the option it is about (``--trainer.max_epochs: Expected ...``) and, for an
+    option a class does not take, the nearest ones it does."""
+    texts = [str(e) for e in chain if _jsonargparse_error(e)]
+    key = ""
+    for k in (k for t in texts for k in _PARSER_KEY.findall(t)):  # outermost first: data, then batch_size
+        if not key or k.startswith(key + "."):
+            key = k
+        elif not (k == key or key.startswith(k + ".") or key.endswith("." + k)):
+            key = f"{key}.{k}"
+    bad = _NOT_ACCEPTED.search(text) or _UNRECOGNIZED.search(text)
+    paths = [m for t in texts for m in _CLASS_PATH.findall(t)]
+    if bad and paths and "did you mean" not in text:
+        name = paths[0].rpartition(".")[2]
+        wrong = bad.group(1).split("=", 1)[0].lstrip("-")
+        option = f"{key}.{wrong}" if key else wrong
+        try:
+            module = paths[0].rpartition(".")[0]
+            cls = getattr(sys.modules.get(module) or __import__(module, fromlist=[name]), name)
+            close = [f"{key}.{c}" if key else c for c in close_keys(wrong, _option_keys(cls))]
+        except Exception:  # noqa: BLE001 - the suggestion is a courtesy
+            close = []
+        return f"unknown option --{option} ({name} has no option {wrong!r}){did_you_mean(close)}"
+    if key and key.rpartition(".")[2] not in text:
+        text = f"--{key}: {text}"
+    return text
+
+
 def describe_error(err: BaseException) -> str | None:
     """One line for a known user error (looking through the chain of causes), None for an unexpected one."""
     chain = _chain(err)
@@ -91,10 +176,10 @@ def describe_error(err: BaseException) -> str | None:
     for e in reversed(chain):  # the innermost ValueError is the one our code raised with the value in it
         if isinstance(e, ValueError) and not _jsonargparse_error(e):
             text = str(e).strip()
-            return summarize_parse_error(text) if len(text.splitlines()) > 1 else text
+            return _with_option(summarize_parse_error(text) if len(text.splitlines()) > 1 else text, chain)
     for e in chain:
         if _jsonargparse_error(e):
-            return summarize_parse_error(str(e))
+            return _with_option(summarize_parse_error(str(e)), chain)
     return None
 
 

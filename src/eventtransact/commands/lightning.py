@@ -21,9 +21,11 @@ from __future__ import annotations
 import csv
 import logging
 import os
+import re
 import shlex
 import sys
 import warnings
+from argparse import ArgumentError
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +38,14 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
 from eventtransact.commands.configs import resolve_config_args
-from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, EXIT_USAGE
+from eventtransact.commands.errors import (
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    EXIT_USAGE,
+    UserError,
+    close_keys,
+    did_you_mean,
+)
 from eventtransact.commands.trust import check_ckpt_path, use_safe_checkpoint_io
 from eventtransact.data.base import EventDataModule
 from eventtransact.deploy.predictions import Prediction, PredictionWriter
@@ -86,6 +95,21 @@ class EventTransActCLI(LightningCLI):
         ):
             parser.link_arguments(source, target, apply_on="instantiate")
         parser.link_arguments("model.alpha", "data.init_args.make_twin", compute_fn=_alpha_needs_twin, apply_on="parse")
+
+    def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        """Lightning's parse; an unknown option is reported with the nearest valid ones."""
+        try:
+            super().parse_arguments(parser, args)
+        except ArgumentError as err:
+            unknown = re.match(r"unrecognized arguments: (\S+)|Subcommand '\w+' does not accept option '([^']+)'",
+                               str(err))
+            sub = self._subcommand_parsers.get(next((a for a in args or () if not a.startswith("-")), ""))
+            if not unknown or sub is None:
+                raise
+            key = (unknown.group(1) or unknown.group(2)).split("=", 1)[0].lstrip("-")
+            known = [a.dest for a in sub._actions if a.dest and a.dest != "help"]
+            raise UserError(f"unknown option --{key}{did_you_mean(close_keys(key, known))} "
+                            f"(`eventtransact {args[0]} --help` lists the options)") from err
 
     def _parse_ckpt_path(self) -> None:
         """LightningCLI reads a checkpoint's hyperparameters back over the config and the command line; the test-time
