@@ -27,19 +27,20 @@ torch.set_num_threads(1)
 SPEC_RHO = 50_000
 
 
-def burst_words(n_burst: int, sparse_ms: int = 0, burst_high: int = 1) -> list[int]:
+def burst_words(n_burst: int, sparse_ms: int = 0, burst_high: int = 1) -> np.ndarray:
     """EVT 3.0 words (64x32 sensor): one event every 4.096 ms for ``sparse_ms`` ms, with ``n_burst`` events
     (VECT_12 words of 12) at t = ``burst_high`` * 4096 us."""
-    group = [0x3000, *([0x4FFF] * 5)]  # x = 0..59
-    burst = []
-    for g in range(n_burst // 60):
-        burst += [0x0000 | (g % 32), *group]
-    words = [] if sparse_ms else [0x8000 | burst_high, 0x6000, *burst]
+    groups = np.tile(np.array([0x0000, 0x3000, *([0x4FFF] * 5)], dtype=np.uint16), (n_burst // 60, 1))
+    groups[:, 0] = np.arange(n_burst // 60) % 32  # ADDR_Y, then x = 0..59
+    burst = groups.reshape(-1)
+    if not sparse_ms:
+        return np.concatenate([np.array([0x8000 | burst_high, 0x6000], dtype=np.uint16), burst])
+    parts = []
     for k in range(1, 1 + sparse_ms * 1000 // 4096):
-        words += [0x8000 | k, 0x6000 | 7, 0x0000 | (k % 32), 0x2000 | (k % 64)]
+        parts.append(np.array([0x8000 | k, 0x6000 | 7, 0x0000 | (k % 32), 0x2000 | (k % 64)], dtype=np.uint16))
         if k == burst_high:
-            words += [0x6000 | 8, *burst]
-    return words
+            parts += [np.array([0x6000 | 8], dtype=np.uint16), burst]
+    return np.concatenate(parts)
 
 
 def recogniser(**kwargs):
@@ -74,6 +75,19 @@ def test_a_burst_at_one_timestamp_is_bounded_and_counted(tmp_path: Path) -> None
     assert s.as_dict()["events_dropped"] == s.events_dropped
     assert rec.buffer_capacity <= 4 * 50_000  # not 2,000,040
     assert len(decisions) >= 5 and all(d.events <= 4 * 50_000 for d in decisions)
+
+
+def test_a_burst_alone_at_the_start_streams_in_bounded_memory(tmp_path: Path) -> None:
+    """The report's shape: the burst is the whole recording (shorter than a clip: no decision, and a note)."""
+    p = evt3(tmp_path / "burst_only.raw", burst_words(1_200_000))
+    rec = recogniser()
+    for pk in iter_packets(open_recording(p, chunk_events=1 << 16).chunks(), max_packet_events=100_000):
+        rec.feed(pk)
+        assert rec.buffered_events <= 100_000 + (1 << 16)
+    rec.finish()
+    s = rec.summary()
+    assert s.events == 1_200_000 and s.decisions == 0 and s.events_dropped == 0
+    assert rec.buffer_capacity <= 1 << 18
 
 
 def test_every_frame_window_holds_at_most_the_cap() -> None:
@@ -202,13 +216,15 @@ print(json.dumps({"events": s.events, "dropped": s.events_dropped, "peak": hwm()
 
 @pytest.mark.slow
 def test_1e8_events_at_one_timestamp_stream_in_bounded_memory(tmp_path: Path) -> None:
-    """The case of the report, through the default bounds: 1e8 events at one time (a 20 MB EVT 3.0 file)."""
-    p = evt3(tmp_path / "1e8.raw", burst_words(100_000_020))
+    """The case of the report, through the default bounds: 1e8 events at one time (a 20 MB EVT 3.0 file), here
+    inside a frame window the clips need (alone at the start of a recording, they fall before the first clip's
+    first window and are let go as they come, dropping none)."""
+    p = evt3(tmp_path / "1e8.raw", burst_words(100_000_020, sparse_ms=1200, burst_high=140))
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     r = subprocess.run([sys.executable, "-c", _STREAM_CHILD, str(p), str(Path(__file__).parent)], capture_output=True,
                        text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stderr[-800:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert out["events"] == 100_000_020 and out["dropped"] == 100_000_020 - (1 << 24)
+    assert out["events"] > 100_000_020 and 0 <= out["dropped"] - (100_000_020 - (1 << 24)) <= 20, out
     assert out["peak"] - out["base"] < 1500 << 20, out  # was 6.75 GB
     assert "events dropped: more than max_window_events=16,777,216" in out["line"]
