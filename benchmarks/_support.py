@@ -71,8 +71,9 @@ def time_note(tool: str) -> str:
         elif r["exit_status"] is None:
             parts.append(f"{mode}: over {r['seconds']:.0f} s (stopped), load average {r['load_average_before'][0]:.1f}")
         else:
-            parts.append(f"{mode}: {r['seconds']:.0f} s, load average {r['load_average_before'][0]:.1f} at the start"
-                         + ("" if r["exit_status"] == 0 else f", exit status {r['exit_status']}"))
+            cpu = f" ({r['cpu_seconds']:.0f} CPU s)" if "cpu_seconds" in r else ""
+            parts.append(f"{mode}: {r['seconds']:.0f} s{cpu}, load average {r['load_average_before'][0]:.1f} at the "
+                         "start" + ("" if r["exit_status"] == 0 else f", exit status {r['exit_status']}"))
     m = data.get("machine", {})
     where = f"{m.get('cpu', 'this machine')} ({m.get('cpu_count', '?')} cores)" if m else "this machine"
     return (f"Time taken (measured by benchmarks/time_tools.py on {where}, one tool at a time): "

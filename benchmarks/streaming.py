@@ -17,7 +17,7 @@ names the fastest cached mode within ``EXACT_ENOUGH`` of torch's probabilities.
 
 Full mode (the default, what ``make bench`` runs): every uncompiled mode on the first ``--seconds`` (6) of
 every recording; ``--compile`` adds the ``torch.compile`` modes (minutes of compilation each on a 2-core CPU),
-``--whole`` feeds whole recordings (2-3 times longer). ``--quick``: ``torch``, ``onnx`` and ``torch-recompute`` on
+``--whole`` feeds whole recordings (2-3 times longer). ``--quick``: ``torch`` and ``torch-recompute`` on
 the first 2.5 s of one recording, a smoke run. Writes ``benchmarks/results/streaming.json``
 (``streaming-quick.json`` with ``--quick``). Usage:
 ``python benchmarks/streaming.py [--quick] [--compile] [--whole] [--threads N] [--hop-ms 100] [--modes torch onnx ...]``.
@@ -77,8 +77,8 @@ MODES = (
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
-#: The modes of ``--quick``: the reference, another runtime and the cache's counterpart.
-QUICK_MODES = ("torch", "onnx", "torch-recompute")
+#: The modes of ``--quick``: the reference and the cache's counterpart (no export or compilation).
+QUICK_MODES = ("torch", "torch-recompute")
 #: The largest probability difference from ``torch`` that still counts as the same predictions (float32
 #: rounding of another runtime); bf16 is reported beside it and is not the default unless it stays within.
 EXACT_ENOUGH = 1e-4

@@ -836,7 +836,8 @@ def tool_times() -> str | None:
             return "not timed"
         if r["exit_status"] is None:
             return f"over {r['seconds']:.0f} (stopped)"
-        return f"{r['seconds']:.0f}" + ("" if r["exit_status"] == 0 else f" (exit status {r['exit_status']})")
+        cpu = f" ({r['cpu_seconds']:.0f} CPU s)" if "cpu_seconds" in r else ""
+        return f"{r['seconds']:.0f}{cpu}" + ("" if r["exit_status"] == 0 else f" (exit status {r['exit_status']})")
 
     lines = [f"Measured by `python benchmarks/time_tools.py` on {_machine(d['machine'])}, one tool at a time; the load "
              "average at each run's start says how much else shared the CPU:", "",

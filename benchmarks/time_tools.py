@@ -1,7 +1,8 @@
 """How long each measuring tool takes: its quick mode and its full mode, one tool at a time, wall time.
 
 Each run goes under a time limit with its outputs in a temporary folder (nothing in ``benchmarks/results/`` but
-the timings), and the load average before and after it is recorded beside it (the machine may be shared).
+the timings); the load average before and after it and the CPU seconds it used (its own and its children's) are
+recorded beside it, since the machine may be shared: wall time under load is longer than on an idle machine.
 Writes ``benchmarks/results/tool_times.json``, merged with the timings already there (``--modes quick`` now,
 ``--modes full`` later), which every tool's ``--help`` quotes. Usage:
 ``python benchmarks/time_tools.py [--modes quick full] [--tools binning streaming ...] [--limit-s 900]``.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -65,6 +67,7 @@ def commands(tmp: Path) -> dict[str, dict[str, list[str] | None]]:
 def time_one(cmd: list[str], limit_s: float) -> dict:
     """Run ``cmd`` under ``limit_s``; its wall seconds, exit status and the load average around it."""
     before = list(os.getloadavg())
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=limit_s,
@@ -72,7 +75,9 @@ def time_one(cmd: list[str], limit_s: float) -> dict:
         rc, tail = proc.returncode, (proc.stdout + proc.stderr)[-400:]
     except subprocess.TimeoutExpired:
         rc, tail = None, f"stopped at the {limit_s:.0f} s limit"
-    return {"seconds": time.perf_counter() - t0, "exit_status": rc, "load_average_before": before,
+    now = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (now.ru_utime - used.ru_utime) + (now.ru_stime - used.ru_stime)
+    return {"seconds": time.perf_counter() - t0, "cpu_seconds": cpu, "exit_status": rc, "load_average_before": before,
             "load_average_after": list(os.getloadavg()), "date": time.strftime("%Y-%m-%d %H:%M"),
             "output_tail": tail if rc else ""}
 

@@ -72,7 +72,7 @@ studies:
   page: speed
   question: Which backend and mode of `eventtransact stream` makes decisions fastest on this CPU, and does any keep up
     in real time?
-  command: python benchmarks/streaming.py
+  command: python benchmarks/streaming.py --whole --compile
   data: the DVS128 recordings of `../shared/data/dvs128_human_actions`
   results:
   - streaming.json
@@ -1649,3 +1649,17 @@ studies:
       first: nmnist_held_r3d_fused
   answer: It is ahead of the VTN recipe beyond the interval of the difference; whether every fit is within the budget
     is in the fit lines (the overview applies the rule).
+- name: tool_times
+  title: How long each tool takes
+  page: speed
+  question: How long does each measuring tool's quick and full mode take on this machine?
+  command: python benchmarks/time_tools.py
+  data: what each tool needs
+  results:
+  - tool_times.json
+  render:
+    function: tool_times
+  answer: The quick modes are smoke runs meant to finish within two minutes and the full modes within ten on an idle
+    machine; the load column says how much else shared the CPU when each was timed. The tools whose full mode is a training
+    study (`ablation`, `accuracy_latency`, `reproduce`) take as long as the study, and `gpu.sh` stops itself within its
+    time budget on a GPU.

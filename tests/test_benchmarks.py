@@ -1034,9 +1034,15 @@ TOOLS = ("binning", "dataloader", "latency", "streaming", "train_throughput", "o
 
 
 @pytest.mark.parametrize("tool", TOOLS)
-def test_each_tool_has_a_quick_mode_and_says_how_long_it_takes(tool):
-    """``--help`` names ``--quick`` and how long the quick and the full mode take on the machine that timed them."""
-    out = _run(sys.executable, str(BENCH / f"{tool}.py"), "--help", timeout=120).stdout
+def test_each_tool_has_a_quick_mode_and_says_how_long_it_takes(tool, monkeypatch, capsys):
+    """``--help`` names ``--quick`` and how long the quick and the full mode take on the machine that timed them
+    (``benchmarks/time_tools.py``)."""
+    monkeypatch.setattr(sys, "argv", [f"{tool}.py", "--help"])
+    main = _load(tool).main
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"]) if "argv" in main.__code__.co_varnames[: main.__code__.co_argcount] else main()
+    assert stop.value.code == 0
+    out = capsys.readouterr().out
     assert "--quick" in out, out
     flat = " ".join(out.split())
     assert "Time taken (measured" in flat and "quick:" in flat and "full:" in flat, out
