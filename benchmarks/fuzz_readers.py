@@ -10,9 +10,9 @@ child process limited by ``resource.setrlimit(RLIMIT_AS)``; the outcomes are cou
 Allowed: a stream, or an ``EventFormatError`` naming the file. Anything else (another exception, a signal,
 a timeout) is listed under ``unexpected``.
 
-Writes ``benchmarks/results/fuzz_readers.json`` and ``.md``; ``--update-readme`` puts the Markdown table
-into README.md's Reliability section (between its fuzz_readers markers). Usage:
-``python benchmarks/fuzz_readers.py [--per-format 300] [--structured 300] [--seed 0] [--quick] [--update-readme]``.
+Writes ``benchmarks/results/fuzz_readers.json`` and ``.md``; ``python benchmarks/summarize.py`` puts the table on
+the results page ``docs/results/fuzzing.md``. Usage:
+``python benchmarks/fuzz_readers.py [--per-format 300] [--structured 300] [--seed 0] [--quick]``.
 """
 
 from __future__ import annotations
@@ -23,13 +23,12 @@ import platform
 import time
 from pathlib import Path
 
-from _support import cpu_model, write_json
+from _support import cpu_model, time_note, write_json
 from eventtransact.events.io.fuzz import CHILD_MEMORY, fuzz
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT.parent / "shared" / "data"
-START, END = "<!-- fuzz_readers:start -->", "<!-- fuzz_readers:end -->"
 
 
 def markdown(result: dict) -> str:
@@ -57,17 +56,9 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def update_readme(md: str, readme: Path = ROOT / "README.md") -> None:
-    text = readme.read_text()
-    if START not in text or END not in text:
-        raise SystemExit(f"{readme}: no {START} ... {END} markers to fill")
-    head, rest = text.split(START, 1)
-    _old, tail = rest.split(END, 1)
-    readme.write_text(head + START + "\n" + md + END + tail)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.epilog = time_note("fuzz_readers")
     parser.add_argument("--per-format", type=int, default=300, help="mutants per reader")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--memory", type=int, default=CHILD_MEMORY, help="child address-space limit (bytes)")
@@ -76,7 +67,7 @@ def main() -> int:
                         help="mutants per structure-aware family (AEDAT 4.0 packets, EVT 3.0 vectors, HDF5 links; "
                              "default: as --per-format)")
     parser.add_argument("--quick", action="store_true", help="20 mutants per reader and family, results *-quick.*")
-    parser.add_argument("--update-readme", action="store_true", help="fill README.md's Reliability table")
+    parser.add_argument("--out-dir", type=Path, default=RESULTS, help="folder of the results files")
     args = parser.parse_args()
     per = 20 if args.quick else args.per_format
     structured = per if args.structured is None or args.quick else args.structured
@@ -93,14 +84,12 @@ def main() -> int:
         "unexpected": report.unexpected(),
     }
     stem = "fuzz_readers-quick" if args.quick else "fuzz_readers"
-    write_json(RESULTS / f"{stem}.json", result)
+    write_json(args.out_dir / f"{stem}.json", result)
     md = markdown(result)
-    (RESULTS / f"{stem}.md").write_text("# Reader fuzzing\n\n" + md)
+    (args.out_dir / f"{stem}.md").write_text("# Reader fuzzing\n\n" + md)
     print(md)
     if result["unexpected"]:
         print("unexpected outcomes:", json.dumps(result["unexpected"], indent=1))
-    if args.update_readme and not args.quick:
-        update_readme(md)
     return 1 if result["unexpected"] else 0
 
 
