@@ -234,3 +234,35 @@ def test_os_errors_about_a_path_are_user_errors() -> None:
     assert e.value.errno == errno.ENAMETOOLONG
     assert describe_error(e.value) == f"File name too long: {long}"
     assert run_command(command, [], "eventtransact predict") == EXIT_USAGE
+
+
+def _other_formats(tmp_path: Path) -> list[Path]:
+    import h5py
+    from hostile_support import aedat4, event_packet, events, packet
+
+    from eventtransact.events.io.fuzz import _aedat3_bytes
+
+    ev = events(3000, 32, 32)
+    npy = tmp_path / "rec.npy"
+    np.save(npy, ev)
+    h5 = tmp_path / "rec.h5"
+    with h5py.File(h5, "w") as h:
+        for k in "xytp":
+            h[k] = ev[k]
+    a3 = tmp_path / "rec3.aedat"
+    a3.write_bytes(_aedat3_bytes())
+    a4 = aedat4(tmp_path / "rec.aedat4", [packet(0, event_packet(ev[i : i + 500])) for i in range(0, 3000, 500)])
+    return [npy, h5, a3, a4]
+
+
+@pytest.mark.parametrize("change", ["appended", "rewritten", "replaced"])
+def test_other_formats_changed_while_read(tmp_path: Path, change: str) -> None:
+    act, match = CHANGES[change]
+    for p in _other_formats(tmp_path):
+        chunks = iter_chunks(p, chunk_events=50)
+        next(chunks)
+        act(p)
+        with pytest.raises(EventFormatError, match=match) as e:
+            for _ in chunks:
+                pass
+        assert str(p) in str(e.value)

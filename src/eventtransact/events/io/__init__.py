@@ -23,9 +23,14 @@ Each format is a :class:`Format` in :data:`REGISTRY` with ``header(path)`` (the 
 :data:`~eventtransact.events.EVENT_DTYPE` (``t`` in us, ``p`` 0 = OFF, 1 = ON, origin top left).
 
 Limits (hostile files): a stated or inferred sensor beyond 4096x4096 (``max_sensor_size=`` or
-``$EVENTTRANSACT_MAX_SENSOR_SIZE=WxH``), more than 2**30 events (``$EVENTTRANSACT_MAX_EVENTS``), a container
-declaring over 256 times its size on disk, unwritten HDF5 datasets and recordings that start with zero
-bytes in place of events are refused with :class:`~eventtransact.events.EventFormatError`.
+``$EVENTTRANSACT_MAX_SENSOR_SIZE=WxH``), more than 2**30 events (``$EVENTTRANSACT_MAX_EVENTS``; also the
+largest array dimension), a container declaring over 256 times its size on disk, unwritten HDF5 datasets,
+HDF5 soft and external links, AEDAT 4.0 packets that decompress to more than 64 MiB or declare more events
+than they hold, a data table the decoder would not land on, a stream description nested more than 64 deep,
+EVT 3.0 vectors past the 11-bit address range, times at or beyond 2**53 us, recordings that start with zero
+bytes in place of events and files that change while they are read are refused with
+:class:`~eventtransact.events.EventFormatError`. Running out of memory is
+:class:`~eventtransact.events.EventResourceError` (a ``MemoryError``): a limit of the process, not the file.
 """
 
 from eventtransact.events.io.common import (

@@ -620,7 +620,8 @@ def iter_aedat4(path: Path, chunk_events: int, stats: dict) -> Iterator[np.ndarr
     it = iter(decoder)
     checks = _aedat4_packet_checks(path, start, end, compression, set(ids))
     while True:
-        next(checks, None)  # the packet the decoder reads next, checked first
+        if next(checks, None) is None:  # the packet the decoder reads next, checked first; past the last one
+            break  # checked (a file grown since) the decoder is not called: the end-of-read check reports it
         try:
             packet = next(it, None)
         except PASS_THROUGH:
