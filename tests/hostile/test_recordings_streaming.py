@@ -228,3 +228,16 @@ def test_1e8_events_at_one_timestamp_stream_in_bounded_memory(tmp_path: Path) ->
     assert out["events"] > 100_000_020 and 0 <= out["dropped"] - (100_000_020 - (1 << 24)) <= 20, out
     assert out["peak"] - out["base"] < 1500 << 20, out  # was 6.75 GB
     assert "events dropped: more than max_window_events=16,777,216" in out["line"]
+
+
+def test_the_recogniser_reports_running_out_of_memory_as_such(monkeypatch: pytest.MonkeyPatch) -> None:
+    rec = recogniser(max_window_events=1000)
+
+    def no_memory(_events):
+        raise MemoryError
+
+    monkeypatch.setattr(rec, "_append", no_memory)
+    ev = make_events(np.arange(500) % 64, np.arange(500) % 32, np.arange(500) * 10, np.arange(500) % 2)
+    with pytest.raises(EventResourceError, match=r"the streaming recogniser ran out of memory with 0 events buffered "
+                                                 r"and a packet of 500 \(max_window_events=1000\): a memory limit"):
+        rec.feed(ev)

@@ -51,7 +51,13 @@ import torch
 from eventtransact.data.transforms import bin_frames, frames_to_input, window_counts
 from eventtransact.events.binning import window_start
 from eventtransact.events.filters import BackgroundActivityFilter
-from eventtransact.events.types import EVENT_DTYPE, MAX_TIME_US, EventFormatError, make_events
+from eventtransact.events.types import (
+    EVENT_DTYPE,
+    MAX_TIME_US,
+    EventFormatError,
+    EventResourceError,
+    make_events,
+)
 from eventtransact.streaming.backends import Backend, make_backend, why_no_embedding_cache
 from eventtransact.streaming.checks import as_events, cap_window, scan_packet
 from eventtransact.streaming.types import (
@@ -266,10 +272,19 @@ class StreamingRecognizer:
         events = as_events(events)
         pieces = self._split(events, t_end)  # checks everything before anything is used
         out: list[Decision] = []
-        for i, (piece, piece_end) in enumerate(pieces):
-            if i > 0:
-                self._new_segment()
-            self._take(piece, piece_end, out)
+        try:
+            for i, (piece, piece_end) in enumerate(pieces):
+                if i > 0:
+                    self._new_segment()
+                self._take(piece, piece_end, out)
+        except MemoryError as e:
+            if isinstance(e, EventResourceError):
+                raise
+            raise EventResourceError(
+                f"the streaming recogniser ran out of memory with {self.buffered_events:,} events buffered and a "
+                f"packet of {events.shape[0]:,} (max_window_events={self.max_window_events}): a memory limit of this "
+                "process or machine, not a fault of the stream; lower max_window_events or allow more memory"
+            ) from e
         self._processing_s += time.perf_counter() - t0
         return out
 
