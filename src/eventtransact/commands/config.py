@@ -112,6 +112,10 @@ def load_data_module(config: str | Path | Sequence[str | Path], overrides: Seque
     stray = [t for t in overrides if t.startswith("--") and not (t == "--data" or t.startswith("--data."))]
     if stray:
         raise ConfigError(f"unrecognised argument {stray[0]!r} (data settings are given as --data.KEY=VALUE)")
+    from eventtransact.commands.trust import check_callables, check_sizes, check_sub_configs
+
+    check_sub_configs([*(f"--config={c}" for c in (config if isinstance(config, (list, tuple)) else [config])),
+                       *overrides])  # docs/trust.md
     section = data_section(config)
     parser = data_parser()
     from argparse import ArgumentError
@@ -122,5 +126,10 @@ def load_data_module(config: str | Path | Sequence[str | Path], overrides: Seque
             ns = parser.parse_args(["--data", json.dumps(section), *overrides])
         except ArgumentError as err:
             raise ConfigError(summarize_parse_error(str(err))) from err
+        try:
+            check_callables(ns)
+            check_sizes(ns.data)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
         init = parser.instantiate(ns) if hasattr(parser, "instantiate") else parser.instantiate_classes(ns)
     return init.data

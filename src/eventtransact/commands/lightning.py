@@ -46,7 +46,12 @@ from eventtransact.commands.errors import (
     close_keys,
     did_you_mean,
 )
-from eventtransact.commands.trust import check_ckpt_path, use_safe_checkpoint_io
+from eventtransact.commands.trust import (
+    check_ckpt_path,
+    check_config,
+    check_sub_configs,
+    use_safe_checkpoint_io,
+)
 from eventtransact.data.base import EventDataModule
 from eventtransact.deploy.predictions import Prediction, PredictionWriter
 from eventtransact.training.callbacks import RunCheckpoint, RunFolder, TestReport
@@ -134,6 +139,7 @@ class EventTransActCLI(LightningCLI):
     def before_instantiate_classes(self) -> None:
         """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``; a new fit's
         ``model.init_from`` must exist, and a fit's ``model.distill_from`` (checked before any data is prepared)."""
+        check_config(self.config[self.subcommand])  # callables and sizes (docs/trust.md), a checkpoint's hparams too
         if self.subcommand != "fit":
             return
         config = self.config[self.subcommand]
@@ -295,6 +301,7 @@ def _quiet_lightning() -> None:
 def run_lightning_cli(args: list[str]) -> EventTransActCLI:
     """Run the CLI on ``args`` (e.g. ``["fit", "--config", "configs/synthetic.yaml"]``)."""
     args = resolve_config_args(list(args))
+    check_sub_configs(args)  # a section given as a non-YAML file is not read (docs/trust.md)
     _quiet_lightning()
     with warnings.catch_warnings():
         # Lightning's batch transfer still uses torch's deprecated LeafSpec (lightning/pytorch/utilities/_pytree.py)
