@@ -125,3 +125,61 @@ def test_an_unknown_key_in_a_yaml_config_gets_the_nearest(tmp_path, capsys):
     bad.write_text("trainer:\n  max_epohcs: 1\n")
     assert main(["fit", "--config", "synthetic", "--config", str(bad), "--trainer.fast_dev_run=true"]) == 2
     assert "unknown option --trainer.max_epohcs; did you mean --trainer.max_epochs" in capsys.readouterr().err
+
+
+# -- 5: tonic's transforms as the docs write them, in YAML and on the command line; frames= a dict is checked ------
+def test_tonic_transforms_from_yaml_and_the_command_line(recordings, tmp_path):
+    import numpy as np
+    import tonic.transforms as T
+
+    from eventtransact.commands.config import load_data_module
+    from eventtransact.events.io import read_events
+
+    cfg = tmp_path / "denoise.yaml"
+    cfg.write_text("data:\n  class_path: eventtransact.data.EventFolderDataModule\n  init_args:\n"
+                   "    event_transform:\n      class_path: tonic.transforms.Denoise\n"
+                   "      init_args: {filter_time: 10000}\n")
+    opts = [f"--data.root={recordings}", f"--data.cache_dir={tmp_path / 'cache'}"]
+    from_yaml = load_data_module([REPO / "configs" / "folder.yaml", cfg], opts).event_transform
+    from_cli = load_data_module(REPO / "configs" / "folder.yaml",
+                                [*opts, "--data.event_transform=tonic.transforms.Denoise(filter_time=10000)"]).event_transform
+    assert isinstance(from_yaml, T.Denoise) and isinstance(from_cli, T.Denoise) and from_cli.filter_time == 10000
+    events = read_events(str(recordings / "walking" / "rec1.aedat")).events
+    want = T.Denoise(filter_time=10000)(events)
+    assert 0 < len(want) < len(events) and np.array_equal(from_cli(events), want) and np.array_equal(from_yaml(events), want)
+    chain = load_data_module(REPO / "configs" / "folder.yaml", [*opts, "--data.event_transform=[tonic.transforms.Denoise("
+                             "filter_time=10000), tonic.transforms.RefractoryPeriod(delta=1000)]"]).event_transform
+    assert np.array_equal(chain(events), T.RefractoryPeriod(delta=1000)(want))
+    # the command a user types: a sample rendered through the transform; a typo and a foreign name are one line
+    out = tmp_path / "sample.png"
+    proc = _run("show", "--config", "folder", *opts, "--index", "0", "--out", str(out),
+                "--data.event_transform=tonic.transforms.Denoise(filter_time=10000)", cwd=tmp_path)
+    assert proc.returncode == 0 and out.is_file(), proc.stderr[-2000:]
+    for value, expected in (("tonic.transforms.Denoize(filter_time=1)", "did you mean tonic.transforms.Denoise?"),
+                            ("os.system('true')", "'os.system' is not in the modules a config may name")):
+        proc = _run("show", "--config", "folder", *opts, "--index", "0", "--out", str(out),
+                    f"--data.event_transform={value}", cwd=tmp_path)
+        assert proc.returncode == 2 and expected in proc.stderr, proc.stderr
+
+
+def test_fit_takes_a_tonic_transform_on_the_command_line_and_keeps_it_in_the_run_config(recordings, tmp_path):
+    proc = _run("fit", "--config", "folder", f"--data.root={recordings}", f"--data.cache_dir={tmp_path / 'cache'}",
+                "--data.event_transform=tonic.transforms.Denoise(filter_time=10000)", *TINY_FIT,
+                "--trainer.limit_train_batches=1", "--model.model.init_args.head_hidden=16", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    saved = next((tmp_path / "runs" / "folder").glob("version_*/config.yaml")).read_text()
+    assert "event_transform: tonic.transforms.Denoise(filter_time=10000)" in saved
+
+
+def test_frames_given_as_a_dict_from_python_is_checked_when_the_module_is_made(tmp_path):
+    from eventtransact.data import EventFolderDataModule
+    from eventtransact.data.transforms import FrameSpec
+
+    dm = EventFolderDataModule(root=str(tmp_path), frames={"n_frames": 4, "img_size": 32})
+    assert dm.frames == FrameSpec(n_frames=4, img_size=32) and dm.num_frames == 4
+    with pytest.raises(ValueError, match=r"frames: FrameSpec has no field 'n_frame'; did you mean n_frames\?"):
+        EventFolderDataModule(root=str(tmp_path), frames={"n_frame": 4})
+    with pytest.raises(ValueError, match="n_frames must be >= 1"):
+        EventFolderDataModule(root=str(tmp_path), frames={"n_frames": 0})
+    with pytest.raises(TypeError, match="frames must be a FrameSpec"):
+        EventFolderDataModule(root=str(tmp_path), frames=8)

@@ -7,11 +7,9 @@ multi-clip testing live here.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import lightning as L
-import numpy as np
 from torch.utils.data import DataLoader
 
 from eventtransact.data.dataset import (
@@ -22,6 +20,7 @@ from eventtransact.data.dataset import (
     ShardSampler,
     collate,
 )
+from eventtransact.data.event_transforms import EventTransform, dataclass_arg, resolve_event_transform
 from eventtransact.data.splits import check_class_coverage
 from eventtransact.data.transforms import DEFAULT_TWIN, EventAugment, EventCutMix, FrameSpec, SpatialAugment
 from eventtransact.events.filters import check_filter_us
@@ -46,8 +45,10 @@ class EventDataModule(L.LightningDataModule):
         balanced: draw training samples class-balanced (each class equally often per epoch, with
             replacement, seeded by ``(seed, epoch)``) instead of one pass over the samples.
         event_transform: a callable applied to each sample's events before binning, taking and returning a
-            structured event array (e.g. ``tonic.transforms.Denoise(filter_time=10000)``); not stored in
-            checkpoints.
+            structured event array; in a config or on the command line its import path, e.g.
+            ``--data.event_transform=tonic.transforms.Denoise(filter_time=10000)``, a
+            ``{class_path, init_args}`` mapping or a list of them (applied in order; see
+            :mod:`eventtransact.data.event_transforms`); not stored in checkpoints.
         denoise_us: run the background-activity filter (:mod:`eventtransact.events.filters`) on every
             recording before binning: an event is kept when a neighbouring pixel fired in the ``denoise_us``
             microseconds before it (``None``: off). Stored in checkpoints; ``eventtransact stream`` runs
@@ -79,14 +80,18 @@ class EventDataModule(L.LightningDataModule):
         seed: int = 0,
         pin_memory: bool = False,
         balanced: bool = False,
-        event_transform: Callable[[np.ndarray], np.ndarray] | None = None,
+        event_transform: EventTransform | None = None,
         denoise_us: float | None = None,
         mix: EventCutMix | None = None,
     ) -> None:
         super().__init__()
         # stored in checkpoints: how clips were made (a transform object is not: checkpoints hold plain data)
         self.save_hyperparameters(ignore=["event_transform"])
-        self.event_transform = event_transform
+        self.event_transform = resolve_event_transform(event_transform)  # a bad name fails here, naming the option
+        frames = dataclass_arg(frames, FrameSpec, "frames")
+        spatial = dataclass_arg(spatial, SpatialAugment, "spatial")
+        twin, view_aug = dataclass_arg(twin, EventAugment, "twin"), dataclass_arg(view_aug, EventAugment, "view_aug")
+        mix = dataclass_arg(mix, EventCutMix, "mix")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if num_workers < 0:
