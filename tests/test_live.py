@@ -210,17 +210,18 @@ def checkpoint(tmp_path_factory) -> Path:
 
 @pytest.fixture
 def go_when_ready(tmp_path, monkeypatch) -> Path:
-    """A file created when the command's live loop starts (after the model's warm-up), for the server to wait on."""
+    """A file created once the command's live source has started taking events (after the model's warm-up), for the
+    server to wait on."""
     from eventtransact.streaming import live
 
     go = tmp_path / "go"
-    original = live.run_live
+    original = live._DVSource.start
 
-    def run_live(*args, **kwargs):
+    def start(self, *args, **kwargs):
+        original(self, *args, **kwargs)
         go.touch()
-        return original(*args, **kwargs)
 
-    monkeypatch.setattr(live, "run_live", run_live)
+    monkeypatch.setattr(live._DVSource, "start", start)
     return go
 
 
@@ -370,12 +371,20 @@ def test_reconnect_retries_and_says_so(checkpoint, real, servers, tmp_path, caps
     assert summary["live"]["reconnects"] >= 1 and summary["segments"] >= 2
 
 
-def test_ctrl_c_ends_cleanly_with_the_summary(checkpoint, real, servers, tmp_path, capsys):
+def test_ctrl_c_ends_cleanly_with_the_summary(checkpoint, real, servers, tmp_path, capsys, monkeypatch):
+    from eventtransact.streaming import live
+
     npy, (w, h) = real["walk"]
     port = free_port()
     servers("serve", port, "hold", npy, w, h, 1.0, "-")
     before = signal.getsignal(signal.SIGINT)
-    threading.Timer(4.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    original = live._DVSource.start
+
+    def start(self, *args, **kwargs):  # Ctrl-C 2 s into the stream
+        original(self, *args, **kwargs)
+        threading.Timer(2.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+
+    monkeypatch.setattr(live._DVSource, "start", start)
     rc = stream(["--ckpt_path", str(checkpoint), "--input", f"dv://127.0.0.1:{port}", "--output",
                  str(tmp_path / "o.jsonl"), "--summary-json", str(tmp_path / "s.json")])
     err = capsys.readouterr().err

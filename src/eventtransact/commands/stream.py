@@ -180,10 +180,36 @@ def main(argv: list[str]) -> int:
     if live and args.threads is None:
         checks.threads(min(LIVE_DEFAULT_THREADS, os.cpu_count() or 1))
     trained = checks.load_checkpoint(args.ckpt_path)
+    from eventtransact.streaming.backends import why_no_embedding_cache
     from eventtransact.streaming.recognizer import StreamingRecognizer
     from eventtransact.streaming.sources import Pacer, iter_packets, open_recording
 
-    if live:
+    why = None if args.no_cache else why_no_embedding_cache(trained.model)
+
+    def recognizer(sensor, backend):
+        """The recogniser for ``sensor``, warmed up (a second one shares the first one's backend)."""
+        try:
+            rec = StreamingRecognizer(
+                trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
+                cache_embeddings=not args.no_cache and why is None, sensor_size=sensor,
+                max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
+                backend=backend, compile=args.compile and isinstance(backend, str),
+            )
+        except ImportError as err:
+            raise UserError(f"--backend {args.backend}: {err}") from None
+        try:
+            rec.warm_up()
+        except Exception as err:  # noqa: BLE001 - a compiler that cannot run here is the user's setting, not a crash
+            if not args.compile:
+                raise
+            raise UserError(f"--compile: torch.compile failed on this machine ({type(err).__name__}: "
+                            f"{str(err).splitlines()[0] if str(err) else ''}); run without --compile") from None
+        return rec
+
+    rec = None
+    if live:  # the model is loaded and warmed up before the source opens: a live stream does not wait for it
+        given = tuple(args.sensor_size) if args.sensor_size else tuple(trained.sensor_size)
+        rec = recognizer(given, args.backend)
         source = _open_live(args)
         stated = source.sensor_size
         what = "stream"
@@ -192,33 +218,21 @@ def main(argv: list[str]) -> int:
                                 chunk_events=args.chunk_events)
         stated = source.sensor_size
         what = "recording"
-    sensor = tuple(args.sensor_size) if args.sensor_size else (stated or trained.sensor_size)
+    sensor = tuple(args.sensor_size) if args.sensor_size else tuple(stated or trained.sensor_size)
     if tuple(sensor) != tuple(trained.sensor_size):
         print(f"note: the {what}'s sensor is {sensor[0]}x{sensor[1]}, the model was trained on "
               f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
               file=sys.stderr)
-    from eventtransact.streaming.backends import why_no_embedding_cache
-
-    why = None if args.no_cache else why_no_embedding_cache(trained.model)
     if why is not None:
         print(f"note: this model ({type(trained.model).__name__}) {why}: every decision runs its whole clip "
               "(as --no-cache)", file=sys.stderr)
-    try:
-        rec = StreamingRecognizer(
-            trained, hop_us=None if args.hop_ms is None else args.hop_ms * 1e3, smooth=args.smooth,
-            cache_embeddings=not args.no_cache and why is None, sensor_size=sensor,
-            max_gap_us=args.max_gap_ms * 1e3 if args.max_gap_ms > 0 else None, on_gap=args.on_gap,
-            backend=args.backend, compile=args.compile,
-        )
-    except ImportError as err:
-        raise UserError(f"--backend {args.backend}: {err}") from None
-    try:
-        rec.warm_up()
-    except Exception as err:  # noqa: BLE001 - a compiler that cannot run here is the user's setting, not a crash
-        if not args.compile:
+    if rec is None or rec.sensor_size != sensor:
+        try:
+            rec = recognizer(sensor, args.backend if rec is None else rec.engine)
+        except BaseException:
+            if live:
+                source.close()
             raise
-        raise UserError(f"--compile: torch.compile failed on this machine ({type(err).__name__}: "
-                        f"{str(err).splitlines()[0] if str(err) else ''}); run without --compile") from None
     view = None
     if args.view or args.video:
         from eventtransact.streaming.view import FrameView, ViewError
@@ -275,6 +289,8 @@ def main(argv: list[str]) -> int:
         print(f"summary: {summary}", file=sys.stderr)
         if stats is not None:
             extra = [f"{stats.packets:,} packets"]
+            if stats.discarded_at_start:
+                extra.append(f"{stats.discarded_at_start:,} events that arrived while the model loaded not used")
             if stats.dropped_events:
                 extra.append(f"{stats.dropped_events:,} events dropped to keep memory bounded")
             if stats.bad_packets:

@@ -160,10 +160,15 @@ def _reader_main(argv: list[str]) -> None:  # pragma: no cover - runs in the chi
     out = os.fdopen(os.dup(1), "wb")
     sys.stdout = sys.stderr  # nothing else may write to the message pipe
     kind, target, max_events = argv[0], argv[1], int(argv[2])
-    closed = threading.Event()
+    closed, started = threading.Event(), threading.Event()
 
-    def watch_stdin() -> None:  # the parent closes stdin (or dies): stop
-        sys.stdin.buffer.read()
+    def watch_stdin() -> None:  # b"s": start; the parent closes stdin (or dies): stop
+        while True:
+            byte = sys.stdin.buffer.read(1)
+            if not byte:
+                break
+            if byte == b"s":
+                started.set()
         closed.set()
 
     threading.Thread(target=watch_stdin, daemon=True).start()
@@ -187,6 +192,18 @@ def _reader_main(argv: list[str]) -> None:  # pragma: no cover - runs in the chi
         except Exception:  # noqa: BLE001 - a name is a courtesy
             name = ""
         _send(out, ("opened", None if res is None else (int(res[0]), int(res[1])), name))
+        discarded = 0  # until the recogniser is ready, what arrives is read and dropped (it would be a backlog)
+        while not started.is_set() and not closed.is_set():
+            try:
+                store = reader.getNextEventBatch()
+            except RuntimeError as err:
+                _send(out, ("broken", str(err).splitlines()[0] if str(err) else type(err).__name__))
+                return
+            if store is None:
+                time.sleep(0.0005)
+            else:
+                discarded += int(store.size())
+        _send(out, ("started", discarded))
         pump(reader, lambda m: _send(out, m), max_events, closed.is_set)
     except BrokenPipeError:
         pass
@@ -220,6 +237,9 @@ class _DVSource:
         self._stderr: deque[str] = deque(maxlen=20)
         self._opened_msg = None
         self._got = threading.Event()
+        self._started = threading.Event()
+        self.started = False
+        self.discarded_at_start = 0
 
     def _target(self) -> str:  # pragma: no cover - per source
         raise NotImplementedError
@@ -231,7 +251,7 @@ class _DVSource:
         self.close()
         self._prepare()
         self._queue, self._queued, self._opened_msg = deque(), 0, None
-        self._got = threading.Event()
+        self._got, self._started, self.started, self.discarded_at_start = threading.Event(), threading.Event(), False, 0
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "eventtransact.streaming.live", self.kind, self._target(), str(self.max_packet_events)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -250,6 +270,19 @@ class _DVSource:
                 raise NoSource(msg[1] if msg[1].startswith(("no ", "the ")) else f"{self.name}: {msg[1]}")
             raise NoSource(f"{self.name}: the reader ended before the stream opened{self._why_died()}")
         self.sensor_size, self.camera_name = msg[1], msg[2]
+
+    def start(self, timeout_s: float = 10.0) -> None:
+        """Start taking events (until now the reader drops what arrives: the recogniser was not ready); returns
+        once the reader has started, so the first event used is one that arrives after this call."""
+        if self.proc is None or self.started:
+            return
+        try:
+            self.proc.stdin.write(b"s")
+            self.proc.stdin.flush()
+        except OSError:
+            pass  # the reader has gone: poll says so
+        self._started.wait(timeout_s)
+        self.started = True
 
     def _why_died(self) -> str:
         if self.proc is None:
@@ -275,6 +308,10 @@ class _DVSource:
                 if self._opened_msg is None:
                     self._opened_msg = msg
                     self._got.set()
+                    continue
+                if msg[0] == "started":
+                    self.discarded_at_start = int(msg[1])
+                    self._started.set()
                     continue
                 with self._lock:
                     if msg[0] == "events":
@@ -444,6 +481,7 @@ class LiveStats:
     dropped_events: int = 0  # dropped to keep memory bounded (backlog over max_backlog_events)
     bad_packets: int = 0  # packets that broke the stream (dropped with on_gap="reset")
     reconnects: int = 0
+    discarded_at_start: int = 0  # events that arrived while the recogniser loaded (before it was ready): not used
     max_backlog_events: int = 0  # the most events taken at once
     buffer_capacity: int = 0  # the recogniser's event buffer at its largest
     ended: str = ""  # why the run ended
@@ -492,6 +530,8 @@ def run_live(
     ``ended`` and ``exit_code`` set (0 when stopped)."""
     st = settings.stats
     st.source, st.camera = source.name, source.camera_name
+    source.start()
+    st.discarded_at_start += source.discarded_at_start
     last_data = time.monotonic()
 
     def end(code: int, why: str) -> LiveStats:
@@ -557,7 +597,9 @@ def _reconnect(source: _DVSource, settings: LiveRun, why: str, should_stop: Call
         except NoSource as err:
             settings.note(f"note: still no stream: {err}")
             continue
+        source.start()
         settings.stats.reconnects += 1
+        settings.stats.discarded_at_start += source.discarded_at_start
         settings.note(f"note: reconnected to {source.name}; a new segment starts")
         return True
 
