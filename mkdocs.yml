@@ -73,12 +73,15 @@ nav:
   - Getting started: getting-started.md
   - Your own recordings: own-recordings.md
   - Data sets: datasets.md
+  - Any tonic data set: tonic.md
   - Training: training.md
   - Evaluation: evaluation.md
   - Streaming and export: streaming.md
+  - Live cameras and streams: live.md
   - Command line: cli.md
   - Architecture: architecture.md
   - Reliability: reliability.md
+  - What a config may do: trust.md
   - Benchmarks: benchmarks.md
   - Results:
       - N-MNIST: results/nmnist.md
