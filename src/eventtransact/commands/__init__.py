@@ -75,6 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     module, func = COMMANDS[command][0].split(":")
     lightning = module.endswith(".lightning")
+    if lightning and any(a in ("-h", "--help") for a in rest):  # the short page, before Lightning is imported
+        from eventtransact.commands.fit_help import fit_help
+
+        print(fit_help(command), end="")
+        return 0
+    rest = ["--help" if a == "--help-all" else a for a in rest]
 
     def run(args: list[str]) -> int | None:
         args = resolve_config_args(args)  # a config name, or a missing file, before the command's imports

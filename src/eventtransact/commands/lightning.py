@@ -135,11 +135,17 @@ class EventTransActCLI(LightningCLI):
         use_safe_checkpoint_io(self.trainer)  # every ckpt_path the Trainer reads goes through the project's loader
         if self.subcommand == "predict":
             self.trainer.callbacks.append(PredictionsCSV())
+        from lightning.pytorch.callbacks import ModelSummary
+
+        if self.subcommand == "fit" and not any(isinstance(c, ModelSummary) for c in self.trainer.callbacks):
+            self.trainer.callbacks.append(ModelLine())
 
     def before_instantiate_classes(self) -> None:
         """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``; a new fit's
         ``model.init_from`` must exist, and a fit's ``model.distill_from`` (checked before any data is prepared)."""
         check_config(self.config[self.subcommand])  # callables and sizes (docs/trust.md), a checkpoint's hparams too
+        if self.subcommand in ("test", "predict"):
+            adopt_checkpoint_classes(self.config[self.subcommand])
         if self.subcommand != "fit":
             return
         config = self.config[self.subcommand]
@@ -161,6 +167,23 @@ class EventTransActCLI(LightningCLI):
         if save_dir and name and run.parent == (Path(save_dir) / str(name)).resolve():
             tail = run.name.removeprefix("version_")
             init["version"] = int(tail) if run.name.startswith("version_") and tail.isdigit() else run.name
+
+    def _run_subcommand(self, subcommand: str) -> None:
+        """Lightning's run of the command; a command that fails leaves no run folder behind (see
+        :func:`remove_failed_run`)."""
+        trainer = self.trainer
+        folder = None
+        if not trainer.fast_dev_run and trainer.logger is not None and trainer.log_dir:
+            folder = Path(trainer.log_dir).resolve()
+        made = folder is not None and not folder.exists() and folder != Path.cwd().resolve()
+        latest = folder.parent / "LATEST" if folder is not None else None
+        before = latest.read_text() if latest is not None and latest.is_file() else None
+        try:
+            super()._run_subcommand(subcommand)
+        except BaseException as err:
+            if made and folder.exists() and not isinstance(err, FitInterrupted) and trainer.is_global_zero:
+                remove_failed_run(folder, latest, before)
+            raise
 
     def fit(self, **kwargs: Any) -> None:
         """``trainer.fit``, continuing a resumed run's ``metrics.csv`` and reporting an interruption."""
@@ -212,6 +235,56 @@ class PredictionsCSV(Callback):
                 true = classes[y] if 0 <= y < len(classes) else None
                 writer.write(Prediction(names[i] if names else str(i), p, None, true))
         print(f"predictions: {path} ({len(self._rows)} recordings)")
+
+
+def adopt_checkpoint_classes(config) -> None:
+    """``test``/``predict`` of a checkpoint on a folder: a data module whose ``classes`` are not set takes the
+    checkpoint's (label order and count, whatever the folder holds), and one with no test split configured tests
+    every recording under its root (``test_all``)."""
+    ckpt, data = config.get("ckpt_path"), config.get("data")
+    init = data.get("init_args") if hasattr(data, "get") else None
+    if not ckpt or init is None or "classes" not in init or not Path(ckpt).is_file():
+        return
+    if not init.get("classes"):
+        state = read_checkpoint(ckpt, mmap=True)
+        found = [v["classes"] for k, v in state.items() if str(k).endswith("DataModule") and isinstance(v, dict)
+                 and v.get("classes")]
+        if found:
+            init["classes"] = [str(c) for c in found[0]]
+    no_test = init.get("test_fraction") == 0 and init.get("test_list") is None and init.get("folds") is None
+    if "test_all" in init and not init.get("test_all") and no_test:
+        init["test_all"] = True
+        print(f"no test split configured: testing every recording under {init.get('root')} "
+              "(--data.test_all=true)", file=sys.stderr)
+
+
+def remove_failed_run(folder: Path, latest: Path | None = None, before: str | None = None) -> None:
+    """Remove the run folder a failed command made, and put ``LATEST`` back; a folder holding a checkpoint of
+    trained steps is kept, and the message says so."""
+    import shutil
+
+    kept = []
+    for ckpt in sorted(folder.rglob("*.ckpt")):
+        try:
+            if int(read_checkpoint(ckpt, mmap=True).get("global_step", 0)) > 0:
+                kept.append(ckpt)
+        except Exception:  # noqa: BLE001 - an unreadable checkpoint is nothing to keep
+            pass
+    if kept:
+        print(f"kept the run folder {folder}: it holds {kept[0].name} of the steps done before the error",
+              file=sys.stderr)
+        return
+    shutil.rmtree(folder, ignore_errors=True)
+    if latest is not None and latest.is_file() and latest.read_text().strip() == str(folder):
+        if before is None:
+            latest.unlink()
+        else:
+            latest.write_text(before)
+    parent = folder.parent
+    for empty in (parent, parent.parent):  # runs/NAME and runs, when this run made them
+        if empty.is_dir() and not any(empty.iterdir()) and empty != Path.cwd().resolve():
+            empty.rmdir()
+    print(f"removed the run folder {folder} (made by the failed command)", file=sys.stderr)
 
 
 def interruption_message(trainer, command_args: list[str], code: int) -> str:
@@ -290,17 +363,57 @@ class _DropRecords(logging.Filter):
 _LITLOGGER_TIP = "💡 Tip: For seamless cloud logging and experiment tracking"
 
 
+#: Lines every Trainer logs that say nothing on a machine without the device (and litlogger's advertisement).
+_DROPPED_LINES = (_LITLOGGER_TIP, "GPU available: False", "TPU available: False", "HPU available: False")
+
+
 def _quiet_lightning() -> None:
-    """Drop Lightning's advertisement for litlogger (logged by every Trainer)."""
+    """Drop Lightning's advertisement for litlogger and the lines about absent GPUs/TPUs/HPUs (logged by every
+    Trainer)."""
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
         log = logging.getLogger(name)
-        if not any(isinstance(f, _DropRecords) and f.prefix == _LITLOGGER_TIP for f in log.filters):
-            log.addFilter(_DropRecords(_LITLOGGER_TIP))
+        for prefix in _DROPPED_LINES:
+            if not any(isinstance(f, _DropRecords) and f.prefix == prefix for f in log.filters):
+                log.addFilter(_DropRecords(prefix))
+
+
+class ModelLine(Callback):
+    """One line about the model at the start of a fit, in place of Lightning's layer table (whose FLOPs column
+    is 0 for these models; ``--trainer.enable_model_summary=true`` brings the table back)."""
+
+    def on_fit_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        params = sum(p.numel() for p in pl_module.parameters())
+        trainable = sum(p.numel() for p in pl_module.parameters() if p.requires_grad)
+        net = getattr(pl_module, "model", pl_module)
+        print(f"model: {type(net).__name__}, {params / 1e6:.2f} M parameters ({trainable / 1e6:.2f} M trainable)")
+
+
+def short_class_names(args: list[str]) -> list[str]:
+    """``--data.help EventFolderDataModule`` (any ``--KEY.help NAME``): a name without a dot is looked up in the
+    project's packages (data modules, models), then in torch.optim and its schedulers."""
+    import importlib
+
+    out = list(args)
+    for i, tok in enumerate(out):
+        name, value = (tok.split("=", 1) + [None])[:2] if "=" in tok else (tok, out[i + 1] if i + 1 < len(out) else None)
+        if not name.endswith(".help") or not value or "." in value:
+            continue
+        for package in ("eventtransact.data", "eventtransact.models", "torch.optim", "torch.optim.lr_scheduler"):
+            if hasattr(importlib.import_module(package), value):
+                full = f"{package}.{value}"
+                if "=" in tok:
+                    out[i] = f"{name}={full}"
+                else:
+                    out[i + 1] = full
+                break
+    return out
 
 
 def run_lightning_cli(args: list[str]) -> EventTransActCLI:
     """Run the CLI on ``args`` (e.g. ``["fit", "--config", "configs/synthetic.yaml"]``)."""
-    args = resolve_config_args(list(args))
+    args = short_class_names(resolve_config_args(list(args)))
     check_sub_configs(args)  # a section given as a non-YAML file is not read (docs/trust.md)
     _quiet_lightning()
     with warnings.catch_warnings():
@@ -309,6 +422,8 @@ def run_lightning_cli(args: list[str]) -> EventTransActCLI:
                                 category=FutureWarning)
         # the console script passes its (config-resolved) sys.argv as args
         warnings.filterwarnings("ignore", message=r"LightningCLI's args parameter is intended")
+        # a test of a fit's checkpoint runs in a new folder: the checkpoint callback's paths are not the run's
+        warnings.filterwarnings("ignore", message=r"The dirpath has changed from")
         return EventTransActCLI(
             EventTransAct,
             EventDataModule,
@@ -317,6 +432,7 @@ def run_lightning_cli(args: list[str]) -> EventTransActCLI:
             args=args,
             args_list=args,
             save_config_kwargs={"overwrite": True},
+            trainer_defaults={"enable_model_summary": False},  # ModelLine says it in one line
         )
 
 

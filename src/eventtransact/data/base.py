@@ -142,7 +142,7 @@ class EventDataModule(L.LightningDataModule):
     # -- Lightning hooks -----------------------------------------------------------------------
     def setup(self, stage: str | None = None) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
-        trainer = getattr(self, "_trainer", None)
+        trainer = getattr(self, "trainer", None)
         if stage == "fit" and trainer is not None and trainer.limit_val_batches == 0:
             wanted["fit"] = ("train",)  # validation is off: no validation split is built (nor warned about)
         for split in wanted.get(stage, SPLITS) if stage else SPLITS:
