@@ -98,10 +98,12 @@ def test_commands_refuse_a_payload_checkpoint(tmp_path, command):
     path = tmp_path / "evil.ckpt"
     torch.save(ckpt, path)
     rec = tmp_path / "rec.npy"
+    cfg = tmp_path / "cfg.yaml"  # exists (the config is resolved first), never read: the checkpoint is refused before
+    cfg.write_text("data: {}\n")
     args = {
         "export": ["--ckpt_path", str(path), "--output", str(tmp_path / "m.pt")],
         "stream": ["--ckpt_path", str(path), "--input", str(rec)],
-        "show-errors": ["--ckpt_path", str(path), "--config", str(tmp_path / "missing.yaml")],
+        "show-errors": ["--ckpt_path", str(path), "--config", str(cfg)],
     }[command]
     proc = subprocess.run([sys.executable, "-m", "eventtransact", command, *args], capture_output=True, text=True,
                           timeout=300, cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"})

@@ -76,7 +76,7 @@ def check_ckpt_path(config) -> None:
         raise FileNotFoundError(f"--ckpt_path: checkpoint not found: {path}")
     if not path.is_file():
         raise CheckpointError(f"--ckpt_path {path}: not a file")
-    verify_checkpoint(path)
+    verify_checkpoint(path, mmap=True)  # read again by the Trainer: nothing kept here
 
 
 # -- configs -----------------------------------------------------------------------------------------------

@@ -148,12 +148,13 @@ def _tensors(obj: Any, prefix: str, depth: int = 0) -> Iterator[tuple[str, torch
             yield from _tensors(v, f"{prefix}[{i}]", depth + 1)
 
 
-def verify_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:
+def verify_checkpoint(path: str | Path, map_location: Any = "cpu", *, mmap: bool = False) -> dict[str, Any]:
     """The checkpoint at ``path`` read with the safe loader (:func:`read_checkpoint`), refused (a
     :class:`CheckpointError` naming the file and the tensor) when its ``state_dict`` or optimizer state holds
     NaN/Inf or a meta or sparse tensor: what every command that resumes, tests or predicts from a checkpoint
-    loads through (:class:`eventtransact.commands.trust.SafeCheckpointIO`)."""
-    ckpt = read_checkpoint(path, map_location)
+    loads through (:class:`eventtransact.commands.trust.SafeCheckpointIO`). ``mmap``: tensors memory-mapped (a
+    check that keeps nothing)."""
+    ckpt = read_checkpoint(path, map_location, mmap=mmap)
     for key in ("state_dict", "optimizer_states"):
         if key in ckpt:
             check_finite(dict(_tensors(ckpt[key], key)), path)
