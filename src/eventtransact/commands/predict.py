@@ -36,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window-ms", type=float, help="also predict windows of this length (long recordings)")
     p.add_argument("--stride-ms", type=float, help="start of one window to the next (default: the window)")
     p.add_argument("--sensor-size", type=int, nargs=2, metavar=("W", "H"), help="sensor size of the recordings")
+    p.add_argument("--allow-other-sensor", action="store_true",
+                   help="predict recordings of another aspect ratio than the training sensor's (an error otherwise)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--threads", type=int, help="torch threads (default: torch's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -81,11 +83,19 @@ def _rows(trained, recordings, args, progress) -> Iterator:
     def run(clips):
         return model(clips.to(args.device))
 
+    from eventtransact.deploy.geometry import geometry_problems
+    from eventtransact.events.types import EventFormatError
+
     for name, path in recordings:
-        stream = read_events(path, sensor_size=sensor)
-        if stream.sensor_size != trained.sensor_size:
-            progress.write(f"note: {name}: sensor {stream.width}x{stream.height}, the model was trained on "
-                           f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized as in training")
+        try:
+            stream = read_events(path, sensor_size=sensor)
+        except (EventFormatError, OSError) as err:  # skipped and counted; the command fails if nothing was read
+            args.skipped.append(f"{name}: {err}")
+            progress.update(1)
+            continue
+        for message in geometry_problems(name, stream.sensor_size, stream.t_end - stream.t_start,
+                                         trained.sensor_size, trained.frames, args.allow_other_sensor):
+            progress.write(f"warning: {message}", file=sys.stderr)
         try:
             if args.window_ms is None:
                 yield Prediction(name, predict_recording(run, stream.events, stream.sensor_size, trained.frames,
@@ -141,14 +151,29 @@ def main(argv: list[str]) -> int:
 
     from eventtransact.deploy.predictions import PredictionWriter
 
-    out = sys.stdout if to_stdout else open(args.output, "w", newline="")  # noqa: SIM115 - closed below
+    # written next to the output and renamed when every row is there: a failed run leaves no partial file
+    partial = Path(f"{args.output}.partial")
+    out = sys.stdout if to_stdout else open(partial, "w", newline="")  # noqa: SIM115 - closed below
+    args.skipped = []
+    done = False
     try:
         with tqdm(total=len(recordings), desc="predicting", unit="rec", disable=args.no_progress,
                   file=sys.stderr) as progress:
             PredictionWriter(out, trained.classes, fmt).write_all(_rows(trained, recordings, args, progress))
+        done = len(args.skipped) < len(recordings)
     finally:
         if out is not sys.stdout:
             out.close()
+            if done:
+                partial.replace(args.output)
+            else:
+                partial.unlink(missing_ok=True)
+    if args.skipped:
+        print(f"skipped {len(args.skipped)} of {len(recordings)} recording(s) that could not be read; first: "
+              f"{args.skipped[0]}", file=sys.stderr)
+    if not done:
+        raise UserError(f"no recording could be read ({len(recordings)} tried); nothing was written")
     if not to_stdout:
-        print(f"predictions of {len(recordings)} recording(s): {args.output}", file=sys.stderr)
+        n = len(recordings) - len(args.skipped)
+        print(f"predictions of {n} recording(s): {args.output}", file=sys.stderr)
     return 0

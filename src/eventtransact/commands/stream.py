@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--chunk-events", type=int, default=1 << 20, help="events read from the file at a time")
     parser.add_argument("--format", help="file format (default: detected)")
     parser.add_argument("--sensor-size", type=int, nargs=2, metavar=("W", "H"), help="override the sensor size")
+    parser.add_argument("--allow-other-sensor", action="store_true",
+                        help="run on a sensor of another aspect ratio than the training sensor's (an error otherwise)")
     parser.add_argument("--max-gap-ms", type=float, default=1000.0,
                         help="longest stretch without events that is not a gap (0: no gap check)")
     parser.add_argument("--on-gap", choices=("error", "reset"), default="error",
@@ -219,10 +221,16 @@ def main(argv: list[str]) -> int:
         stated = source.sensor_size
         what = "recording"
     sensor = tuple(args.sensor_size) if args.sensor_size else tuple(stated or trained.sensor_size)
-    if tuple(sensor) != tuple(trained.sensor_size):
-        print(f"note: the {what}'s sensor is {sensor[0]}x{sensor[1]}, the model was trained on "
-              f"{trained.sensor_size[0]}x{trained.sensor_size[1]}; frames are resized to its input as in training",
-              file=sys.stderr)
+    from eventtransact.deploy.geometry import geometry_problems
+
+    try:
+        for message in geometry_problems(f"the {what}", sensor, None, trained.sensor_size, None,
+                                         args.allow_other_sensor):
+            print(f"warning: {message}", file=sys.stderr)
+    except ValueError:
+        if live:
+            source.close()
+        raise
     if why is not None:
         print(f"note: this model ({type(trained.model).__name__}) {why}: every decision runs its whole clip "
               "(as --no-cache)", file=sys.stderr)
@@ -302,7 +310,7 @@ def main(argv: list[str]) -> int:
         if view is not None and args.video:
             print(f"video: {view.pictures} pictures written to {args.video}", file=sys.stderr)
         if summary.decisions == 0 and summary.stream_s * 1e6 < rec.clip_span_us:
-            print(f"note: the {what} ({summary.stream_s * 1e3:.0f} ms of events) is shorter than one clip "
+            print(f"warning: the {what} ({summary.stream_s * 1e3:.0f} ms of events) is shorter than one clip "
                   f"({rec.clip_span_us / 1e3:.0f} ms: {rec.n} frames {rec.spacing / 1e3:g} ms apart, windows of "
                   f"{rec.rho / 1e3:g} ms), so no decision was made", file=sys.stderr)
         if args.summary_json:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,6 +97,8 @@ class EventFolderDataModule(EventDataModule):
         cache_dir: decoded-events cache (``"auto"``: the user cache folder, ``$XDG_CACHE_HOME/eventtransact``
             or ``~/.cache/eventtransact``, never inside ``root``; a path: that folder; ``None``: decode on
             every load, and every recording once at setup).
+        allow_other_sensor: test a checkpoint on recordings of another aspect ratio than its training sensor's
+            (an error otherwise; another size of the same aspect ratio is a warning).
 
     No validation split (``val_fraction: 0`` or an empty ``val_list``): validation runs on the training
     recordings without augmentation (see :func:`val_fallback`), never on the test set.
@@ -123,6 +126,7 @@ class EventFolderDataModule(EventDataModule):
         format: str | None = None,
         sort: bool = False,
         cache_dir: str | None = AUTO,
+        allow_other_sensor: bool = False,
         **kwargs,
     ) -> None:
         super().__init__(root="." if root is None else root, **kwargs)
@@ -170,6 +174,7 @@ class EventFolderDataModule(EventDataModule):
         self.format = format
         self.sort = sort
         self.cache_dir = resolve_cache_dir(cache_dir, self.root)
+        self.allow_other_sensor = allow_other_sensor
         self._items: list[_Item] | None = None
         self._extra_items: list[_Item] | None = None
         self._splits: dict[str, list[_Item]] | None = None
@@ -495,12 +500,34 @@ class EventFolderDataModule(EventDataModule):
         size = self._size or self._resolve_sensor(items or [], infos)
         self._check_extra_sizes(extra, size, infos)
 
+    def _check_trained_geometry(self, state: dict) -> None:
+        """A test folder of another sensor than the checkpoint's: a warning (same aspect ratio) or an error
+        (another one, unless ``allow_other_sensor``); recordings shorter than one clip: one warning with the count."""
+        from eventtransact.deploy.geometry import GeometryWarning, clip_span_us, geometry_problems
+
+        trained = state.get("sensor_size")
+        fn = getattr(getattr(getattr(self, "trainer", None), "state", None), "fn", None)
+        if not trained or getattr(fn, "value", fn) not in ("test", "predict"):
+            return
+        opt_in = "--data.allow_other_sensor=true"
+        for message in geometry_problems(str(self.root), self.sensor_size, None, trained, None,
+                                         self.allow_other_sensor, opt_in=opt_in):
+            warnings.warn(message, GeometryWarning, stacklevel=2)
+        span = clip_span_us(self.frames)
+        items = self._split("test")
+        short = [it for it in items if self._info(it)["t_end"] - self._info(it)["t_start"] < span]
+        if short:
+            warnings.warn(f"{len(short)} of {len(items)} test recording(s) under {self.root} are shorter than one "
+                          f"clip ({span / 1e6:.2f} s), e.g. {short[0].rel}; the frames past their end are empty",
+                          GeometryWarning, stacklevel=2)
+
     def load_state_dict(self, state: dict) -> None:
         """From a checkpoint: map this folder's classes to the checkpoint's class names by name.
 
         Same names in another order: labels follow the checkpoint's order. A class the checkpoint does not
         know, or a different number of classes, is an error naming both lists.
         """
+        self._check_trained_geometry(state)
         ckpt = list(state.get("classes") or [])
         if not ckpt or ckpt == list(self.classes):
             return

@@ -341,12 +341,19 @@ class ExportedModel:
 
         return recording_clips(events, sensor_size, self.frames, n_clips, denoise_us=self.denoise_us).numpy()
 
-    def predict_file(self, path: str | os.PathLike, n_clips: int = 5) -> tuple[str, np.ndarray]:
-        """The label and class probabilities of the recording at ``path`` (``n_clips`` clips averaged)."""
+    def predict_file(self, path: str | os.PathLike, n_clips: int = 5,
+                     allow_other_sensor: bool = False) -> tuple[str, np.ndarray]:
+        """The label and class probabilities of the recording at ``path`` (``n_clips`` clips averaged). Another
+        sensor size or a recording shorter than a clip is a
+        :class:`~eventtransact.deploy.geometry.GeometryWarning`; another aspect ratio a
+        :class:`~eventtransact.deploy.geometry.GeometryError` unless ``allow_other_sensor``."""
+        from eventtransact.deploy.geometry import warn_geometry
         from eventtransact.deploy.inference import predict_recording
         from eventtransact.events import read_events
 
         stream = read_events(path)
+        warn_geometry(str(path), stream.sensor_size, stream.t_end - stream.t_start, self.sensor_size, self.frames,
+                      allow_other_sensor, opt_in="allow_other_sensor=True")
         probs = predict_recording(self, stream.events, stream.sensor_size, self.frames, n_clips,
                                   denoise_us=self.denoise_us)
         return self.classes[int(probs.argmax())], probs
