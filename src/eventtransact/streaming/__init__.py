@@ -2,7 +2,8 @@
 
 :mod:`.types` (packets, decisions, the run summary), :mod:`.checks` (a packet's layout and order),
 :mod:`.recognizer` (the recogniser), :mod:`.sources` (recordings in chunks, packets, pacing) and
-:mod:`.backends` (PyTorch, ONNX Runtime, OpenVINO). The names are imported on first use, so
+:mod:`.backends` (PyTorch, ONNX Runtime, OpenVINO); :mod:`.live` (DV network streams and cameras through
+dv-processing) and :mod:`.view` (the live view). The names are imported on first use, so
 ``eventtransact stream --help`` does not pay for torch and timm.
 """
 
@@ -24,6 +25,10 @@ _HOMES = {
     "iter_packets": "sources",
     "open_recording": "sources",
     "paced": "sources",
+    "CameraSource": "live",
+    "DVNetworkSource": "live",
+    "LiveRun": "live",
+    "run_live": "live",
 }
 __all__ = sorted(_HOMES)
 
