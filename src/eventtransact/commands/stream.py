@@ -31,9 +31,10 @@ from eventtransact.commands.errors import EXIT_SIGINT, EXIT_SIGTERM, UserError
 #: ``torch`` (float32) elsewhere.
 DEFAULT_BACKEND = "auto"
 #: torch threads of a live source when --threads is not given. A live recogniser shares its CPU with the robot's
-#: other processes; measured on the 2-core development machine with a competing process busy on both cores
-#: (benchmarks/live_stream.py, benchmarks/results/live_stream.json), one thread kept real time where torch's
-#: default (one per core) did not. --threads N overrides it.
+#: other processes: on the 2-core development machine, idle and beside one busy process per core
+#: (benchmarks/live_stream.py, benchmarks/results/live_stream.json), one thread gave more decisions per second and
+#: a higher real-time factor than torch's default (one per core) in every setting, for the file replay and the
+#: network source alike. --threads N overrides it.
 LIVE_DEFAULT_THREADS = 1
 
 
