@@ -183,3 +183,76 @@ def test_frames_given_as_a_dict_from_python_is_checked_when_the_module_is_made(t
         EventFolderDataModule(root=str(tmp_path), frames={"n_frames": 0})
     with pytest.raises(TypeError, match="frames must be a FrameSpec"):
         EventFolderDataModule(root=str(tmp_path), frames=8)
+
+
+# -- the "your own recordings" walk: layout -> fit -> test -> predict -> stream -> export, outside the checkout -------
+def _in_process(*args: str, cwd: Path, timeout: int = 300) -> subprocess.CompletedProcess:
+    """``eventtransact ARGS`` run in this process (same output and exit status, no interpreter start-up)."""
+    import contextlib
+    import io
+
+    from eventtransact.commands import main
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(args))
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+
+
+def _walk(recordings: Path, work: Path, run) -> None:
+    work.mkdir()
+    fit = run("fit", "--config", "folder", f"--data.root={recordings}", *TINY_FIT, cwd=work)
+    assert fit.returncode == 0, fit.stderr[-3000:]
+    noise = fit.stdout + fit.stderr
+    for quiet in ("SplitWarning", "GPU available", "TPU available", "Total Flops", "dirpath has changed"):
+        assert quiet not in noise, quiet
+    assert "model: VTN" in fit.stdout
+    run_dir = work / "runs" / "folder" / "version_0"
+    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    assert ckpt.is_file() and (work / "runs" / "folder" / "LATEST").read_text().strip() == str(run_dir)
+
+    # test on the same folder: no test split is configured, so every recording is tested
+    test = run("test", "--config", "folder", f"--data.root={recordings}", f"--ckpt_path={ckpt}",
+               "--data.frames.img_size=32", "--data.num_workers=0", "--trainer.enable_progress_bar=false", cwd=work)
+    assert test.returncode == 0, test.stderr[-3000:]
+    assert "testing every recording under" in test.stderr and "dirpath has changed" not in test.stderr
+    report = work / "runs" / "folder" / "version_1" / "test_report.json"
+    assert report.is_file()
+
+    preds = work / "preds.csv"
+    predict = run("predict", f"--ckpt_path={ckpt}", "--input", str(recordings), "--output", str(preds),
+                  "--no-progress", cwd=work)
+    assert predict.returncode == 0, predict.stderr[-3000:]
+    rows = preds.read_text().splitlines()
+    assert len(rows) == 1 + 6 and rows[0].startswith("recording,") and "p_walking" in rows[0]
+    assert "predictions of 6 recording(s)" in predict.stderr and not Path(f"{preds}.partial").exists()
+
+    decisions = work / "walking.jsonl"
+    stream = run("stream", f"--ckpt_path={ckpt}", "--input", str(recordings / "walking" / "rec1.aedat"),
+                 "--output", str(decisions), "--backend", "torch", cwd=work)
+    assert stream.returncode == 0, stream.stderr[-3000:]
+    assert decisions.read_text().count("\n") > 3 and "summary:" in stream.stderr
+
+    model = work / "model.pt"
+    export = run("export", f"--ckpt_path={ckpt}", "--format", "torchscript", "--output", str(model), cwd=work)
+    assert export.returncode == 0, export.stderr[-3000:]
+    assert model.is_file() and Path(f"{model}.json").is_file()
+    # nothing else was left in the empty folder
+    top = sorted({p.relative_to(work).parts[0] for p in work.rglob("*")})
+    assert top == ["model.pt", "model.pt.json", "preds.csv", "runs", "walking.jsonl"], top
+
+
+def test_your_own_recordings_walk(recordings, tmp_path):
+    """The docs' walk with the packaged config, from an empty folder outside the checkout (in this process)."""
+    _walk(recordings, tmp_path / "work", _in_process)
+
+
+@pytest.mark.slow
+def test_your_own_recordings_walk_as_typed(recordings, tmp_path):
+    """The same walk, each command a new `python -m eventtransact` process."""
+    _walk(recordings, tmp_path / "work", _run)
