@@ -407,3 +407,15 @@ def test_a_legacy_pickle_with_a_payload_is_refused(tmp_path):
     with pytest.raises(CheckpointError):
         load_trained(path)
     assert not marker.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("option, variant, match", [
+    ("model.init_from", "evil", "refused to load"),
+    ("model.init_from", "nan", "non-finite"),
+    ("model.distill_from", "nan", "non-finite"),
+])
+def test_a_fit_started_from_a_bad_checkpoint_is_refused_in_one_line(fitted, variants, tmp_path, option, variant, match):
+    proc = _cli(["fit", *_tiny(tmp_path), f"--{option}={variants[variant]}"], tmp_path)
+    _one_line_refusal(proc, variants[variant], match)
+    assert not list(tmp_path.rglob("*.ckpt"))
