@@ -256,3 +256,120 @@ def test_your_own_recordings_walk(recordings, tmp_path):
 def test_your_own_recordings_walk_as_typed(recordings, tmp_path):
     """The same walk, each command a new `python -m eventtransact` process."""
     _walk(recordings, tmp_path / "work", _run)
+
+
+@pytest.fixture(scope="module")
+def fitted(shared_data, tmp_path_factory) -> tuple[Path, Path, Path]:
+    """(recordings, last.ckpt, the folder it was fitted in): a 2-step fit of configs/folder.yaml."""
+    tmp = tmp_path_factory.mktemp("fitted")
+    root = tmp / "recordings"
+    for cls, names in LAYOUT.items():
+        (root / cls).mkdir(parents=True)
+        for i, name in enumerate(names, 1):
+            (root / cls / f"rec{i}.aedat").symlink_to(shared_data / HUMAN / name)
+    proc = _in_process("fit", "--config", "folder", f"--data.root={root}", *TINY_FIT, cwd=tmp)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return root, tmp / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt", tmp
+
+
+# -- 4: a failed command leaves nothing behind ----------------------------------------------------------------
+def test_a_failed_test_removes_its_run_folder_and_predict_skips_unreadable_files(fitted, tmp_path):
+    root, ckpt, _ = fitted
+    # a folder the checkpoint's classes do not cover fails after the trainer was made: no version_K is left
+    other = tmp_path / "other"
+    (other / "walking").mkdir(parents=True)
+    (other / "jumping").mkdir()
+    (other / "walking" / "a.aedat").symlink_to((root / "walking" / "rec1.aedat").resolve())
+    (other / "jumping" / "b.aedat").symlink_to((root / "clamp" / "rec1.aedat").resolve())
+    proc = _in_process("test", "--config", "folder", f"--data.root={other}", f"--ckpt_path={ckpt}",
+                       "--data.frames.img_size=32", "--data.num_workers=0", cwd=tmp_path)
+    assert proc.returncode == 2 and "class folder(s) ['jumping'] are not among the classes" in proc.stderr
+    assert not (tmp_path / "runs").exists(), _files(tmp_path)
+    # a missing checkpoint: one line, nothing written
+    proc = _in_process("fit", "--config", "folder", f"--data.root={root}", "--ckpt_path=nope.ckpt", cwd=tmp_path)
+    assert proc.returncode == 2 and "nope.ckpt" in proc.stderr and not (tmp_path / "runs").exists()
+    # predict over a folder with unreadable files: they are skipped and counted, the rest written
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "good.aedat").symlink_to((root / "walking" / "rec1.aedat").resolve())
+    (bad / "cut.aedat").write_bytes((root / "clamp" / "rec1.aedat").read_bytes()[:300])
+    (bad / "junk.aedat").write_text("not events\n")
+    out = tmp_path / "bad_preds.csv"
+    proc = _in_process("predict", f"--ckpt_path={ckpt}", "--input", str(bad), "--output", str(out), "--no-progress",
+                       cwd=tmp_path)
+    assert proc.returncode == 0 and "skipped 2 of 3 recording(s) that could not be read" in proc.stderr, proc.stderr
+    assert len(out.read_text().splitlines()) == 2 and "bad/good.aedat" in out.read_text()
+    # nothing readable: exit 2 and no file at all
+    (bad / "good.aedat").unlink()
+    out.unlink()
+    proc = _in_process("predict", f"--ckpt_path={ckpt}", "--input", str(bad), "--output", str(out), "--no-progress",
+                       cwd=tmp_path)
+    assert proc.returncode == 2 and "nothing was written" in proc.stderr
+    assert not out.exists() and not Path(f"{out}.partial").exists()
+
+
+# -- 8: another sensor, another aspect ratio, a recording shorter than a clip -----------------------------------
+def test_another_sensor_is_a_warning_in_every_path_and_another_aspect_ratio_an_error(fitted, shared_data, tmp_path):
+    from eventtransact.deploy.geometry import GeometryError, GeometryWarning
+
+    root, ckpt, _ = fitted
+    nmnist = shared_data / "nmnist_small" / "1.bs2"  # 34x34, 0.3 s: the same aspect ratio, shorter than a clip
+    dvx = shared_data / "dvxplorer_aedat4" / "test.aedat4"  # 320x240
+    proc = _in_process("predict", f"--ckpt_path={ckpt}", "--input", str(nmnist), "--output", str(tmp_path / "n.csv"),
+                       "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 0
+    assert "warning: " in proc.stderr and "sensor 34x34, the model was trained on 128x128" in proc.stderr
+    assert "shorter than one clip" in proc.stderr
+    proc = _in_process("predict", f"--ckpt_path={ckpt}", "--input", str(dvx), "--output", str(tmp_path / "d.csv"),
+                       "--no-progress", cwd=tmp_path)
+    assert proc.returncode == 2 and "aspect 1.33" in proc.stderr and "--allow-other-sensor" in proc.stderr
+    assert not (tmp_path / "d.csv").exists()
+    proc = _in_process("predict", f"--ckpt_path={ckpt}", "--input", str(dvx), "--output", str(tmp_path / "d.csv"),
+                       "--no-progress", "--allow-other-sensor", cwd=tmp_path)
+    assert proc.returncode == 0 and "not to be trusted" in proc.stderr
+    proc = _in_process("stream", f"--ckpt_path={ckpt}", "--input", str(dvx), "--output", str(tmp_path / "s.jsonl"),
+                       "--backend", "torch", cwd=tmp_path)
+    assert proc.returncode == 2 and "the recording's sensor is 320x240" in proc.stderr
+    proc = _in_process("stream", f"--ckpt_path={ckpt}", "--input", str(nmnist), "--output", str(tmp_path / "s.jsonl"),
+                       "--backend", "torch", cwd=tmp_path)
+    assert proc.returncode == 0 and "warning: the recording's sensor is 34x34" in proc.stderr
+    # test on a folder of another sensor: an error naming the option, a warning with it
+    folder = tmp_path / "dvx"
+    for cls, name in (("walking", "test.aedat4"), ("clamp", "data_sample.aedat4")):
+        (folder / cls).mkdir(parents=True)
+        (folder / cls / name).symlink_to(shared_data / "dvxplorer_aedat4" / name)
+    args = ["test", "--config", "folder", f"--data.root={folder}", f"--ckpt_path={ckpt}", "--data.frames.img_size=32",
+            "--data.num_workers=0", "--trainer.enable_progress_bar=false"]
+    proc = _in_process(*args, cwd=tmp_path)
+    assert proc.returncode == 2 and "--data.allow_other_sensor=true" in proc.stderr and not (tmp_path / "runs").exists()
+    with pytest.warns(GeometryWarning, match="shorter than one clip"):
+        proc = _in_process(*args, "--data.allow_other_sensor=true", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    # the exported model
+    from eventtransact.deploy.export import ExportedModel
+
+    model = tmp_path / "model.onnx"
+    assert _in_process("export", f"--ckpt_path={ckpt}", "--format", "onnx", "--output", str(model),
+                       cwd=tmp_path).returncode == 0
+    exported = ExportedModel(model)
+    with pytest.warns(GeometryWarning, match="sensor 34x34, the model was trained on 128x128"):
+        exported.predict_file(nmnist)
+    with pytest.raises(GeometryError, match="allow_other_sensor=True"):
+        exported.predict_file(dvx)
+
+
+# -- 9: quiet and quick --------------------------------------------------------------------------------------
+def test_fit_help_is_quick_and_lists_the_data_options_and_short_class_names_resolve(tmp_path, capsys):
+    import time
+
+    from eventtransact.commands import main
+
+    start = time.perf_counter()
+    proc = _run("fit", "--help", cwd=tmp_path, timeout=60)
+    assert proc.returncode == 0 and time.perf_counter() - start < 5
+    for option in ("--data.root", "--data.class_from", "--data.test_all", "--data.frames.n_frames",
+                   "--data.event_transform", "--help-all"):
+        assert option in proc.stdout, option
+    assert len(proc.stdout.splitlines()) < 120
+    assert main(["fit", "--data.help", "EventFolderDataModule"]) == 0
+    assert "--data.class_from" in capsys.readouterr().out
