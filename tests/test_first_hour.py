@@ -373,3 +373,47 @@ def test_fit_help_is_quick_and_lists_the_data_options_and_short_class_names_reso
     assert len(proc.stdout.splitlines()) < 120
     assert main(["fit", "--data.help", "EventFolderDataModule"]) == 0
     assert "--data.class_from" in capsys.readouterr().out
+
+
+# -- 10: long steps say what they do; the errors figure counts windows and its title overlaps nothing ------------
+def test_show_errors_export_and_stream_say_what_they_do(fitted, tmp_path):
+    root, ckpt, _ = fitted
+    out = tmp_path / "errors.png"
+    proc = _in_process("show-errors", f"--ckpt_path={ckpt}", "--config", "folder", f"--data.root={root}",
+                       "--data.num_workers=0", "--data.test_all=true", "--limit", "4", "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "testing 4 windows" in proc.stderr and "windows," in proc.stdout and out.is_file()
+    proc = _in_process("export", f"--ckpt_path={ckpt}", "--format", "torchscript", "--output",
+                       str(tmp_path / "m.pt"), "--no-verify", cwd=tmp_path)
+    assert proc.returncode == 0 and "exporting to torchscript" in proc.stderr
+    proc = _in_process("stream", f"--ckpt_path={ckpt}", "--input", str(root / "walking" / "rec1.aedat"),
+                       "--output", str(tmp_path / "s.jsonl"), "--backend", "torch", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr.index("streaming ") < proc.stderr.index("summary:")
+
+
+def test_the_errors_figure_title_overlaps_nothing_and_names_its_unit():
+    import numpy as np
+
+    from eventtransact.viz import render
+
+    cm = np.array([[40, 2, 3], [5, 30, 5], [4, 6, 30]])
+    frames = np.random.default_rng(0).random((8, 2, 32, 32)).astype(np.float32)
+    examples = [render.ErrorExample(frames=frames, true="walking", pred="clamp", prob=0.9,
+                                    name=f"walking/a_much_longer_recording_name_{i}.aedat@1000ms (clip 1/3)")
+                for i in range(3)]
+    fig = render.errors_figure(cm, ["walking", "standing_up", "clamp"], examples,
+                               title="last.ckpt (3 classes, 8-frame clips)", n_errors=25, unit="windows")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    texts = [t for t in fig.texts if t.get_text()]
+    head = next(t for t in texts if "test accuracy" in t.get_text())
+    assert "125 windows, 25 misclassified; the 3 most confident at right" in head.get_text()
+    box = head.get_window_extent(renderer)
+    for other in texts:
+        if other is not head:
+            assert not box.overlaps(other.get_window_extent(renderer)), other.get_text()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent(renderer))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import sys
 from pathlib import Path
 
 from eventtransact.commands import checks
@@ -54,7 +55,10 @@ def main(argv: list[str]) -> int:
             raise UserError(f"verifying an ONNX export with --runtime {args.runtime} needs {needed[1]}, "
                             "or pass --no-verify")
     atol = args.atol if args.atol is not None else (0.05 if args.runtime == "openvino-bf16" else 1e-3)
+    print(f"loading {args.ckpt_path}", file=sys.stderr, flush=True)
     trained = checks.load_checkpoint(args.ckpt_path)
+    then = "" if args.no_verify else ", then checking it on random clips and timing it"
+    print(f"exporting to {fmt} ({args.output}){then} ...", file=sys.stderr, flush=True)
     if args.runtime == "openvino-bf16" and not args.no_verify:
         from eventtransact.streaming.backends import native_bf16
 

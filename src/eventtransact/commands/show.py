@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -205,6 +206,7 @@ def show_errors(argv: list[str]) -> int:
     p.add_argument("--out", help="output .png (default errors.png); the list goes to the same name .csv")
     p.add_argument("--batch-size", type=int, default=8, help="recordings per forward pass (default 8)")
     p.add_argument("--limit", type=int, help="use only the first N test recordings")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--dpi", type=int, help="resolution (default 150)")
     own, rest = split_data_args(argv)
@@ -243,8 +245,12 @@ def show_errors(argv: list[str]) -> int:
     nc = len(classes)
     cm = np.zeros((nc, nc), dtype=np.int64)
     errors = []  # (p_pred, index, true, pred, p_true, clip frames)
+    from tqdm.auto import tqdm
+
+    unit = "windows" if any(getattr(r, "group", None) for r in ds.recordings) else "recordings"
     with torch.inference_mode():
-        for batch in loader:
+        for batch in tqdm(loader, desc=f"testing {len(subset)} {unit}", unit="batch", file=sys.stderr,
+                          disable=args.no_progress):
             clips = batch["clip"].to(args.device)  # (B, k, n, C, H, W)
             B, k = clips.shape[:2]
             logits = model(clips.flatten(0, 1)).logits.float().view(B, k, nc)  # (B, k, classes)
@@ -273,10 +279,10 @@ def show_errors(argv: list[str]) -> int:
     ]
     title = f"{Path(args.ckpt).name} ({len(classes)} classes, {trained.frames.n_frames}-frame clips)"
     fig = render.errors_figure(cm, classes, examples, title=title, frames_per_clip=args.frames_per_clip,
-                               n_errors=len(errors), dpi=args.dpi or render.DPI)
+                               n_errors=len(errors), unit=unit, dpi=args.dpi or render.DPI)
     path = render.save_figure(fig, out)
     acc = np.trace(cm) / max(cm.sum(), 1)
-    print(f"test accuracy {100 * acc:.2f} % on {int(cm.sum())} recordings, {len(errors)} misclassified")
+    print(f"test accuracy {100 * acc:.2f} % on {int(cm.sum())} {unit}, {len(errors)} misclassified")
     _written(path, "errors figure")
     _written(csv_path, "errors list")
     return 0

@@ -267,6 +267,10 @@ def main(argv: list[str]) -> int:
         if live and out is not None:
             out.flush()  # a live consumer reads each decision as it is made
 
+    if not live and not args.display:  # a status line: the summary comes when the recording is done
+        where = "stdout" if to_stdout else (args.output or "nowhere (--display off)")
+        print(f"streaming {args.input} through the model, decisions to {where}; the summary follows at the end",
+              file=sys.stderr, flush=True)
     stats = None
     code = 0
     try:

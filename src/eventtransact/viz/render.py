@@ -440,13 +440,14 @@ def errors_figure(
     title: str = "",
     frames_per_clip: int = 6,
     n_errors: int | None = None,
+    unit: str = "recordings",
     dpi: int = DPI,
 ):
     """The confusion matrix beside a few misclassified clips, each with its true and predicted class.
 
     Each example shows up to ``frames_per_clip`` evenly spaced frames of its clip (model input, one
-    brightness scale per clip). ``n_errors``: misclassified recordings in all (default: off the
-    diagonal of ``cm``), for the caption.
+    brightness scale per clip). ``n_errors``: misclassified samples in all (default: off the
+    diagonal of ``cm``), for the caption; ``unit``: what ``cm`` counts (``recordings`` or ``windows``).
     """
     cm = np.asarray(cm)
     n = len(class_names)
@@ -470,16 +471,16 @@ def errors_figure(
     total = int(cm.sum())
     acc = float(np.trace(cm)) / max(total, 1)
     n_errors = total - int(np.trace(cm)) if n_errors is None else int(n_errors)
-    head = (title + "\n" if title else "") + f"test accuracy {100 * acc:.1f} % ({total} recordings, {n_errors} misclassified)"
+    shown_note = f"; the {n_clips} most confident at right" if n_clips else ""
+    head = (title + "\n" if title else "") + \
+        f"test accuracy {100 * acc:.1f} % ({total} {unit}, {n_errors} misclassified{shown_note})"
+    # the caption of the right column is in the title's second line: nothing is drawn beside the title
     fig.text(MARGIN_IN / width, 1.0 - 0.06 / height, head, ha="left", va="top", fontsize=TITLE_PT)
     x0 = MARGIN_IN + CM_NAMES_IN + cm_side + 0.45
     if not n_clips:
-        what = "no misclassified recordings" if not n_errors else f"{n_errors} misclassified (none drawn)"
+        what = f"no misclassified {unit}" if not n_errors else f"{n_errors} misclassified (none drawn)"
         fig.text(x0 / width, 1.0 - (TITLE_IN + 0.2) / height, what, ha="left", va="top", fontsize=TITLE_PT)
         return fig
-    fig.text(x0 / width, 1.0 - (TITLE_IN - 0.04) / height,
-             f"misclassified: {n_clips} of {n_errors}, most confident first", ha="left", va="bottom",
-             fontsize=FONT_PT + 1)
     cell_w, cell_h = ERR_CELL_IN * W / H, ERR_CELL_IN
     for r, ex in enumerate(examples):
         fr = np.asarray(ex.frames)
