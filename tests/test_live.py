@@ -327,8 +327,8 @@ def test_garbage_after_a_valid_header_ends_clearly(checkpoint, real, servers, tm
     rc = stream(["--ckpt_path", str(checkpoint), "--input", f"dv://127.0.0.1:{port}", "--idle-timeout", "3",
                  "--output", str(tmp_path / "o.jsonl")])
     err = capsys.readouterr().err
-    assert rc in (3, 4), err  # the connection fails (4) or the reader drops it (3): a clear end, never a crash
-    assert "summary:" in err and "ended:" in err and time.monotonic() - t0 < 60
+    assert rc == 4, err  # dv-processing's reader aborts its process on it: the run ends clearly, this process lives
+    assert "the reader process died on the stream" in err and "summary:" in err and time.monotonic() - t0 < 60
 
 
 def test_a_stream_that_stops_ends_after_the_idle_timeout(checkpoint, real, servers, go_when_ready, tmp_path, capsys):
