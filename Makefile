@@ -27,6 +27,7 @@ bench: install
 	$(PY) benchmarks/binning.py
 	$(PY) benchmarks/dataloader.py
 	$(PY) benchmarks/streaming.py
+	$(PY) benchmarks/live_stream.py
 	$(PY) benchmarks/latency.py --device cpu --compile
 	$(PY) benchmarks/train_throughput.py --device cpu
 	$(PY) benchmarks/optimizer_step.py
