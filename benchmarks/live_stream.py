@@ -188,6 +188,11 @@ def main() -> None:
     args = parser.parse_args()
     if not RECORDING.is_file():
         sys.exit(f"the recording {RECORDING} is not there (the shared data folder beside the checkout)")
+    import importlib.util
+
+    if importlib.util.find_spec("dv_processing") is None:
+        print("live_stream.py: dv-processing is not installed (pip install 'eventtransact[live]'); nothing measured")
+        return
     import torch
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
