@@ -65,6 +65,20 @@ def test_a_complex_nan_checkpoint_is_refused_by_load_trained(tmp_path):
     assert str(path) in str(err.value)  # refused as not fitting the model or as NaN, never loaded
 
 
+def test_a_complex_tensor_in_place_of_a_real_weight_is_refused(tmp_path):
+    """NaN in it or not: refused as another dtype (loading would drop the imaginary part, NaN or not)."""
+    for bad, named in ((float("nan"), "of another dtype"), (0.0, "of another dtype")):
+        ckpt = _checkpoint()
+        name = _first_weight(ckpt)
+        value = ckpt["state_dict"][name].to(torch.complex64)
+        value.view(-1)[0] = complex(bad, 1.0)
+        ckpt["state_dict"][name] = value
+        path = _save(tmp_path, ckpt)
+        with pytest.raises(CheckpointError, match=named) as err:
+            load_trained(path)
+        assert str(path) in str(err.value) and name.removeprefix("model.") in str(err.value)
+
+
 def test_verify_checkpoint_looks_at_the_optimizer_state(tmp_path):
     ckpt = _checkpoint()
     ckpt["optimizer_states"] = [{"state": {0: {"exp_avg": torch.tensor([1.0, float("nan")])}}}]

@@ -281,8 +281,10 @@ def _check_state(own: dict[str, torch.Tensor], state: dict[str, Any], path: Path
     not_tensor = [k for k in state if k in own and not torch.is_tensor(state[k])]
     shapes = [f"{k}: file {tuple(state[k].shape)} vs model {tuple(v.shape)}" for k, v in own.items()
               if k in state and torch.is_tensor(state[k]) and state[k].shape != v.shape]
+    dtypes = [f"{k}: file {state[k].dtype} vs model {v.dtype}" for k, v in own.items()
+              if k in state and torch.is_tensor(state[k]) and state[k].is_complex() != v.is_complex()]
     for what, keys in (("missing from the file", missing), ("not in the model", extra),
-                       ("not tensors", not_tensor), ("of another shape", shapes)):
+                       ("not tensors", not_tensor), ("of another shape", shapes), ("of another dtype", dtypes)):
         if keys:
             more = f", ... ({len(keys)})" if len(keys) > 3 else ""
             raise CheckpointError(f"{path}: the state_dict does not fit the {name} its config builds: tensor(s) "
