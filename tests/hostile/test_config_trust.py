@@ -68,6 +68,14 @@ def test_the_project_torch_and_lightning_callables_are_trusted():
     assert trust.untrusted_callables(config) == []
 
 
+def test_tonic_event_transforms_are_trusted_and_other_tonic_modules_are_not():
+    ok = {"data": {"init_args": {"event_transform": {"class_path": "tonic.transforms.Denoise"}}}}
+    assert trust.untrusted_callables(ok) == []
+    bad = {"data": {"init_args": {"event_transform": {"class_path": "tonic.download_utils.download_url"}}}}
+    assert trust.untrusted_callables(bad) == [("data.init_args.event_transform.class_path",
+                                                "tonic.download_utils.download_url")]
+
+
 def test_lr_lambda_faulthandler_sigsegv_is_refused_before_it_can_run(tmp_path):
     """Parsed, it is a function object; instantiated, LambdaLR would call it and the process would segfault."""
     scheduler = ('--model.scheduler={"class_path": "torch.optim.lr_scheduler.LambdaLR", '

@@ -84,6 +84,9 @@ def check_ckpt_path(config) -> None:
 #: The top-level packages whose classes and functions a config may name (``class_path``, an optimizer or
 #: scheduler, ``lr_lambda``, a transform): the project's, torch's and Lightning's, timm's and torchvision's.
 TRUSTED_NAMESPACES = ("eventtransact", "torch", "lightning", "pytorch_lightning", "timm", "torchvision")
+#: Modules of other packages a config may name too: tonic's event transforms (``event_transform``, see
+#: :mod:`eventtransact.data.event_transforms`).
+TRUSTED_MODULES = ("tonic.transforms", "tonic.functional")
 #: Inside those, modules a config may still not reach (files, processes, the interpreter's internals).
 UNTRUSTED_MODULES = ("torch.hub", "torch.utils.cpp_extension", "torch.package", "torch.serialization",
                      "torch.multiprocessing", "torch.distributed", "torch._dynamo", "torch.compiler",
@@ -101,10 +104,13 @@ SUB_CONFIG_SUFFIXES = (".yaml", ".yml", ".json")
 
 
 def trusted_name(dotted: str) -> bool:
-    """Whether a config may name the import path ``dotted`` (see :data:`TRUSTED_NAMESPACES`)."""
+    """Whether a config may name the import path ``dotted`` (see :data:`TRUSTED_NAMESPACES` and
+    :data:`TRUSTED_MODULES`)."""
     if any(dotted.startswith(m + ".") for m in TRUSTED_TRANSFORM_MODULES):
         return True
     top = dotted.split(".", 1)[0]
+    if any(dotted.startswith(m + ".") for m in TRUSTED_MODULES):
+        return True
     if top not in TRUSTED_NAMESPACES:
         return False
     return not any(dotted == m or dotted.startswith(m + ".") for m in UNTRUSTED_MODULES)
