@@ -417,3 +417,41 @@ def test_the_errors_figure_title_overlaps_nothing_and_names_its_unit():
             assert not box.overlaps(other.get_window_extent(renderer)), other.get_text()
     for ax in fig.axes:
         assert not box.overlaps(ax.get_window_extent(renderer))
+
+
+# -- 6: Ctrl-C mid-epoch, then resume: the same steps and the same data order as an uninterrupted fit ---------------
+def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(recordings, tmp_path, monkeypatch):
+    from eventtransact.training.checkpoint import read_checkpoint
+    from eventtransact.training.module import EventTransAct
+
+    args = ["fit", "--config", "folder", f"--data.root={recordings}", *TINY_FIT, "--trainer.max_epochs=2",
+            "--trainer.limit_train_batches=3", "--data.batch_size=2", "--trainer.log_every_n_steps=1"]
+    seen: list[list[int]] = []
+
+    def record(self, outputs, batch, batch_idx):
+        seen.append(batch["index"].tolist())
+
+    def record_then_stop(self, outputs, batch, batch_idx):
+        record(self, outputs, batch, batch_idx)
+        if self.trainer.global_step == 4:  # Ctrl-C in epoch 1, after its first batch
+            raise KeyboardInterrupt
+
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+    with monkeypatch.context() as m:
+        m.setattr(EventTransAct, "on_train_batch_end", record, raising=False)
+        assert _in_process(*args, cwd=tmp_path / "a").returncode == 0
+        whole, seen[:] = list(seen), []
+        m.setattr(EventTransAct, "on_train_batch_end", record_then_stop, raising=False)
+        cut = _in_process(*args, cwd=tmp_path / "b")
+        assert cut.returncode == 130 and "resume with: " in cut.stdout, cut.stdout[-2000:] + cut.stderr[-2000:]
+        last = tmp_path / "b" / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt"
+        assert read_checkpoint(last, mmap=True)["global_step"] == 4
+        m.setattr(EventTransAct, "on_train_batch_end", record, raising=False)
+        resumed = _in_process(*args, f"--ckpt_path={last}", cwd=tmp_path / "b")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "not resumable" not in resumed.stderr
+    assert len(whole) == 6 and seen == whole, (whole, seen)  # the batches of the interrupted epoch's rest, in order
+    steps = [read_checkpoint(tmp_path / d / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt",
+                             mmap=True)["global_step"] for d in ("a", "b")]
+    assert steps == [6, 6]

@@ -139,6 +139,8 @@ class EventTransActCLI(LightningCLI):
 
         if self.subcommand == "fit" and not any(isinstance(c, ModelSummary) for c in self.trainer.callbacks):
             self.trainer.callbacks.append(ModelLine())
+        if self.subcommand == "fit":
+            self.trainer.callbacks.append(RandomState())
 
     def before_instantiate_classes(self) -> None:
         """``fit --ckpt_path RUN/checkpoints/last.ckpt`` continues in the same run folder ``RUN``; a new fit's
@@ -375,6 +377,25 @@ def _quiet_lightning() -> None:
         for prefix in _DROPPED_LINES:
             if not any(isinstance(f, _DropRecords) and f.prefix == prefix for f in log.filters):
                 log.addFilter(_DropRecords(prefix))
+
+
+class RandomState(Callback):
+    """Keeps torch's and Python's random state in the checkpoint, so a fit resumed mid-epoch draws what the
+    uninterrupted fit would have (dropout, stochastic depth); the data's randomness is seeded per sample."""
+
+    def state_dict(self) -> dict[str, Any]:
+        import random
+
+        return {"torch": torch.get_rng_state(), "python": list(random.getstate()[1]),
+                "python_version": random.getstate()[0], "python_gauss": random.getstate()[2]}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        import random
+
+        if "torch" in state_dict:
+            torch.set_rng_state(state_dict["torch"])
+        if "python" in state_dict:
+            random.setstate((state_dict["python_version"], tuple(state_dict["python"]), state_dict["python_gauss"]))
 
 
 class ModelLine(Callback):

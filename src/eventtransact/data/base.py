@@ -28,6 +28,19 @@ from eventtransact.events.filters import check_filter_us
 SPLITS = ("train", "val", "test")
 
 
+class ResumableLoader(DataLoader):
+    """The training DataLoader of a fit, resumable mid-epoch. Its sampler asks, when a pass starts, how many
+    batches of the epoch the fit loop has done (:meth:`EventDataModule._done_items`: 0 on a new epoch, the
+    checkpoint's count when a fit resumes) and leaves those out, so a resumed fit sees the rest of the same order.
+    The state methods make Lightning treat it as resumable (the count itself lives in the fit loop's state)."""
+
+    def state_dict(self) -> dict:
+        return {"epoch": int(getattr(self.sampler, "epoch", 0))}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+
 class EventDataModule(L.LightningDataModule):
     """Batches of clips from labelled event recordings.
 
@@ -181,10 +194,19 @@ class EventDataModule(L.LightningDataModule):
             return 1, 0
         return int(trainer.world_size), int(trainer.global_rank)
 
+    def _done_items(self) -> int:
+        """Training samples of the current epoch already used: the fit loop's batches of the epoch (0 when an
+        epoch starts; restored from the checkpoint when a fit resumes mid-epoch) times the batch size."""
+        trainer = getattr(self, "trainer", None)
+        if trainer is None:
+            return 0
+        return int(trainer.fit_loop.epoch_loop.batch_progress.current.ready) * self.batch_size
+
     def _loader(self, split: str, sampler, batch_size: int, drop_last: bool = False) -> DataLoader:
         if split not in self.datasets:
             self.datasets[split] = self.make_dataset(split)
-        return DataLoader(
+        train = split == "train" and getattr(self, "trainer", None) is not None
+        return (ResumableLoader if train else DataLoader)(
             self.datasets[split],
             batch_size=batch_size,
             sampler=sampler,
@@ -204,6 +226,7 @@ class EventDataModule(L.LightningDataModule):
             sampler = BalancedEpochSampler(labels, num_replicas=world, rank=rank, seed=self.seed)
         else:
             sampler = EpochSampler(ds, num_replicas=world, rank=rank, shuffle=True, seed=self.seed, drop_last=False)
+        sampler.skip_fn = self._done_items  # a fit resumed mid-epoch goes on where it stopped
         return self._loader("train", sampler, self.batch_size, drop_last=len(ds) > self.batch_size * world)
 
     def _eval_loader(self, split: str) -> DataLoader:

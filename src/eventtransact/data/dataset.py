@@ -7,6 +7,7 @@ same sequence, and DataLoader workers never repeat each other.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -244,9 +245,12 @@ class EpochSampler(DistributedSampler):
     (Lightning calls ``set_epoch``), so resuming a run replays the same order.
     """
 
+    #: Called when a pass starts: how many of its items to leave out (a fit resumed mid-epoch: those it did).
+    skip_fn: Callable[[], int] | None = None
+
     def __iter__(self):
-        epoch = self.epoch
-        return ((epoch, int(i)) for i in super().__iter__())
+        epoch, skip = self.epoch, int(self.skip_fn()) if self.skip_fn is not None else 0
+        return ((epoch, int(i)) for i in itertools.islice(super().__iter__(), skip, None))
 
 
 class BalancedEpochSampler(torch.utils.data.Sampler):
@@ -278,9 +282,12 @@ class BalancedEpochSampler(torch.utils.data.Sampler):
         pick = rng.random(total)
         return np.array([members[c][int(u * members[c].size)] for c, u in zip(cls, pick, strict=True)], dtype=np.int64)
 
+    #: Called when a pass starts: how many of its items to leave out (a fit resumed mid-epoch: those it did).
+    skip_fn: Callable[[], int] | None = None
+
     def __iter__(self):
-        epoch = self.epoch
-        return ((epoch, int(i)) for i in self.draw(epoch)[self.rank :: self.num_replicas])
+        epoch, skip = self.epoch, int(self.skip_fn()) if self.skip_fn is not None else 0
+        return ((epoch, int(i)) for i in self.draw(epoch)[self.rank :: self.num_replicas][skip:])
 
 
 class ShardSampler(DistributedSampler):
