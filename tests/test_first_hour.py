@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import lightning.pytorch  # noqa: F401 - imported here, not under a test's captured stderr (its log handler keeps that)
 import pytest
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -455,3 +456,13 @@ def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(
     steps = [read_checkpoint(tmp_path / d / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt",
                              mmap=True)["global_step"] for d in ("a", "b")]
     assert steps == [6, 6]
+
+
+def test_a_resumed_fit_is_quiet(fitted, tmp_path):
+    root, ckpt, work = fitted
+    proc = _in_process("fit", "--config", "folder", f"--data.root={root}", *TINY_FIT, "--trainer.max_epochs=2",
+                       f"--ckpt_path={ckpt}", cwd=work)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for noise in ("exists and is not empty", "not resumable", "GPU available", "SplitWarning", "Total Flops"):
+        assert noise not in proc.stderr + proc.stdout, noise
+    assert f"run folder: {ckpt.parent.parent}" in proc.stdout

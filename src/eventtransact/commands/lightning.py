@@ -445,6 +445,8 @@ def run_lightning_cli(args: list[str]) -> EventTransActCLI:
         warnings.filterwarnings("ignore", message=r"LightningCLI's args parameter is intended")
         # a test of a fit's checkpoint runs in a new folder: the checkpoint callback's paths are not the run's
         warnings.filterwarnings("ignore", message=r"The dirpath has changed from")
+        # a resumed fit continues in its run folder, whose checkpoints/ holds the checkpoint it resumes from
+        warnings.filterwarnings("ignore", message=r"Checkpoint directory .* exists and is not empty")
         return EventTransActCLI(
             EventTransAct,
             EventDataModule,
