@@ -36,8 +36,8 @@ def main() -> None:
         if args.quick:
             cli_args += [*quick_synthetic(root), f"--trainer.logger.init_args.save_dir={tmp}/runs"]
         r = fit_then_test(cli_args, cwd=REPO)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy(r["confusion_csv"], args.out.with_name(f"{args.out.stem}_confusion_matrix.csv"))
+        args.out.parent.mkdir(parents=True, exist_ok=True)  # before the quick run's folder goes
+        shutil.copy(r["confusion_csv"], args.out.with_name(f"{args.out.stem}_confusion_matrix.csv"))
     payload = {"what": "make demo: fit configs/synthetic.yaml, test the best checkpoint (5 clips per recording)",
                "machine": machine_info(), "date": time.strftime("%Y-%m-%d"), "fresh_data": not args.keep_cache,
                **r, "total_seconds": r["fit_seconds"] + r["test_seconds"]}

@@ -67,7 +67,9 @@ ALL_MODELS = (
     "swin3d_b",
 )
 #: ``--quick``: small models at 64 px, one of each kind.
-QUICK_MODELS = ("vtn/vit_tiny_patch16_224@64", "vtn/resnet18@64", "r3d_18@64", "swin3d_t@64")
+QUICK_MODELS = ("vtn/vit_tiny_patch16_224@64", "r3d_18@64")
+#: The backends of ``--quick`` without ``--models`` or ``--backends``: the reference and one exported runtime.
+QUICK_BACKENDS = ("fp32", "onnx")
 BASELINE_SIZE = 224
 NUM_CLASSES = 11  # DVS128 Gesture, 11 classes (the paper's backbone table)
 
@@ -392,9 +394,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--repeats", type=int, default=None, help="timed forward runs (default 20 on cuda, 5 on cpu)")
     parser.add_argument("--warmup", type=int, default=None, help="untimed forward runs (default 5 on cuda, 2 on cpu)")
     parser.add_argument("--recording", type=Path, default=DEFAULT_RECORDING, help="event file the clip is cut from")
-    parser.add_argument("--quick", action="store_true", help=f"a smoke run: {' '.join(QUICK_MODELS)}, 8 frames, 3 repeats")
+    parser.add_argument("--quick", action="store_true", help=f"a smoke run: {' '.join(QUICK_MODELS)}, 8 frames, 3 repeats, "
+                        f"backends {' '.join(QUICK_BACKENDS)}")
     args = parser.parse_args(argv)
     cuda = start_device(parser, args)
+    quick_set = args.quick and not args.models  # the quick models, on the quick backends
     if args.quick:
         args.models = args.models or list(QUICK_MODELS)
         args.frames = 8 if args.frames == 16 else args.frames
@@ -405,7 +409,8 @@ def main(argv: list[str] | None = None) -> dict:
     warmup = (5 if cuda else 2) if args.warmup is None else args.warmup
     if args.precision != "fp32" and args.backends is None:
         parser.error("every backend is a column here: use --backends bf16 ... (the first is the reference)")
-    backends = list(args.backends or (["fp32", "bf16"] if cuda else ["fp32", "bf16", "onnx", "openvino-bf16"]))
+    backends = list(args.backends or (["fp32", "bf16"] if cuda else list(QUICK_BACKENDS) if quick_set
+                                      else ["fp32", "bf16", "onnx", "openvino-bf16"]))
     if args.compile and "compile" not in backends:
         backends.append("compile")
     out = args.out or default_out(args.device, args.quick)

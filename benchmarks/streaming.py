@@ -15,9 +15,10 @@ outside them (``other_ms``: packet checks, binning, bookkeeping) and the largest
 ``torch``. ``fastest_exact_enough``
 names the fastest cached mode within ``EXACT_ENOUGH`` of torch's probabilities.
 
-Full mode (the default, what ``make bench`` runs): every uncompiled mode on the first ``--seconds`` (6) of
-every recording; ``--compile`` adds the ``torch.compile`` modes (minutes of compilation each on a 2-core CPU),
-``--whole`` feeds whole recordings (2-3 times longer). ``--quick``: ``torch`` and ``torch-recompute`` on
+Full mode (the default, what ``make bench`` runs): the modes of ``FULL_MODES`` on the first ``--seconds`` (3) of
+every recording; ``--all-modes`` adds the others (one thread, bf16 autocast, the OpenVINO variants),
+``--compile`` the ``torch.compile`` modes (minutes of compilation each on a 2-core CPU), and ``--whole`` feeds
+whole recordings (the earlier protocol, 25 minutes and more on a shared 2-core CPU). ``--quick``: ``torch`` and ``torch-recompute`` on
 the first 2.5 s of one recording, a smoke run. Writes ``benchmarks/results/streaming.json``
 (``streaming-quick.json`` with ``--quick``). Usage:
 ``python benchmarks/streaming.py [--quick] [--compile] [--whole] [--threads N] [--hop-ms 100] [--modes torch onnx ...]``.
@@ -77,6 +78,8 @@ MODES = (
     ("torch-1thread", "torch", True, 1),
     ("torch-recompute", "torch", False, None),
 )
+#: The modes of the full run: the reference, each runtime's best form, and the cache's counterpart.
+FULL_MODES = ("torch", "bf16-weights", "onnx", "openvino", "openvino-bf16", "torch-recompute")
 #: The modes of ``--quick``: the reference and the cache's counterpart (no export or compilation).
 QUICK_MODES = ("torch", "torch-recompute")
 #: The largest probability difference from ``torch`` that still counts as the same predictions (float32
@@ -136,19 +139,25 @@ def main() -> None:
     parser.epilog = time_note("streaming")
     parser.add_argument("--quick", action="store_true", help=f"{', '.join(QUICK_MODES)} on the first 2.5 s of one "
                         "recording (a smoke run)")
-    parser.add_argument("--seconds", type=float, default=6.0, help="seconds of each recording fed in full mode")
+    parser.add_argument("--seconds", type=float, default=3.0, help="seconds of each recording fed in full mode")
+    parser.add_argument("--all-modes", action="store_true", help="every uncompiled mode, not only FULL_MODES")
     parser.add_argument("--whole", action="store_true", help="whole recordings (instead of --seconds of each)")
     parser.add_argument("--compile", action="store_true", help="the torch.compile modes too (minutes each to compile)")
     parser.add_argument("--hop-ms", type=float, default=100.0)
     parser.add_argument("--packet-ms", type=float, default=10.0)
-    parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's; 1 when the load average at the "
+                        "start exceeds the cores)")
     parser.add_argument("--modes", nargs="+", choices=[m[0] for m in MODES], help="only these modes")
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
+    load_at_start = list(os.getloadavg())
+    shared = args.threads is None and load_at_start[0] > (os.cpu_count() or 1)
+    if shared:  # other work holds the cores: torch's thread pool then waits on its own threads (several times slower)
+        args.threads = 1
+        print(f"load average {load_at_start[0]:.1f} over {os.cpu_count()} cores: torch on 1 thread (--threads N to choose)")
     if args.threads:
         torch.set_num_threads(args.threads)
-    load_at_start = list(os.getloadavg())
     out = args.out or RESULTS / ("streaming-quick.json" if args.quick else "streaming.json")
     files = sorted(args.data.glob("*.aedat"))
     if not files:
@@ -159,7 +168,8 @@ def main() -> None:
     trained = build_model()
     hop_us = args.hop_ms * 1e3
     chosen = args.modes or (QUICK_MODES if args.quick else
-                            [m[0] for m in MODES if args.compile or "+compile" not in m[0]])
+                            [m[0] for m in MODES if (args.all_modes or m[0] in FULL_MODES or "+compile" in m[0])
+                             and (args.compile or "+compile" not in m[0])])
     modes = [m for m in MODES if m[0] in chosen]
     recs = {}
     for name, backend, _cache, threads in modes:
@@ -231,6 +241,7 @@ def main() -> None:
             "spacing_us": spec.spacing_us, "rho_us": spec.rho_us, "hop_ms": args.hop_ms,
             "packet_ms": args.packet_ms, "new_frames_per_decision": int(round(hop_us / spec.spacing_us)),
             "weights": "random", "sensor_size": [128, 128], "quick": args.quick, "compile": args.compile,
+            "all_modes": args.all_modes, "threads_one_because_shared": shared,
             "max_stream_s_per_file": max_s, "exact_enough": EXACT_ENOUGH, "bf16_rounding": BF16_ROUNDING,
         },
         "modes": agg,
