@@ -76,7 +76,7 @@ def time_note(tool: str) -> str:
                          "start" + ("" if r["exit_status"] == 0 else f", exit status {r['exit_status']}"))
     m = data.get("machine", {})
     where = f"{m.get('cpu', 'this machine')} ({m.get('cpu_count', '?')} cores)" if m else "this machine"
-    return (f"Time taken (measured by benchmarks/time_tools.py on {where}, one tool at a time): "
+    return (f"Time taken (measured by benchmarks/time_tools.py on {where}; the load average says how much else ran): "
             + "; ".join(parts) + ".")
 
 

@@ -839,8 +839,9 @@ def tool_times() -> str | None:
         cpu = f" ({r['cpu_seconds']:.0f} CPU s)" if "cpu_seconds" in r else ""
         return f"{r['seconds']:.0f}{cpu}" + ("" if r["exit_status"] == 0 else f" (exit status {r['exit_status']})")
 
-    lines = [f"Measured by `python benchmarks/time_tools.py` on {_machine(d['machine'])}, one tool at a time; the load "
-             "average at each run's start says how much else shared the CPU:", "",
+    lines = [f"Measured by `python benchmarks/time_tools.py` on {_machine(d['machine'])}; the load average at each "
+             "run's start says how much else shared the CPU (wall time under load is longer than on an idle machine):",
+             "",
              "| tool | quick s | load at the start | full s | load at the start |", "|---|---|---|---|---|"]
     for tool, modes in d["times"].items():
         q, f = modes.get("quick"), modes.get("full")
