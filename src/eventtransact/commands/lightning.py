@@ -366,13 +366,22 @@ _LITLOGGER_TIP = "💡 Tip: For seamless cloud logging and experiment tracking"
 
 
 #: Lines every Trainer logs that say nothing on a machine without the device (and litlogger's advertisement).
-_DROPPED_LINES = (_LITLOGGER_TIP, "GPU available: False", "TPU available: False", "HPU available: False")
+_DROPPED_LINES = (_LITLOGGER_TIP, "GPU available: False", "TPU available: False", "HPU available: False",
+                  "Seed set to ")  # the seed is in the run's config.yaml
 
 
 def _quiet_lightning() -> None:
     """Drop Lightning's advertisement for litlogger and the lines about absent GPUs/TPUs/HPUs (logged by every
     Trainer)."""
-    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
+    loggers = [logging.getLogger(n) for n in ("lightning", "lightning.pytorch", "lightning.fabric")]
+    loggers += [lg for lg in logging.Logger.manager.loggerDict.values() if isinstance(lg, logging.Logger)]
+    for log in loggers:  # handlers made at import write to the stderr of that time, which may be gone
+        for handler in log.handlers:
+            stale = getattr(handler.stream, "closed", False) if type(handler) is logging.StreamHandler else False
+            if stale or (log.name.startswith("lightning") and type(handler) is logging.StreamHandler):
+                handler.stream = sys.stderr  # not setStream: it flushes the old stream
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero",
+                 "lightning.fabric.utilities.seed"):
         log = logging.getLogger(name)
         for prefix in _DROPPED_LINES:
             if not any(isinstance(f, _DropRecords) and f.prefix == prefix for f in log.filters):
