@@ -32,7 +32,8 @@ class ResumableLoader(DataLoader):
     """The training DataLoader of a fit, resumable mid-epoch. Its sampler asks, when a pass starts, how many
     batches of the epoch the fit loop has done (:meth:`EventDataModule._done_items`: 0 on a new epoch, the
     checkpoint's count when a fit resumes) and leaves those out, so a resumed fit sees the rest of the same order.
-    The state methods make Lightning treat it as resumable (the count itself lives in the fit loop's state)."""
+    The state methods make Lightning treat it as resumable (the count itself lives in the fit loop's state). Only
+    the first pass after a restore skips, so another pass over the loader (a calibration) sees the whole epoch."""
 
     def state_dict(self) -> dict:
         return {"epoch": int(getattr(self.sampler, "epoch", 0))}
@@ -195,11 +196,12 @@ class EventDataModule(L.LightningDataModule):
         return int(trainer.world_size), int(trainer.global_rank)
 
     def _done_items(self) -> int:
-        """Training samples of the current epoch already used: the fit loop's batches of the epoch (0 when an
-        epoch starts; restored from the checkpoint when a fit resumes mid-epoch) times the batch size."""
+        """Training samples of the current epoch already used, for the first pass after a restore (0 for every
+        other pass): the fit loop's batches of the epoch, restored from the checkpoint, times the batch size."""
         trainer = getattr(self, "trainer", None)
-        if trainer is None:
+        if trainer is None or not getattr(self, "_resume_pending", False):
             return 0
+        self._resume_pending = False
         return int(trainer.fit_loop.epoch_loop.batch_progress.current.ready) * self.batch_size
 
     def _loader(self, split: str, sampler, batch_size: int, drop_last: bool = False) -> DataLoader:
@@ -247,3 +249,7 @@ class EventDataModule(L.LightningDataModule):
     def state_dict(self) -> dict:
         """Saved in checkpoints: the class names, so a test folder can be mapped to them by name."""
         return {"classes": list(self.classes), "sensor_size": list(self.sensor_size)}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Lightning restores a checkpoint: the next training pass resumes mid-epoch (see :meth:`_done_items`)."""
+        self._resume_pending = True

@@ -527,6 +527,7 @@ class EventFolderDataModule(EventDataModule):
         Same names in another order: labels follow the checkpoint's order. A class the checkpoint does not
         know, or a different number of classes, is an error naming both lists.
         """
+        super().load_state_dict(state)
         self._check_trained_geometry(state)
         ckpt = list(state.get("classes") or [])
         if not ckpt or ckpt == list(self.classes):
