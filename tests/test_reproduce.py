@@ -48,6 +48,8 @@ def test_runs_each_config_and_writes_results(reproduce, tmp_path, monkeypatch):
     assert [Path(a[1]).name for a in calls] == ["nepic_d1.yaml", "nepic_d1_d2.yaml", "nepic_d1_d3.yaml"]
     assert all(f"--data.root={tmp_path / 'data'}" in a and a[-1] == "--trainer.precision=bf16-mixed" for a in calls)
     saved = json.loads((tmp_path / "reproduce-nepic.json").read_text())
+    provenance = saved.pop("provenance")  # added by the results writer: the commit, the command, the machine, the load
+    assert {"commit", "command", "machine", "load_average"} <= set(provenance)
     assert saved == json.loads(json.dumps(payload))
     assert [r["measured_top1"] for r in saved["rows"]] == [50.0, 50.0] and saved["rows"][1]["reported_top1"] == 42.43
     assert list(saved["failed"]) == ["N-EPIC Kitchens D1 -> D3"] and "cpu" in saved["machine"]
