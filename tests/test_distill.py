@@ -172,6 +172,7 @@ def test_a_missing_teacher_fails_before_the_fit(tmp_path, fit_args) -> None:
         run_lightning_cli([*fit_args, f"--model.distill_from={tmp_path / 'nowhere.ckpt'}"])
 
 
+@pytest.mark.slow  # about 60 s: two fits and a resume
 def test_a_resumed_fit_loads_its_teacher_again(tmp_path, fit_args, capsys) -> None:
     from eventtransact.commands.lightning import run_lightning_cli
 

@@ -163,6 +163,7 @@ def test_tonic_transforms_from_yaml_and_the_command_line(recordings, tmp_path):
         assert proc.returncode == 2 and expected in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow  # about 80 s: a fit in a child process; the in-process transform tests cover the parsing
 def test_fit_takes_a_tonic_transform_on_the_command_line_and_keeps_it_in_the_run_config(recordings, tmp_path):
     proc = _run("fit", "--config", "folder", f"--data.root={recordings}", f"--data.cache_dir={tmp_path / 'cache'}",
                 "--data.event_transform=tonic.transforms.Denoise(filter_time=10000)", *TINY_FIT,
