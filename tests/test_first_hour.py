@@ -362,13 +362,17 @@ def test_another_sensor_is_a_warning_in_every_path_and_another_aspect_ratio_an_e
 
 # -- 9: quiet and quick --------------------------------------------------------------------------------------
 def test_fit_help_is_quick_and_lists_the_data_options_and_short_class_names_resolve(tmp_path, capsys):
-    import time
-
     from eventtransact.commands import main
 
-    start = time.perf_counter()
     proc = _run("fit", "--help", cwd=tmp_path, timeout=60)
-    assert proc.returncode == 0 and time.perf_counter() - start < 5
+    assert proc.returncode == 0
+    # the short page is made without Lightning (no timing asserted: the machine is shared)
+    probe = subprocess.run([sys.executable, "-c", "import sys\nfrom eventtransact.commands.fit_help import fit_help\n"
+                            "fit_help('fit')\nprint('lightning' in sys.modules)"], capture_output=True, text=True)
+    assert probe.stdout.strip() == "False", probe.stderr
+    options = [line.split()[0] for line in proc.stdout.splitlines() if line.startswith("  --")]
+    assert "--data.recording" not in options and all(o.startswith(("--data.", "--model.", "--trainer.", "--config",
+                                                                     "--ckpt_path", "--seed", "--print_config", "--checkpoint.")) for o in options), options
     for option in ("--data.root", "--data.class_from", "--data.test_all", "--data.frames.n_frames",
                    "--data.event_transform", "--help-all"):
         assert option in proc.stdout, option

@@ -41,11 +41,11 @@ def _args_section(source: str, cls: str) -> list[tuple[str, str]]:
     for line in body.splitlines()[1:]:
         if line and not line.startswith(" "):
             break
-        m = re.match(r"    ([\w, ]+): (.*)", line)
-        if m:
-            entries.append((m.group(1), m.group(2).strip()))
-        elif line.startswith("        ") and entries:
+        m = re.match(r"    (\w[\w, ]*): (.*)", line)
+        if line.startswith("        ") and entries:  # a continuation line, even one with a colon in it
             entries[-1] = (entries[-1][0], entries[-1][1] + " " + line.strip())
+        elif m:
+            entries.append((m.group(1), m.group(2).strip()))
         elif not line.strip() and entries:
             break
     return entries
