@@ -5,6 +5,7 @@ failed command, warnings for recordings of another sensor, quiet commands, and t
 
 from __future__ import annotations
 
+import csv
 import os
 import subprocess
 import sys
@@ -426,21 +427,36 @@ def test_the_errors_figure_title_overlaps_nothing_and_names_its_unit():
 
 
 # -- 6: Ctrl-C mid-epoch, then resume: the same steps and the same data order as an uninterrupted fit ---------------
-def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(recordings, tmp_path, monkeypatch):
+@pytest.mark.parametrize("where", ["after_step", "in_step"])
+def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(recordings, tmp_path, monkeypatch,
+                                                                                where):
+    import torch
+
     from eventtransact.training.checkpoint import read_checkpoint
     from eventtransact.training.module import EventTransAct
 
     args = ["fit", "--config", "folder", f"--data.root={recordings}", *TINY_FIT, "--trainer.max_epochs=2",
             "--trainer.limit_train_batches=3", "--data.batch_size=2", "--trainer.log_every_n_steps=1"]
     seen: list[list[int]] = []
+    losses: list[tuple[int, float]] = []
 
     def record(self, outputs, batch, batch_idx):
         seen.append(batch["index"].tolist())
+        loss = outputs["loss"] if isinstance(outputs, dict) else outputs
+        losses.append((int(self.trainer.global_step), float(loss)))
 
     def record_then_stop(self, outputs, batch, batch_idx):
         record(self, outputs, batch, batch_idx)
         if self.trainer.global_step == 4:  # Ctrl-C in epoch 1, after its first batch
             raise KeyboardInterrupt
+
+    step = EventTransAct.training_step
+
+    def stop_in_step(self, *a, **k):
+        out = step(self, *a, **k)  # the forward pass has drawn its dropout masks
+        if self.trainer.global_step == 4:  # Ctrl-C in epoch 1, during its second batch
+            raise KeyboardInterrupt
+        return out
 
     for name in ("a", "b"):
         (tmp_path / name).mkdir()
@@ -448,8 +464,13 @@ def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(
         m.setattr(EventTransAct, "on_train_batch_end", record, raising=False)
         assert _in_process(*args, cwd=tmp_path / "a").returncode == 0
         whole, seen[:] = list(seen), []
-        m.setattr(EventTransAct, "on_train_batch_end", record_then_stop, raising=False)
+        whole_losses, losses[:] = list(losses), []
+        if where == "after_step":
+            m.setattr(EventTransAct, "on_train_batch_end", record_then_stop, raising=False)
+        else:
+            m.setattr(EventTransAct, "training_step", stop_in_step)
         cut = _in_process(*args, cwd=tmp_path / "b")
+        m.setattr(EventTransAct, "training_step", step)
         assert cut.returncode == 130 and "resume with: " in cut.stdout, cut.stdout[-2000:] + cut.stderr[-2000:]
         last = tmp_path / "b" / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt"
         assert read_checkpoint(last, mmap=True)["global_step"] == 4
@@ -458,6 +479,19 @@ def test_a_fit_interrupted_mid_epoch_resumes_with_the_same_steps_and_data_order(
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "not resumable" not in resumed.stderr
     assert len(whole) == 6 and seen == whole, (whole, seen)  # the batches of the interrupted epoch's rest, in order
+    # the same losses at the same steps (dropout, stochastic depth draw what the uninterrupted fit drew)
+    assert [s for s, _ in losses] == [s for s, _ in whole_losses] == [1, 2, 3, 4, 5, 6], (whole_losses, losses)
+    torch.testing.assert_close([v for _, v in losses], [v for _, v in whole_losses], rtol=0, atol=1e-6)
+
+    def logged(d: str) -> dict[int, float]:  # metrics.csv's training loss by logged step
+        with (tmp_path / d / "runs" / "folder" / "version_0" / "metrics.csv").open(newline="") as f:
+            return {int(r["step"]): float(r["train/loss"]) for r in csv.DictReader(f) if r.get("train/loss")}
+
+    whole_csv, resumed_csv = logged("a"), logged("b")
+    if where == "after_step":  # Ctrl-C in on_train_batch_end comes before that step's row (step 3) is logged
+        del whole_csv[3]
+    assert sorted(resumed_csv) == sorted(whole_csv), (whole_csv, resumed_csv)
+    torch.testing.assert_close(resumed_csv, whole_csv, rtol=0, atol=1e-6)
     steps = [read_checkpoint(tmp_path / d / "runs" / "folder" / "version_0" / "checkpoints" / "last.ckpt",
                              mmap=True)["global_step"] for d in ("a", "b")]
     assert steps == [6, 6]

@@ -390,7 +390,22 @@ def _quiet_lightning() -> None:
 
 class RandomState(Callback):
     """Keeps torch's and Python's random state in the checkpoint, so a fit resumed mid-epoch draws what the
-    uninterrupted fit would have (dropout, stochastic depth); the data's randomness is seeded per sample."""
+    uninterrupted fit would have (dropout, stochastic depth); the data's randomness is seeded per sample.
+
+    The state is set when the checkpoint is restored, which is right for a checkpoint of an epoch's end: the next
+    draw of both fits is the training DataLoader's iterator seed (a new epoch's iterator in the uninterrupted fit,
+    the resumed fit's first one). A fit resumed mid-epoch also makes that iterator, where the uninterrupted fit goes
+    straight on to its next batch; so there the state is set again just before the first batch after the resume.
+
+    A checkpoint written during a training step (Ctrl-C or SIGTERM in its forward or backward pass, before its
+    optimizer step) holds the random state of the step's start and the fit loop's batch counts of the steps done,
+    as one written between steps: the resumed fit does that step again, with the same draws, logged at the same
+    step (Lightning counts a step it finds started but not done as logged, one too many).
+    """
+
+    _pending: dict[str, Any] | None = None
+    #: While a training step runs: the global step and the random state at its start.
+    _step_start: tuple[int, dict[str, Any]] | None = None
 
     def state_dict(self) -> dict[str, Any]:
         import random
@@ -399,6 +414,32 @@ class RandomState(Callback):
                 "python_version": random.getstate()[0], "python_gauss": random.getstate()[2]}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self._pending = state_dict
+        self._set(state_dict)
+
+    def on_train_batch_start(self, trainer: Trainer, pl_module: LightningModule, batch: Any, batch_idx: int) -> None:
+        state, self._pending = self._pending, None
+        if state is not None and batch_idx > 0:  # resumed mid-epoch: the iterator's seed was drawn since the restore
+            self._set(state)
+        self._step_start = (trainer.global_step, self.state_dict())
+
+    def on_train_batch_end(self, trainer: Trainer, pl_module: LightningModule, outputs: Any, batch: Any,
+                           batch_idx: int) -> None:
+        self._step_start = None
+
+    def on_save_checkpoint(self, trainer: Trainer, pl_module: LightningModule, checkpoint: dict[str, Any]) -> None:
+        if self._step_start is None or self._step_start[0] != trainer.global_step:
+            return  # between steps (or the step's optimizer step is done): the state as it is
+        checkpoint.setdefault("callbacks", {})[self.state_key] = self._step_start[1]
+        progress = checkpoint.get("loops", {}).get("fit_loop", {}).get("epoch_loop.batch_progress")
+        if progress:  # the unfinished batch is not counted as fetched, started or trained
+            for counts in (progress["total"], progress["current"]):
+                for key in ("ready", "started", "processed"):
+                    counts[key] = counts["completed"]
+            progress["is_last_batch"] = False
+
+    @staticmethod
+    def _set(state_dict: dict[str, Any]) -> None:
         import random
 
         if "torch" in state_dict:
