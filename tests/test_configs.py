@@ -72,6 +72,7 @@ def _composed(base: str, added: str, root: Path) -> tuple[dict, dict]:
     return yaml.safe_load(proc.stdout), yaml.safe_load((ROOT / "configs" / base).read_text())
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> None:
     """configs/folder_r3d.yaml after configs/folder.yaml: R3D-18 at 32x32, everything else the folder config's."""
     printed, folder = _composed("folder.yaml", "folder_r3d.yaml", tmp_path)
@@ -84,6 +85,7 @@ def test_the_3d_cnn_folder_config_composes_with_the_folder_config(tmp_path) -> N
     assert printed["data"]["init_args"]["spatial"]["scale"] == folder["data"]["init_args"]["spatial"]["scale"]
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> None:
     """configs/nmnist_r3d.yaml after configs/nmnist.yaml: R3D-18 fitted in bf16 with the fused AdamW, the N-MNIST
     clips and optimizer settings kept, at the schedule it was measured with (50 epochs, a validation tenth)."""
@@ -104,6 +106,7 @@ def test_the_3d_cnn_nmnist_config_composes_with_the_nmnist_config(tmp_path) -> N
                                       "fused": True}
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_the_pretraining_config_trains_the_folder_configs_vtn_on_the_synthetic_gestures(tmp_path) -> None:
     """configs/pretrain_synthetic.yaml after configs/synthetic.yaml: the VTN of configs/folder.yaml, every argument
     as that config sets it (so that ``--model.init_from`` carries every tensor but the classifier over), its frame

@@ -135,6 +135,7 @@ def fit_args(tmp_path, synthetic_config, tiny_overrides) -> list[str]:
             "--model.alpha=0"]
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_a_fit_distils_from_a_teacher_without_keeping_it(tmp_path, fit_args, capsys) -> None:
     from eventtransact.commands.lightning import run_lightning_cli
 

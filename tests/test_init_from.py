@@ -139,6 +139,7 @@ def test_a_plain_state_dict_is_read_too(tmp_path: Path, wrap) -> None:
     assert _same(source, target, [k for k in target.state_dict() if not k.startswith("head.fc2.")])
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthetic_config, tiny_overrides, capsys):
     """The second fit starts from the first one's final weights (the same classes: every tensor), says so, stores the
     report in its checkpoints, and does not ask for the file again when its checkpoint is tested."""
@@ -168,6 +169,7 @@ def test_a_fit_starts_from_a_trained_checkpoint_and_records_it(tmp_path, synthet
     assert tested.model.init_report is not None and tested.model.init_report.path == str(copy.resolve())
 
 
+@pytest.mark.slow  # 20-40 s: fits (make test-slow)
 def test_a_resumed_fit_keeps_its_own_weights_and_the_record(tmp_path, synthetic_config, tiny_overrides, capsys):
     """``fit --ckpt_path`` with ``init_from`` (as the printed resume command has it) restores the run's own weights,
     reads nothing else and keeps the first fit's record."""
