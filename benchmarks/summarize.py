@@ -412,7 +412,7 @@ def _accuracies(variant: str, *names: str) -> dict[int, float]:
 def nmnist_dev_variant(name: str, *variants: str, base: str = "nmnist_dev",
                        recipe_also: tuple[str, ...] = ()) -> str | None:
     """Changes on the development split (results ``name``, its ``variants``), each paired by seed with the recipe of
-    ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (an earlier session's runs), or,
+    ``configs/nmnist.yaml`` tested at its final epoch: ``epochs50`` of ``nmnist_dev`` (earlier runs), or,
     with ``base``, the ``recipe`` runs of that file (run with the same code as the change), and of ``recipe_also``."""
     text, d, dev = _against(name, base)
     if dev is None or d.get("checkpoint") != "last":
