@@ -508,10 +508,6 @@ def read_entry(entry: CacheEntry) -> np.ndarray:
     return events
 
 
-def _map(entry: CacheEntry) -> np.ndarray:
-    return read_entry(entry)
-
-
 def load_source(
     path: str,
     cache_dir: str | None,
@@ -527,13 +523,13 @@ def load_source(
     kw = {"format": format, "sensor_size": sensor_size, "sort": sort, "allow_empty": allow_empty}
     entry = ensure_cached(path, cache_dir, **kw)
     try:
-        events = _map(entry)
+        events = read_entry(entry)
     except (OSError, ValueError, EOFError) as err:  # damaged after the check: drop it and decode again
         warnings.warn(CacheWarning(f"damaged cache entry {entry.events_path} of {path}: {err}; decoding {path} again"),
                       stacklevel=2)
         entry.events_path.unlink(missing_ok=True)
         entry = ensure_cached(path, cache_dir, **kw)
-        events = _map(entry)
+        events = read_entry(entry)
     return EventStream(events=events, sensor_size=entry.sensor_size, source=str(path), meta=dict(entry.info))
 
 
@@ -588,12 +584,12 @@ class GeneratedSource:
     def __call__(self) -> EventStream:
         entry = self.ensure()
         try:
-            events = _map(entry)
+            events = read_entry(entry)
         except (OSError, ValueError, EOFError) as err:  # damaged after the check: drop it and make it again
             warnings.warn(CacheWarning(f"damaged cache entry {entry.events_path} of {self.name}: {err}"), stacklevel=2)
             entry.events_path.unlink(missing_ok=True)
             entry = self.ensure()
-            events = _map(entry)
+            events = read_entry(entry)
         return EventStream(events=events, sensor_size=entry.sensor_size, source=str(entry.events_path),
                            meta=dict(entry.info))
 
