@@ -73,7 +73,7 @@ studies:
   question: Which backend and mode of `eventtransact stream` makes decisions fastest on this CPU, and does any keep up
     in real time?
   command: python benchmarks/streaming.py --whole --compile
-  data: the DVS128 recordings of `../shared/data/dvs128_human_actions`
+  data: 8 DVS128 recordings of walking, standing_up and clamp (not shipped)
   results:
   - streaming.json
   render:
@@ -122,7 +122,7 @@ studies:
   question: Does every reader, given corrupted copies of real files, either read them or raise `EventFormatError`, without
     another exception, a signal or a hang?
   command: python benchmarks/fuzz_readers.py
-  data: the real files of `../shared/data` (generated files where they are missing)
+  data: real recordings of each format from a folder beside the checkout, generated files where they are missing
   results:
   - fuzz_readers.json
   - fuzz_readers.md
@@ -217,8 +217,7 @@ studies:
   - python benchmarks/accuracy_latency.py --merge accuracy_latency accuracy_latency_s3d accuracy_latency_coords accuracy_latency_fn
     accuracy_latency_fn_pos accuracy_latency_nmnist_a accuracy_latency_nmnist_b accuracy_latency_nmnist_c accuracy_latency_nmnist_d
     accuracy_latency_nmnist_e accuracy_latency_vits --supersede --name accuracy_latency
-  data: 'the synthetic gestures and N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per
-    digit); `studies/nmnist_ablation.py` lays out the splits; trained on ids 1-800, tested on ids 801-1000'
+  data: 'the synthetic gestures and N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py` lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - accuracy_latency.json
   - accuracy_latency.md
@@ -240,7 +239,7 @@ studies:
     --seeds 2 --name accuracy_latency_nmnist_dev_b
   - python benchmarks/accuracy_latency.py --merge accuracy_latency_nmnist_dev_a accuracy_latency_nmnist_dev_b --name
     accuracy_latency_nmnist_dev
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - accuracy_latency.json
@@ -329,7 +328,7 @@ studies:
     --variant 'paper=--model.alpha=1 --model.grad_norm_every=10' -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_lec_s0 dvs128_lec_s1 dvs128_lec_s2 dvs128_lec_s3 dvs128_lec_s4 --name
     dvs128_lec
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_lec.json
   - dvs128_lec.md
@@ -349,7 +348,7 @@ studies:
     the held-out ids?
   command:
   - python studies/nmnist_ablation.py --seeds 0 1 2 3 4 --variants recipe lec_paper
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_ablation.json
@@ -367,7 +366,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_lec_dev --seeds 0 1 2 --variants recipe lec_a0.03 lec_paper_small
     lec_a0.3
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_lec_dev.json
@@ -401,7 +400,7 @@ studies:
     --checkpoint.monitor=val/macro_acc
   - python studies/nmnist_ablation.py --dev --name nmnist_lec_more_g --seeds 4 --variants lec_twin_only -- --trainer.max_epochs=25
     --checkpoint.monitor=val/macro_acc
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_lec_dev.json
@@ -447,7 +446,7 @@ studies:
     -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_loro dvs128_loro_s1 dvs128_loro_s2 dvs128_loro_s3 dvs128_loro_s4 --name
     dvs128_loro
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -471,7 +470,7 @@ studies:
     --variant ''density=--data.init_args.view_aug=''"''"''{rho_prob: 1.0, rho_scale: [0.33, 3.0], drop_prob: 0.5, drop_fraction:
     [0.0, 0.6]}''"''"'''' -- --data.init_args.root=$DVS128_ROOT'
   - python benchmarks/ablation.py --merge dvs128_loro_density dvs128_loro_density_s1 --name dvs128_loro_density
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -494,7 +493,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 1 --name dvs128_loro_binary_s1
     --variant binary=--data.init_args.frames.normalize=binary -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_loro_binary dvs128_loro_binary_s1 --name dvs128_loro_binary
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -517,7 +516,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 1 --name dvs128_loro_fn_s1
     --variant frame_norm=--model.model.init_args.frame_norm=batch -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_loro_fn dvs128_loro_fn_s1 --name dvs128_loro_fn
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -541,7 +540,7 @@ studies:
     --variant ''pool4=--model.model.init_args.backbone_kwargs=''"''"''{pool: 4}''"''"'' --model.model.init_args.temporal_dim=128
     --model.model.init_args.proj_dim=null'' -- --data.init_args.root=$DVS128_ROOT'
   - python benchmarks/ablation.py --merge dvs128_loro_pool4 dvs128_loro_pool4_s1 --name dvs128_loro_pool4
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -560,7 +559,7 @@ studies:
   command:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 --name dvs128_loro_tbins
     --variant tbins4=--data.init_args.frames.time_bins=4 --jobs 2 -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -591,7 +590,7 @@ studies:
     [0.33, 3.0], drop_prob: 1.0, drop_fraction: [0.0, 0.85]}''"''"'''' --variant ''r3d_32=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32'' -- --data.init_args.root=$DVS128_ROOT'
   - python benchmarks/ablation.py --merge dvs128_walking_s0 dvs128_walking_s1 --name dvs128_walking
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_walking.json
   - dvs128_walking.md
@@ -610,7 +609,7 @@ studies:
     copies of the recordings?
   command: python studies/recording_probe.py --ckpt runs/ablation/dvs128_walking_s0/config_s0_f7/version_0/checkpoints/last.ckpt
     --name dvs128_probe_f7
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`),
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy),
     and the checkpoint the results file names'
   results:
   - dvs128_probe_f7.json
@@ -638,7 +637,7 @@ studies:
     -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_loro_r3d dvs128_loro_r3d_s1 dvs128_loro_r3d_s2 dvs128_loro_r3d_s34 --name
     dvs128_loro_r3d
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -665,7 +664,7 @@ studies:
     dvs128_loro_tsm_s2 --variant ''tsm=--model.model.init_args.backbone_kwargs=''"''"''{temporal_shift: 0.25}''"''"''''
     -- --data.init_args.root=$DVS128_ROOT'
   - python benchmarks/ablation.py --merge dvs128_loro_tsm dvs128_loro_tsm_s2 --name dvs128_loro_tsm
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro.json
   - dvs128_loro.md
@@ -686,7 +685,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 3 4 --jobs 2
     --name dvs128_loro_init --variant synthetic_init=--model.init_from=runs/pretrain_synthetic/version_1/checkpoints/last.ckpt
     -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`);
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy);
     the pretraining command is in the results file''s note'
   results:
   - dvs128_loro.json
@@ -709,7 +708,7 @@ studies:
     1 --jobs 2 --name dvs128_walking_r3d_init --variant 'r3d_32_init=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32 --model.init_from=runs/pretrain_synthetic_r3d/version_0/checkpoints/last.ckpt'
     -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro_r3d.json
   - dvs128_loro_r3d.md
@@ -736,7 +735,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --only-folds 6 7 --checkpoint last --seeds 0
     1 --jobs 2 --name dvs128_walking_sim_close --variant sim_walking_close=--data.init_args.extra_train_root=runs/sim/vtest_walking_close
     -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`);
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy);
     the simulated recordings'' commands are in the results files'' notes'
   results:
   - dvs128_loro.json
@@ -763,7 +762,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --only-folds 6 7 --checkpoint last --seeds 0
     1 --jobs 2 --name dvs128_walking_r3d_sim --variant 'r3d_32_sim=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32 --data.init_args.extra_train_root=runs/sim/vtest_walking' -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`);
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy);
     the simulated recordings'' commands are in the results file''s note'
   results:
   - dvs128_loro_r3d.json
@@ -788,7 +787,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --checkpoint last --seeds 0 1 2 --jobs 2 --name
     dvs128_loro_r3d_sim --variant 'r3d_32_sim=--config=configs/accuracy_latency/models/r3d_18.yaml --data.init_args.frames.img_size=32
     --data.init_args.extra_train_root=runs/sim/vtest_walking' -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro_r3d.json
   - dvs128_loro_r3d.md
@@ -813,7 +812,7 @@ studies:
   - python benchmarks/ablation.py --config configs/folder.yaml --folds 8 --only-folds 1 6 7 --checkpoint last --seeds
     0 1 2 --jobs 2 --name dvs128_r3d_simrate_screen --variant 'r3d_32_simrate=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32 --data.init_args.extra_train_root=runs/sim/vtest_walking_rate' -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro_r3d_sim.json
   - dvs128_loro_r3d_sim.md
@@ -839,7 +838,7 @@ studies:
     0 1 2 --jobs 2 --name dvs128_r3d_cap_screen --variant 'r3d_32_simrate_cap300=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32 --data.init_args.extra_train_root=runs/sim/vtest_walking_rate --data.init_args.frames.max_events=300'
     -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_r3d_cap_screen.json
   - dvs128_r3d_cap_screen.md
@@ -869,7 +868,7 @@ studies:
     --data.init_args.frames.img_size=32 --data.init_args.extra_train_root=runs/sim/vtest_walking_rate --data.init_args.frames.max_events=300'
     -- --data.init_args.root=$DVS128_ROOT
   - python benchmarks/ablation.py --merge dvs128_r3d_cap_screen dvs128_r3d_cap_rest --name dvs128_loro_r3d_cap
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_loro_r3d_cap.json
   - dvs128_loro_r3d_cap.md
@@ -897,7 +896,7 @@ studies:
     0 1 2 --jobs 2 --name dvs128_r3d_denoise_screen --variant 'r3d_32_simrate_cap300_denoise=--config=configs/accuracy_latency/models/r3d_18.yaml
     --data.init_args.frames.img_size=32 --data.init_args.extra_train_root=runs/sim/vtest_walking_rate --data.init_args.frames.max_events=300
     --data.init_args.denoise_us=10000' -- --data.init_args.root=$DVS128_ROOT
-  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes (not shipped; the developers'' copy is `../shared/data/dvs128_human_actions`)'
+  data: '`DVS128_ROOT`: the 8 DVS128 recordings of three classes of walking, standing_up and clamp (not shipped: point `DVS128_ROOT` at your copy)'
   results:
   - dvs128_r3d_cap_screen.json
   - dvs128_r3d_cap_screen.md
@@ -920,7 +919,7 @@ studies:
     801-1000, and against the earlier 25-epoch recipe?
   command:
   - python studies/nmnist_ablation.py --name nmnist_final --variants epochs50 --checkpoint last --seeds 0 1 2 3 4
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_ablation.json
@@ -939,7 +938,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_long_all --variants long_all --checkpoint last --seeds 0 1 2
     3 4 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_final.json
@@ -959,7 +958,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_long_all_alone --variants long_all --checkpoint last --seeds
     0 --jobs 1
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_held_long_all.json
@@ -981,7 +980,7 @@ studies:
   question: Does the development split's preference for the wider `event_cnn_m` carry to ids 801-1000?
   command:
   - python studies/nmnist_ablation.py --name nmnist_final_m --variants cnn_m --checkpoint last --seeds 0 1 2 3 4 -- --trainer.max_epochs=25
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_final.json
@@ -1002,7 +1001,7 @@ studies:
   - python studies/nmnist_ablation.py --name nmnist_final_tta --variants recipe --checkpoint last --seeds 0 1 2 3 4 --jobs
     2 --test-variant 'tta9=--model.test_shifts=[[0,0],[1,0],[-1,0],[0,1],[0,-1],[1,1],[1,-1],[-1,1],[-1,-1]]' --test-variant
     'tta5=--model.test_shifts=[[0,0],[2,0],[-2,0],[0,2],[0,-2]]'
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_final.json
@@ -1024,7 +1023,7 @@ studies:
   - python studies/nmnist_ablation.py --name nmnist_curve_a --train-ids 200 400 --checkpoint last --seeds 0 1
   - python studies/nmnist_ablation.py --name nmnist_curve_b --train-ids 200 400 --checkpoint last --seeds 2
   - python benchmarks/ablation.py --merge nmnist_final nmnist_curve_a nmnist_curve_b --name nmnist_curve
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000; `--train-ids` makes the smaller training sets'
   results:
   - nmnist_curve.json
@@ -1040,7 +1039,7 @@ studies:
     and the final checkpoint?
   command:
   - python studies/nmnist_ablation.py --dev --seeds 0 1 2 --variants recipe affine ema combo epochs50 cnn_m
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1058,7 +1057,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_coords --variants coords --checkpoint last --seeds 0 1
     2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1078,7 +1077,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_fn --variants frame_norm --checkpoint last --seeds 0 1
     2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1098,7 +1097,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_all --variants all_train --checkpoint last --seeds 0 1
     2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1118,7 +1117,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_cutmix --variants cutmix --checkpoint last --seeds 0 1
     2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1138,7 +1137,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_epochs100 --variants epochs100 --checkpoint last --seeds
     0 1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1158,7 +1157,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_frames8 --variants frames8 --checkpoint last --seeds 0
     1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1178,7 +1177,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_eventdrop --variants eventdrop --checkpoint last --seeds
     0 1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1197,7 +1196,7 @@ studies:
   question: Does pooling the encoder's features to a 4x4 grid help?
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_pool4 --variants pool4 --checkpoint last --seeds 0 1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1218,7 +1217,7 @@ studies:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_tta --variants recipe --checkpoint last --seeds 0 1 2 --jobs
     2 --test-variant 'tta9=--model.test_shifts=[[0,0],[1,0],[-1,0],[0,1],[0,-1],[1,1],[1,-1],[-1,1],[-1,-1]]' --test-variant
     'tta5=--model.test_shifts=[[0,0],[2,0],[-2,0],[0,2],[0,-2]]'
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_tta.json
@@ -1236,7 +1235,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_rho --variants rho_aug bs16 --checkpoint last --seeds 0
     1 2 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_rho.json
@@ -1259,7 +1258,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_tbins --variants tbins4 --checkpoint last --seeds 0 1 2
     --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_tbins.json
@@ -1282,7 +1281,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_resnet --variants bf16 resnet_bf16 --checkpoint last --seeds
     0 1 2 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_resnet.json
@@ -1305,7 +1304,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_resnet_s34 --variants recipe resnet_bf16 --checkpoint last
     --seeds 3 4 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_resnet.json
@@ -1329,7 +1328,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_tsm --variants tsm --checkpoint last --seeds 0 1 2 --jobs
     2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_tsm.json
@@ -1351,7 +1350,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_tsm_s34 --variants tsm --checkpoint last --seeds 3 4 --jobs
     1
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_resnet_s34.json
@@ -1379,7 +1378,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_img48 --variants img48 --checkpoint last --seeds 0 1 2
     --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_img48.json
@@ -1403,7 +1402,7 @@ studies:
     1 2 --jobs 2 --teacher runs/nmnist_ablation/nmnist_dev_r3d_fused/nmnist_r3d_s3/version_0/checkpoints/last.ckpt
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_distill_mix --variants distill_mix --checkpoint last --seeds
     0 1 2 --jobs 2 --teacher runs/nmnist_ablation/nmnist_dev_r3d_fused/nmnist_r3d_s3/version_0/checkpoints/last.ckpt
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`); the teacher checkpoint the results
     files name'
   results:
@@ -1434,7 +1433,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_distill_s34 --variants distill distill_mix --checkpoint
     last --seeds 3 4 --jobs 2 --teacher runs/nmnist_ablation/nmnist_dev_r3d_fused/nmnist_r3d_s3/version_0/checkpoints/last.ckpt
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`); the teacher checkpoint the results
     file names'
   results:
@@ -1465,7 +1464,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_long_all --variants long_all --checkpoint last --seeds
     0 1 2 3 4 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_long_all.json
@@ -1489,7 +1488,7 @@ studies:
   page: nmnist
   question: Why does the chosen epoch's validation score overstate the held-out test score?
   command: python studies/nmnist_ablation.py --seeds 0 1 2 3 4 --variants recipe lec_paper
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_ablation.json
@@ -1503,7 +1502,7 @@ studies:
   page: nmnist
   question: What does a reference that is not a VTN (a 3-layer CNN on the whole recording summed into one frame) reach?
   command: python studies/nmnist_baseline.py --split
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_baseline.json
@@ -1517,7 +1516,7 @@ studies:
     VTN where choices are made?
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_r3d --variants r3d --checkpoint last --seeds 0 1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev.json
@@ -1536,7 +1535,7 @@ studies:
   question: And on ids 801-1000, run at the same time?
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_r3d --variants r3d --checkpoint last --seeds 0 1 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_final.json
@@ -1556,7 +1555,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_r3d_alone --variants nmnist_r3d --checkpoint last --seeds 0
     1 2 --jobs 1
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_held_r3d.json
@@ -1580,7 +1579,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_r3d_fused --variants nmnist_r3d --checkpoint last --seeds 0
     1 2 --jobs 1
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_held_r3d_alone.json
@@ -1602,7 +1601,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --dev --name nmnist_dev_r3d_fused --variants nmnist_r3d --checkpoint last --seeds
     3 4 --jobs 2
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; the development split (train ids 1-640, test 641-800: `--dev`)'
   results:
   - nmnist_dev_r3d.json
@@ -1631,7 +1630,7 @@ studies:
   command:
   - python studies/nmnist_ablation.py --name nmnist_held_r3d_fused_s34 --variants nmnist_r3d --checkpoint last --seeds
     3 4 --jobs 1
-  data: 'N-MNIST: the real samples of `../shared/data/nmnist_small` (Train and Test ids per digit); `studies/nmnist_ablation.py`
+  data: 'N-MNIST: 1,000 samples of the published N-MNIST Train set (ids 1-1000 per digit; not shipped, the study reads them from a folder beside the checkout, see `studies/nmnist_ablation.py`); `studies/nmnist_ablation.py`
     lays out the splits; trained on ids 1-800, tested on ids 801-1000'
   results:
   - nmnist_final.json

@@ -132,3 +132,13 @@ def test_sphinx_roles_of_docstrings_shown_as_code() -> None:
     hook = _hook("api_pages")
     html = "a :class:<code>~eventtransact.models.VTN</code> and :func:<code>.errors.run</code>; <code>x</code>"
     assert hook.plain_roles(html) == "a <code>VTN</code> and <code>.errors.run</code>; <code>x</code>"
+
+
+def test_user_facing_files_do_not_send_readers_to_the_developers_data_folder():
+    """Users have the repository only: the README, the docs (results pages included), the package and its configs
+    never point at the developers' data folder beside the checkout (tests and benchmarks may read it)."""
+    files = [REPO / "README.md", REPO / "mkdocs.yml", *(REPO / "docs").rglob("*.md"),
+             *(REPO / "src" / "eventtransact").rglob("*.py"), *(REPO / "src" / "eventtransact" / "configs").rglob("*.yaml")]
+    hits = [f"{f.relative_to(REPO)}:{i}" for f in files for i, line in enumerate(f.read_text().splitlines(), 1)
+            if "../shared" in line]
+    assert not hits, hits
